@@ -1,0 +1,1 @@
+"""Assets: scenario presets and trained policies."""

@@ -1,0 +1,37 @@
+"""Object-on-tray dynamics models used as the MPC's state-transition constraint."""
+
+from dart_drake.dynamics.base import (
+    INPUT_NAMES,
+    INTEGRATORS,
+    NUM_INPUTS,
+    NUM_STATES,
+    STATE_NAMES,
+    ObjectTrayModel,
+    ParameterSpec,
+    gravity_in_tray,
+    inertial_acceleration,
+    tray_angular_acceleration,
+    tray_angular_velocity,
+)
+from dart_drake.dynamics.physics import (
+    SHAPES,
+    PhysicsModelConfig,
+    PhysicsObjectTrayModel,
+)
+
+__all__ = [
+    "INPUT_NAMES",
+    "INTEGRATORS",
+    "NUM_INPUTS",
+    "NUM_STATES",
+    "SHAPES",
+    "STATE_NAMES",
+    "ObjectTrayModel",
+    "ParameterSpec",
+    "PhysicsModelConfig",
+    "PhysicsObjectTrayModel",
+    "gravity_in_tray",
+    "inertial_acceleration",
+    "tray_angular_acceleration",
+    "tray_angular_velocity",
+]

@@ -1,0 +1,172 @@
+"""The Scenario: one dataclass tree, loaded and dumped with Drake's typed YAML.
+
+Presets live in ``assets/scenarios/*.yaml``: ``default.yaml`` (tuned settings) and
+``paper.yaml`` (the paper's Table I values). Load with `LoadScenario`; every field not
+given keeps its default; unknown keys are an error.
+"""
+
+
+import dataclasses as dc
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from dart_drake.objects import ConfigError, ObjectConfig, check_finite
+from dart_drake.parser import assets_dir
+from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
+from dart_drake.systems.tilt_reference import TiltShaperConfig
+
+STATIONS = ("dual_arm", "gimbal")
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap",
+                                contact_model="point")
+
+
+def _left_base() -> Transform:
+    return Transform(RigidTransform([-0.7, 0.0, 0.0]))
+
+
+def _right_base() -> Transform:
+    return Transform(RigidTransform(RollPitchYaw(0.0, 0.0, np.pi), [0.7, 0.0, 0.0]))
+
+
+@dc.dataclass
+class TrayConfig:
+    """The tray and how it is held.
+
+    Attributes:
+        size: box size (m) along tray x (between the grasps), y, z.
+        mass: kg.
+        center: tray CoM in the world at zero tilt (m); it stays fixed.
+        grasp_offset: distance of each grasp from the centre along tray x (m).
+    """
+
+    size: list[float] = dc.field(default_factory=lambda: [0.40, 0.30, 0.01])
+    mass: float = 1.0
+    center: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.35])
+    grasp_offset: float = 0.175
+
+
+@dc.dataclass
+class GimbalConfig:
+    """The gimbal station: the tray on a pitch-then-roll joint pair whose actuators are
+    the plant's implicit PD controllers, tracking the shaped tilt reference.
+
+    Attributes:
+        kp: joint stiffness (N m/rad).
+        kd: joint damping (N m s/rad).
+    """
+
+    kp: float = 2000.0
+    kd: float = 40.0
+
+
+@dc.dataclass
+class Scenario:
+    """Everything needed to build a station and a closed loop.
+
+    Attributes:
+        station: "dual_arm" | "gimbal".
+        plant_config: Drake's MultibodyPlantConfig (2 ms, SAP by default).
+        left_base: X_WL, pose of the left arm's base (at x = -0.7 m, facing +x).
+        right_base: X_WR, pose of the right arm's base (at x = +0.7 m, facing -x).
+        tray: the tray.
+        object: the object on the tray.
+        goal: goal p_TO (x, y) in the tray frame (m).
+        impedance_qp: the dual-arm impedance QP.
+        tilt_shaper: the reference filter between the tilt command and both stations.
+        gimbal: the gimbal station's servo.
+        duration: episode length (s).
+        seed: random seed.
+    """
+
+    station: str = "dual_arm"
+    plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
+    left_base: Transform = dc.field(default_factory=_left_base)
+    right_base: Transform = dc.field(default_factory=_right_base)
+    tray: TrayConfig = dc.field(default_factory=TrayConfig)
+    object: ObjectConfig = dc.field(default_factory=ObjectConfig)
+    goal: list[float] = dc.field(default_factory=lambda: [0.1, 0.0])
+    impedance_qp: ImpedanceQpConfig = dc.field(default_factory=ImpedanceQpConfig)
+    tilt_shaper: TiltShaperConfig = dc.field(default_factory=TiltShaperConfig)
+    gimbal: GimbalConfig = dc.field(default_factory=GimbalConfig)
+    duration: float = 20.0
+    seed: int = 0
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the first invalid field and its value."""
+        if self.station not in STATIONS:
+            raise ConfigError(f"station must be one of {STATIONS}, got {self.station!r}")
+        self.object.validate()
+        check_finite("tray.size", self.tray.size)
+        if len(self.tray.size) != 3 or min(self.tray.size) <= 0:
+            raise ConfigError(f"tray.size must be 3 positive numbers, got {self.tray.size!r}")
+        if self.tray.mass <= 0 or not np.isfinite(self.tray.mass):
+            raise ConfigError(f"tray.mass must be > 0, got {self.tray.mass!r}")
+        if len(self.goal) != 2:
+            raise ConfigError(f"goal must have 2 entries, got {self.goal!r}")
+        check_finite("goal", self.goal)
+        for name, p in (("goal", self.goal), ("object.initial_position",
+                                               self.object.initial_position)):
+            lim = reachable_half_extents(self)
+            if abs(p[0]) > lim[0] or abs(p[1]) > lim[1]:
+                raise ConfigError(
+                    f"{name} {list(p)!r} is off the area the object can occupy on the tray "
+                    f"(|x| <= {lim[0]:.3f}, |y| <= {lim[1]:.3f} m)")
+        if self.plant_config.time_step <= 0:
+            raise ConfigError(
+                f"plant_config.time_step must be > 0, got {self.plant_config.time_step!r}")
+        if self.duration <= 0 or not np.isfinite(self.duration):
+            raise ConfigError(f"duration must be > 0, got {self.duration!r}")
+
+
+def reachable_half_extents(scenario: Scenario) -> tuple[float, float]:
+    """Half extents of the region of p_TO where the whole object footprint (at any yaw)
+    stays on the tray surface."""
+    obj = scenario.object
+    fx, fy = obj.footprint_half_extents()
+    radius = float(np.hypot(fx, fy))
+    return (scenario.tray.size[0] / 2 - radius, scenario.tray.size[1] / 2 - radius)
+
+
+def scenarios_dir() -> Path:
+    return assets_dir() / "scenarios"
+
+
+def LoadScenario(filename: str | Path | None = None, *, data: str | None = None) -> Scenario:
+    """Loads a Scenario from a YAML file (a preset name like "paper" also works) or text.
+
+    Raises:
+        ConfigError: the file is missing, unparsable, has unknown keys or invalid values.
+    """
+    if data is None:
+        if filename is None:
+            filename = "default"
+        path = Path(filename)
+        if not path.suffix and not path.exists():
+            path = scenarios_dir() / f"{filename}.yaml"
+        if not path.exists():
+            raise ConfigError(f"scenario file not found: {str(filename)!r}")
+        data = path.read_text()
+        where = str(path)
+    else:
+        where = "<string>"
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=data, defaults=Scenario(),
+                                   allow_schema_with_no_yaml=True,
+                                   retain_map_defaults=True)
+    except Exception as e:  # Drake raises RuntimeError with the offending key in the text.
+        raise ConfigError(f"cannot load scenario {where}: {e}") from e
+    scenario.validate()
+    return scenario
+
+
+def DumpScenario(scenario: Scenario) -> str:
+    """Returns the YAML text of `scenario` (round-trips through LoadScenario)."""
+    return yaml_dump_typed(scenario)

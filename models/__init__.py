@@ -1,0 +1,1 @@
+"""Resources: the dart_drake package map (package.xml) and model files."""

@@ -1,0 +1,64 @@
+"""Scenario loading, dumping and validation."""
+
+import pytest
+
+from dart_drake.objects import ConfigError
+from dart_drake.scenario import DumpScenario, LoadScenario, Scenario, reachable_half_extents
+
+
+@pytest.mark.parametrize("name", ["default", "paper"])
+def test_presets_load_and_round_trip(name):
+    scenario = LoadScenario(name)
+    text = DumpScenario(scenario)
+    again = LoadScenario(data=text)
+    assert DumpScenario(again) == text
+
+
+def test_paper_preset_has_table_one_values():
+    s = LoadScenario("paper")
+    assert s.plant_config.time_step == 0.002
+    assert s.impedance_qp.translational_stiffness == 5000.0
+    assert s.impedance_qp.rotational_stiffness == 50.0
+    assert s.impedance_qp.null_stiffness == 7.0
+    assert s.tilt_shaper.max_tilt == 0.6
+    assert s.plant_config.discrete_contact_approximation == "sap"
+
+
+def test_arm_bases_are_1_4_m_apart_and_facing():
+    s = Scenario()
+    X_WL = s.left_base.GetDeterministicValue()
+    X_WR = s.right_base.GetDeterministicValue()
+    assert abs(X_WR.translation()[0] - X_WL.translation()[0]) == pytest.approx(1.4)
+    # Each base's x axis points at the other.
+    assert X_WL.rotation().matrix()[:, 0] @ [1, 0, 0] == pytest.approx(1.0)
+    assert X_WR.rotation().matrix()[:, 0] @ [1, 0, 0] == pytest.approx(-1.0)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("foo: 1", "foo"),
+    ("object: {shape: pyramid}", "object.shape"),
+    ("object: {mass: 0}", "object.mass"),
+    ("object: {mass: -2}", "object.mass"),
+    ("object: {friction: -0.1}", "object.friction"),
+    ("goal: [0.5, 0.0]", "goal"),
+    ("goal: [.nan, 0.0]", "goal"),
+    ("station: robot", "station"),
+    ("object: {mass: [1, 2]}", "mass"),
+    ("goal: [0.1", "cannot load"),
+])
+def test_bad_yaml_names_the_bad_value(text, needle):
+    with pytest.raises(ConfigError, match=needle):
+        LoadScenario(data=text)
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        LoadScenario(tmp_path / "nope.yaml")
+
+
+def test_reachable_area_accounts_for_the_footprint():
+    s = Scenario()
+    hx, hy = reachable_half_extents(s)
+    r = (2 * 0.025**2) ** 0.5
+    assert hx == pytest.approx(0.2 - r)
+    assert hy == pytest.approx(0.15 - r)
