@@ -1,0 +1,112 @@
+"""ObjectStateEstimator: plant outputs -> the MPC's object state in the tray frame."""
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.systems.framework import LeafSystem
+
+STATE_NAMES = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate")
+
+
+@dc.dataclass
+class ObjectStateEstimatorConfig:
+    """Attributes:
+        period: sampling period (s); the estimate is held between samples.
+        position_noise: standard deviation of additive noise on p_TO x, y (m).
+        velocity_noise: standard deviation of additive noise on v_TO x, y (m/s).
+        delay_steps: measurement delay in samples (0 = the latest sample).
+        seed: noise seed; the noise at sample k depends only on (seed, k).
+    """
+
+    period: float = 0.002
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    delay_steps: int = 0
+    seed: int = 0
+
+
+def object_state_in_tray(X_WT: RigidTransform, V_WT: SpatialVelocity,
+                         X_WO: RigidTransform, V_WO: SpatialVelocity) -> np.ndarray:
+    """The 8-vector [x, y, vx, vy, roll, pitch, roll_rate, pitch_rate].
+
+    (x, y) are p_TO's components, (vx, vy) those of its time derivative in T (the velocity
+    of O relative to the rotating tray, expressed in T); roll, pitch and their rates are the
+    tray's RollPitchYaw angles and rates (yaw is ~0 on both stations).
+    """
+    R_WT = X_WT.rotation()
+    p_TO_W = X_WO.translation() - X_WT.translation()
+    w_WT = V_WT.rotational()
+    v_rel_W = V_WO.translational() - V_WT.translational() - np.cross(w_WT, p_TO_W)
+    p_TO = R_WT.inverse() @ p_TO_W
+    v_TO = R_WT.inverse() @ v_rel_W
+    rpy = RollPitchYaw(R_WT)
+    rpy_dot = rpy.CalcRpyDtFromAngularVelocityInParent(w_WT)
+    return np.array([p_TO[0], p_TO[1], v_TO[0], v_TO[1], rpy.roll_angle(),
+                     rpy.pitch_angle(), rpy_dot[0], rpy_dot[1]])
+
+
+class ObjectStateEstimator(LeafSystem):
+    """Samples the object's state relative to the tray, with optional noise and delay.
+
+    Input ports: ``tray_pose`` (RigidTransform X_WT), ``tray_spatial_velocity`` (V_WT),
+    ``object_pose`` (X_WO), ``object_spatial_velocity`` (V_WO).
+    State: a buffer of the last ``delay_steps + 1`` samples (8 each) and the sample count.
+    Output port: ``object_state`` (8: x, y [m], vx, vy [m/s], roll, pitch [rad],
+    roll_rate, pitch_rate [rad/s]); see `object_state_in_tray`.
+    """
+
+    def __init__(self, config: ObjectStateEstimatorConfig = ObjectStateEstimatorConfig()):
+        super().__init__()
+        if config.period <= 0:
+            raise ValueError(f"period must be > 0, got {config.period!r}")
+        if config.delay_steps < 0:
+            raise ValueError(f"delay_steps must be >= 0, got {config.delay_steps!r}")
+        if config.position_noise < 0 or config.velocity_noise < 0:
+            raise ValueError("noise standard deviations must be >= 0, got "
+                             f"{config.position_noise!r}, {config.velocity_noise!r}")
+        self._config = config
+        self._tray_pose = self.DeclareAbstractInputPort("tray_pose", Value(RigidTransform()))
+        self._tray_velocity = self.DeclareAbstractInputPort(
+            "tray_spatial_velocity", Value(SpatialVelocity()))
+        self._object_pose = self.DeclareAbstractInputPort(
+            "object_pose", Value(RigidTransform()))
+        self._object_velocity = self.DeclareAbstractInputPort(
+            "object_spatial_velocity", Value(SpatialVelocity()))
+        self._n = config.delay_steps + 1
+        self._buffer = self.DeclareDiscreteState(8 * self._n + 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=config.period, offset_sec=0.0,
+                                                update=self._update)
+        # Sample once at initialization so the first output is the true initial state.
+        self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize)
+        self.DeclareVectorOutputPort("object_state", 8, self._output,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _measure(self, context, k: int) -> np.ndarray:
+        x = object_state_in_tray(self._tray_pose.Eval(context),
+                                 self._tray_velocity.Eval(context),
+                                 self._object_pose.Eval(context),
+                                 self._object_velocity.Eval(context))
+        c = self._config
+        if c.position_noise > 0 or c.velocity_noise > 0:
+            rng = np.random.default_rng([c.seed, k])
+            x[0:2] += c.position_noise * rng.standard_normal(2)
+            x[2:4] += c.velocity_noise * rng.standard_normal(2)
+        return x
+
+    def _initialize(self, context, discrete_state):
+        x = self._measure(context, 0)
+        discrete_state.set_value(np.concatenate([np.tile(x, self._n), [1.0]]))
+
+    def _update(self, context, discrete_state):
+        state = context.get_discrete_state_vector().value()
+        k = int(state[-1])
+        samples = state[:-1].reshape(self._n, 8)
+        new = np.vstack([samples[1:], self._measure(context, k)[None, :]])
+        discrete_state.set_value(np.concatenate([new.ravel(), [k + 1.0]]))
+
+    def _output(self, context, output):
+        # The oldest sample in the buffer is `delay_steps` samples old.
+        output.SetFromVector(context.get_discrete_state_vector().value()[:8])
