@@ -18,6 +18,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
+from dart_drake.systems.object_state import ObjectStateEstimatorConfig
 from dart_drake.systems.tilt_reference import TiltShaperConfig
 
 STATIONS = ("dual_arm", "gimbal")
@@ -68,6 +69,34 @@ class GimbalConfig:
 
 
 @dc.dataclass
+class NominalModelConfig:
+    """The MPC's physics model settings beyond the object's own spec.
+
+    The object's shape, sizes, mass and friction come from `ObjectConfig`; the factors
+    here let the nominal model be deliberately wrong (robustness tests, RMPC/LMPC
+    evaluation). Field meanings are those of `dart_drake.dynamics.physics.PhysicsModelConfig`.
+
+    Attributes:
+        friction_scale: the model's friction = scale x the object's true friction.
+        mass_scale: the model's mass = scale x the true mass.
+        servo_natural_frequency: wn of the model's tilt servo (rad/s), fitted to the station.
+        servo_damping_ratio: zeta of the model's tilt servo.
+        stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction:
+            Stribeck friction parameters of the model.
+    """
+
+    friction_scale: float = 1.0
+    mass_scale: float = 1.0
+    servo_natural_frequency: float = 25.0
+    servo_damping_ratio: float = 0.9
+    stiction_ratio: float = 1.0
+    stribeck_velocity: float = 0.01
+    viscous_damping: float = 0.0
+    tanh_eps: float = 0.02
+    friction_direction: str = "isotropic"
+
+
+@dc.dataclass
 class Scenario:
     """Everything needed to build a station and a closed loop.
 
@@ -82,6 +111,8 @@ class Scenario:
         impedance_qp: the dual-arm impedance QP.
         tilt_shaper: the reference filter between the tilt command and both stations.
         gimbal: the gimbal station's servo.
+        estimator: the object state estimator (noise, delay).
+        model: the MPC's nominal physics model settings.
         duration: episode length (s).
         seed: random seed.
     """
@@ -96,6 +127,9 @@ class Scenario:
     impedance_qp: ImpedanceQpConfig = dc.field(default_factory=ImpedanceQpConfig)
     tilt_shaper: TiltShaperConfig = dc.field(default_factory=TiltShaperConfig)
     gimbal: GimbalConfig = dc.field(default_factory=GimbalConfig)
+    estimator: ObjectStateEstimatorConfig = dc.field(
+        default_factory=ObjectStateEstimatorConfig)
+    model: NominalModelConfig = dc.field(default_factory=NominalModelConfig)
     duration: float = 20.0
     seed: int = 0
 
@@ -122,6 +156,13 @@ class Scenario:
         if self.plant_config.time_step <= 0:
             raise ConfigError(
                 f"plant_config.time_step must be > 0, got {self.plant_config.time_step!r}")
+        for name in ("friction_scale", "mass_scale"):
+            value = getattr(self.model, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ConfigError(f"model.{name} must be > 0, got {value!r}")
+        if not 0 < self.tilt_shaper.max_tilt < np.pi / 2:
+            raise ConfigError(
+                f"tilt_shaper.max_tilt must be in (0, pi/2), got {self.tilt_shaper.max_tilt!r}")
         if self.duration <= 0 or not np.isfinite(self.duration):
             raise ConfigError(f"duration must be > 0, got {self.duration!r}")
 
