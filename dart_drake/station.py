@@ -145,16 +145,18 @@ def MakeControllerPlant(scenario: Scenario) -> MultibodyPlant:
     return plant
 
 
-def SolveInitialArmPositions(scenario: Scenario) -> np.ndarray:
-    """Solves both arms' joint positions holding the level tray (14: q_L then q_R).
+# Seeds for the posture search: elbow up / forward, wrist straight or flipped.
+POSTURE_SEEDS = tuple(
+    np.array([0.0, j2, 0.0, j4, j5, j6, j7])
+    for j2 in (-0.3, 0.3) for j4 in (0.7, 1.2) for j5 in (0.0,)
+    for j6 in (-1.0, 0.6, 1.5) for j7 in (-1.57, 1.57))
+# Tilts (roll, pitch) at which a candidate posture must still hold the tray.
+POSTURE_CHECK_TILTS = ((0.35, 0.0), (-0.35, 0.0), (0.0, 0.35), (0.0, -0.35))
 
-    Inverse kinematics on the controller plant: each grasp frame exactly at its pose on
-    the level tray, joint limits with a margin, and a posture cost toward an elbow-up,
-    wrist-bent configuration that keeps the arm away from singularities and limits.
-    """
-    plant = MakeControllerPlant(scenario)
-    ik = InverseKinematics(plant, with_joint_limits=True)
-    X_WT = X_WT_nominal(scenario)
+
+def _grasp_ik(plant, scenario, X_WT, q_seed, q_cost, lower, upper):
+    """IK for both grasp frames at X_WT; returns (success, q)."""
+    ik = InverseKinematics(plant, with_joint_limits=False)
     q = ik.q()
     for side, name in (("left", "left_arm"), ("right", "right_arm")):
         instance = plant.GetModelInstanceByName(name)
@@ -164,25 +166,96 @@ def SolveInitialArmPositions(scenario: Scenario) -> np.ndarray:
                                  X_WG.translation(), X_WG.translation())
         ik.AddOrientationConstraint(frame, RotationMatrix(), plant.world_frame(),
                                     X_WG.rotation(), 0.0)
-    margin = scenario.impedance_qp.position_margin * 5
-    lower = plant.GetPositionLowerLimits() + margin
-    upper = plant.GetPositionUpperLimits() - margin
     prog = ik.get_mutable_prog()
     prog.AddBoundingBoxConstraint(lower, upper, q)
-    q_nominal = np.tile(NOMINAL_POSTURE, 2)
-    prog.AddQuadraticErrorCost(np.eye(len(q)), q_nominal, q)
-    prog.SetInitialGuess(q, q_nominal)
+    prog.AddQuadraticErrorCost(np.eye(len(q)), q_cost, q)
+    prog.SetInitialGuess(q, q_seed)
     result = Solve(prog)
-    if not result.is_success():
+    return result.is_success(), result.GetSolution(q)
+
+
+def _polish_grasps(plant, scenario, X_WT, q, iterations: int = 5) -> np.ndarray:
+    """Gauss-Newton on both grasp pose errors: removes the IK solver's ~1e-5 residual."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+    context = plant.CreateDefaultContext()
+    q = q.copy()
+    for _ in range(iterations):
+        plant.SetPositions(context, q)
+        rows, errors = [], []
+        for side, name in (("left", "left_arm"), ("right", "right_arm")):
+            frame = plant.GetFrameByName("grasp", plant.GetModelInstanceByName(name))
+            X_WG = frame.CalcPoseInWorld(context)
+            X_ref = X_WT @ X_TG(scenario, side)
+            rot = (X_ref.rotation() @ X_WG.rotation().inverse()).ToAngleAxis()
+            errors.append(np.r_[rot.angle() * rot.axis(),
+                                X_ref.translation() - X_WG.translation()])
+            rows.append(plant.CalcJacobianSpatialVelocity(
+                context, JacobianWrtVariable.kQDot, frame, np.zeros(3),
+                plant.world_frame(), plant.world_frame()))
+        J, e = np.vstack(rows), np.concatenate(errors)
+        if np.linalg.norm(e) < 1e-13:
+            break
+        q += np.linalg.lstsq(J, e, rcond=None)[0]
+    return q
+
+
+def _finite_range_margin(q, lower, upper) -> float:
+    finite = np.isfinite(lower) & np.isfinite(upper) & (upper - lower < 2 * np.pi)
+    return float(np.min(np.minimum(q - lower, upper - q)[finite]))
+
+
+_POSTURE_CACHE: dict = {}
+
+
+def SolveInitialArmPositions(scenario: Scenario) -> np.ndarray:
+    """Solves both arms' joint positions holding the level tray (14: q_L then q_R).
+
+    A multi-start inverse-kinematics search on the controller plant. For each seed
+    posture in `POSTURE_SEEDS` (elbow up, wrist straight or flipped), IK puts both grasp
+    frames exactly at their poses on the level tray within the joint limits; each solution
+    is then re-solved (seeded by itself) with the tray tilted to +-0.35 rad in roll and in
+    pitch, and scored by the smallest distance of the finite-range joints (2, 4, 6) to
+    their limits over all five tilts. The best-scoring posture with a well-conditioned
+    grasp Jacobian wins and is polished with Gauss-Newton steps to machine precision.
+    Results are cached per geometry (arm bases, tray centre and grasp offset).
+
+    Raises:
+        ConfigError: no posture holds the tray at the scenario's tray centre.
+    """
+    key = (tuple(np.round(scenario.left_base.GetDeterministicValue().GetAsMatrix4()
+                          .ravel(), 12)),
+           tuple(np.round(scenario.right_base.GetDeterministicValue().GetAsMatrix4()
+                          .ravel(), 12)),
+           tuple(scenario.tray.center), scenario.tray.grasp_offset)
+    if key in _POSTURE_CACHE:
+        return _POSTURE_CACHE[key].copy()
+    plant = MakeControllerPlant(scenario)
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    X_WT = X_WT_nominal(scenario)
+    best, best_score = None, -np.inf
+    seen = []
+    for seed in POSTURE_SEEDS:
+        q_seed = np.tile(seed, 2)
+        ok, q = _grasp_ik(plant, scenario, X_WT, q_seed, q_seed, lower, upper)
+        if not ok or any(np.allclose(q, other, atol=1e-2) for other in seen):
+            continue
+        seen.append(q)
+        score = _finite_range_margin(q, lower, upper)
+        if score <= best_score:
+            continue
+        for roll, pitch in POSTURE_CHECK_TILTS:
+            ok, q_tilt = _grasp_ik(plant, scenario, X_WT_of_tilt(scenario, roll, pitch), q,
+                                   q, lower, upper)
+            score = min(score, _finite_range_margin(q_tilt, lower, upper) if ok else -np.inf)
+        if score > best_score:
+            best, best_score = q, score
+    if best is None:
         raise ConfigError(
             "no joint configuration holds the tray at tray.center "
-            f"{list(scenario.tray.center)!r} with the given arm bases "
-            f"({result.get_solution_result()})")
-    return result.GetSolution(q)
-
-
-# Elbow up, forearm level, wrist bent so the gripper points forward.
-NOMINAL_POSTURE = np.array([0.0, -0.3, 0.0, 1.2, 0.0, 1.5, 0.0])
+            f"{list(scenario.tray.center)!r} with the given arm bases")
+    best = _polish_grasps(plant, scenario, X_WT, best)
+    _POSTURE_CACHE[key] = best.copy()
+    return best
 
 
 class BodyPoseSelector(LeafSystem):

@@ -24,7 +24,7 @@ class TiltShaperConfig:
 
     wn: float = 25.0
     zeta: float = 0.9
-    rate_limit: float = 2.0
+    rate_limit: float = 1.0
     accel_limit: float = 40.0
     max_tilt: float = 0.6
 
