@@ -15,10 +15,15 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from dart_drake.dynamics.learned import LearnedModelConfig
+from dart_drake.dynamics.residual import ResidualModelConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
+# MPC-PENDING from dart_drake.systems.mpc import TrayTiltMpcConfig
 from dart_drake.systems.object_state import ObjectStateEstimatorConfig
+from dart_drake.systems.ppo_adapter import PpoAdapterConfig
+from dart_drake.systems.rls import RlsEstimatorConfig
 from dart_drake.systems.tilt_reference import TiltShaperConfig
 
 STATIONS = ("dual_arm", "gimbal")
@@ -113,6 +118,11 @@ class Scenario:
         gimbal: the gimbal station's servo.
         estimator: the object state estimator (noise, delay).
         model: the MPC's nominal physics model settings.
+        mpc: the tray-tilt MPC.
+        rls_model: RMPC's residual model (features).
+        rls: RMPC's recursive-least-squares estimator.
+        learned_model: LMPC's learned-parameter model (bounds of psi).
+        ppo_adapter: LMPC's PPO parameter adapter.
         duration: episode length (s).
         seed: random seed.
     """
@@ -130,6 +140,11 @@ class Scenario:
     estimator: ObjectStateEstimatorConfig = dc.field(
         default_factory=ObjectStateEstimatorConfig)
     model: NominalModelConfig = dc.field(default_factory=NominalModelConfig)
+    # MPC-PENDING mpc: TrayTiltMpcConfig = dc.field(default_factory=TrayTiltMpcConfig)
+    rls_model: ResidualModelConfig = dc.field(default_factory=ResidualModelConfig)
+    rls: RlsEstimatorConfig = dc.field(default_factory=RlsEstimatorConfig)
+    learned_model: LearnedModelConfig = dc.field(default_factory=LearnedModelConfig)
+    ppo_adapter: PpoAdapterConfig = dc.field(default_factory=PpoAdapterConfig)
     duration: float = 20.0
     seed: int = 0
 

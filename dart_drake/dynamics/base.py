@@ -1,0 +1,326 @@
+"""Object-on-tray models shared by the PMPC, RMPC and LMPC variants.
+
+A model maps the 8-dimensional MPC state and the tilt command to the state derivative. It is
+written once, on Python scalars, and is evaluated on ``float``, ``AutoDiffXd`` and
+``symbolic.Expression`` alike: every nonlinear function goes through ``pydrake.math``, which
+dispatches on the scalar type, and arrays are numpy ``object`` arrays unless every entry is a
+float.
+
+Frames and state
+----------------
+Tray frame T: origin at the tray's centre of mass (the geometric centre of the 0.40 x 0.30 x
+0.01 m box, fixed in the world), x along the long 0.40 m axis, y along the short axis, z the
+surface normal. The tray only rotates: ``R_WT = RollPitchYaw(roll, pitch, 0) = Ry(pitch)
+Rx(roll)`` (Drake's convention). The MPC state is
+
+    X = [x, y, vx, vy, roll, pitch, roll_rate, pitch_rate]
+
+with (x, y) the first two components of p_TO (object O's centre of mass in T), (vx, vy) their
+time derivative taken in T, and roll/pitch/rates the *realised* tray tilt. The command is
+u = (roll_cmd, pitch_cmd) in rad. The realised tilt follows the command through a second-order
+servo (one per axis) standing in for the arms and their impedance controller,
+
+    theta_ddot = wn^2 (u - theta) - 2 zeta wn theta_dot.
+
+Tray kinematics used by every model (derivations in the function docstrings):
+
+    g_T      = (g sin(pitch), -g cos(pitch) sin(roll), -g cos(pitch) cos(roll))
+    w_WT_T   = (roll_rate, pitch_rate cos(roll), -pitch_rate sin(roll))
+    alpha_T  = d/dt w_WT_T   (the derivative is the same taken in W or in T)
+
+so a positive pitch pushes the object toward +x and a positive roll toward -y.
+"""
+
+from __future__ import annotations
+
+import abc
+import contextlib
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from pydrake.math import cos, sin
+from pydrake.symbolic import Expression, Variable
+
+STATE_NAMES = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate")
+NUM_STATES = len(STATE_NAMES)
+INPUT_NAMES = ("roll_cmd", "pitch_cmd")
+NUM_INPUTS = len(INPUT_NAMES)
+INTEGRATORS = ("rk4", "semi_implicit_euler")
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterSpec:
+    """One named, bounded model parameter.
+
+    Attributes:
+        name: Identifier, unique within a model.
+        nominal: Value used when nothing better is known.
+        lower: Smallest physically meaningful value.
+        upper: Largest physically meaningful value.
+        description: Meaning and unit.
+    """
+
+    name: str
+    nominal: float
+    lower: float
+    upper: float
+    description: str = ""
+
+    def __post_init__(self):
+        values = (self.nominal, self.lower, self.upper)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"ParameterSpec {self.name!r}: non-finite value in {values}")
+        if not self.lower <= self.nominal <= self.upper:
+            raise ValueError(
+                f"ParameterSpec {self.name!r}: need lower <= nominal <= upper, got "
+                f"{self.lower} <= {self.nominal} <= {self.upper}"
+            )
+
+
+def _scalar(value):
+    """Converts numpy scalars to float and Variables to Expressions; leaves the rest alone.
+
+    numpy scalars would otherwise turn arithmetic with Drake scalars into 0-d arrays, and a
+    bare Variable does not support every pydrake.math function.
+    """
+    if isinstance(value, (np.floating, np.integer)):
+        return float(value)
+    if isinstance(value, Variable):
+        return Expression(value)
+    return value
+
+
+def as_scalars(values, size: int, what: str) -> list:
+    """Returns ``values`` as a list of ``size`` scalars (see :func:`_scalar`).
+
+    Raises:
+        ValueError: if ``values`` does not hold exactly ``size`` entries.
+    """
+    flat = np.asarray(values, dtype=object).reshape(-1)
+    if flat.size != size:
+        raise ValueError(f"{what} must have {size} entries, got {flat.size}")
+    return [_scalar(v) for v in flat]
+
+
+def stack(values: Sequence) -> np.ndarray:
+    """Stacks scalars into a float array if all are floats, else into an object array."""
+    if all(isinstance(v, (float, int)) for v in values):
+        return np.array(values, dtype=float)
+    return np.array(values, dtype=object)
+
+
+def cross(a: Sequence, b: Sequence) -> tuple:
+    """Cross product of two 3-vectors of arbitrary scalars."""
+    return (
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    )
+
+
+def gravity_in_tray(roll, pitch, g: float) -> tuple:
+    """Gravity expressed in T, g_T = R_WT^T (0, 0, -g).
+
+    With R_WT = Ry(pitch) Rx(roll): Ry(pitch)^T (0, 0, -g) = (g sp, 0, -g cp), then
+    Rx(roll)^T of that = (g sp, -g cp sr, -g cp cr).
+    """
+    cr, sr, cp, sp = cos(roll), sin(roll), cos(pitch), sin(pitch)
+    return (g * sp, -g * cp * sr, -g * cp * cr)
+
+
+def tray_angular_velocity(roll, pitch, roll_rate, pitch_rate) -> tuple:
+    """Angular velocity w_WT of the tray, expressed in T.
+
+    For R_WT = Ry(pitch) Rx(roll): w_WT_W = pitch_rate Wy + roll_rate Ry(pitch) Tx, so
+    w_WT_T = roll_rate Tx + pitch_rate Rx(roll)^T Wy = (roll_rate, pitch_rate cr, -pitch_rate sr).
+    (It does not depend on pitch because yaw is zero.)
+    """
+    cr, sr = cos(roll), sin(roll)
+    return (roll_rate, pitch_rate * cr, -pitch_rate * sr)
+
+
+def tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_accel, pitch_accel) -> tuple:
+    """Angular acceleration alpha_WT of the tray, expressed in T.
+
+    d/dt in W and in T of w_WT coincide (w x w = 0), so alpha_T is the time derivative of
+    :func:`tray_angular_velocity`'s components.
+    """
+    cr, sr = cos(roll), sin(roll)
+    return (
+        roll_accel,
+        pitch_accel * cr - pitch_rate * roll_rate * sr,
+        -pitch_accel * sr - pitch_rate * roll_rate * cr,
+    )
+
+
+def inertial_acceleration(w_T, alpha_T, p_TO, v_TO) -> tuple:
+    """Fictitious specific forces on a point moving in the rotating frame T (origin fixed).
+
+    Returns ``-alpha x p - w x (w x p) - 2 w x v`` (Euler, centrifugal, Coriolis), all in T,
+    so that ``a_rel = f/m + g_T + inertial_acceleration(...)``.
+    """
+    euler = cross(alpha_T, p_TO)
+    w_x_p = cross(w_T, p_TO)
+    centripetal = cross(w_T, w_x_p)
+    coriolis = cross(w_T, v_TO)
+    return tuple(-euler[i] - centripetal[i] - 2.0 * coriolis[i] for i in range(3))
+
+
+class ObjectTrayModel(abc.ABC):
+    """Abstract object-on-tray model: servo tilt dynamics plus an object acceleration law.
+
+    Subclasses provide :meth:`parameter_specs` and :meth:`object_acceleration`; everything
+    else (servo, continuous dynamics, integrators, parameter bookkeeping) is shared. All
+    methods accept float, AutoDiffXd or symbolic.Expression entries (mixed freely).
+
+    Args:
+        servo_natural_frequency: wn of the tilt servo, rad/s.
+        servo_damping_ratio: zeta of the tilt servo.
+    """
+
+    def __init__(self, servo_natural_frequency: float, servo_damping_ratio: float):
+        self._wn = float(servo_natural_frequency)
+        self._zeta = float(servo_damping_ratio)
+        specs = tuple(self.parameter_specs())
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"duplicate parameter names in {names}")
+        self._specs = specs
+        self._lifter = None
+
+    # ---- parameters -------------------------------------------------------------------
+    @abc.abstractmethod
+    def parameter_specs(self) -> Sequence[ParameterSpec]:
+        """Returns the model's parameters, in vector order."""
+
+    def parameter_names(self) -> tuple[str, ...]:
+        """Names of the parameter vector entries, in order."""
+        return tuple(s.name for s in self._specs)
+
+    def num_parameters(self) -> int:
+        """Length of the parameter vector."""
+        return len(self._specs)
+
+    def nominal_parameters(self) -> np.ndarray:
+        """The nominal parameter vector."""
+        return np.array([s.nominal for s in self._specs], dtype=float)
+
+    def parameter_lower_bounds(self) -> np.ndarray:
+        """Elementwise lower bounds of the parameter vector."""
+        return np.array([s.lower for s in self._specs], dtype=float)
+
+    def parameter_upper_bounds(self) -> np.ndarray:
+        """Elementwise upper bounds of the parameter vector."""
+        return np.array([s.upper for s in self._specs], dtype=float)
+
+    def parameter_index(self, name: str) -> int:
+        """Index of the parameter called ``name``.
+
+        Raises:
+            KeyError: if there is no such parameter.
+        """
+        try:
+            return self.parameter_names().index(name)
+        except ValueError:
+            raise KeyError(f"no parameter {name!r}; have {self.parameter_names()}") from None
+
+    # ---- dynamics ---------------------------------------------------------------------
+    @property
+    def servo_natural_frequency(self) -> float:
+        return self._wn
+
+    @property
+    def servo_damping_ratio(self) -> float:
+        return self._zeta
+
+    def tilt_acceleration(self, X, u) -> tuple:
+        """Servo acceleration (roll_ddot, pitch_ddot) of the realised tilt."""
+        X = as_scalars(X, NUM_STATES, "X")
+        u = as_scalars(u, NUM_INPUTS, "u")
+        wn2, c = self._wn**2, 2.0 * self._zeta * self._wn
+        return (
+            wn2 * (u[0] - X[4]) - c * X[6],
+            wn2 * (u[1] - X[5]) - c * X[7],
+        )
+
+    @abc.abstractmethod
+    def object_acceleration(self, X, u, params) -> tuple:
+        """Acceleration (ax, ay) of the object relative to T, expressed in T.
+
+        Args:
+            X: State (8), see the module docstring.
+            u: Tilt command (2), rad.
+            params: Parameter vector (``num_parameters()``).
+        """
+
+    def continuous_dynamics(self, X, u, params) -> np.ndarray:
+        """Xdot = [vx, vy, ax, ay, roll_rate, pitch_rate, roll_ddot, pitch_ddot]."""
+        X = as_scalars(X, NUM_STATES, "X")
+        u = as_scalars(u, NUM_INPUTS, "u")
+        ax, ay = self.object_acceleration(X, u, params)
+        roll_acc, pitch_acc = self.tilt_acceleration(X, u)
+        return stack([X[2], X[3], ax, ay, X[6], X[7], roll_acc, pitch_acc])
+
+    def discrete_step(self, X, u, params, dt: float, method: str = "rk4") -> np.ndarray:
+        """One step of length ``dt`` with the command held constant (zero-order hold).
+
+        Args:
+            method: ``"rk4"`` (classical Runge-Kutta) or ``"semi_implicit_euler"`` (velocities
+                first, then positions with the new velocities).
+
+        Raises:
+            ValueError: for an unknown ``method``.
+        """
+        X = as_scalars(X, NUM_STATES, "X")
+        dt = float(dt)
+        if method == "rk4":
+            k1 = self.continuous_dynamics(X, u, params)
+            k2 = self.continuous_dynamics([X[i] + 0.5 * dt * k1[i] for i in range(8)], u, params)
+            k3 = self.continuous_dynamics([X[i] + 0.5 * dt * k2[i] for i in range(8)], u, params)
+            k4 = self.continuous_dynamics([X[i] + dt * k3[i] for i in range(8)], u, params)
+            return stack(
+                [X[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(8)]
+            )
+        if method == "semi_implicit_euler":
+            Xdot = self.continuous_dynamics(X, u, params)
+            vx, vy = X[2] + dt * Xdot[2], X[3] + dt * Xdot[3]
+            wr, wp = X[6] + dt * Xdot[6], X[7] + dt * Xdot[7]
+            return stack([X[0] + dt * vx, X[1] + dt * vy, vx, vy,
+                          X[4] + dt * wr, X[5] + dt * wp, wr, wp])
+        raise ValueError(f"method must be one of {INTEGRATORS}, got {method!r}")
+
+    # ---- lifting ----------------------------------------------------------------------
+    @contextlib.contextmanager
+    def lifting(self, lifter: Callable):
+        """Installs ``lifter`` for the duration of a ``with`` block (see :meth:`lift`).
+
+        ``lifter(name, value, lower, upper)`` returns the scalar to use in place of ``value``.
+        An optimiser uses it to replace large shared subexpressions by new decision variables
+        (plus an equality constraint), which keeps each symbolic constraint, and the symbolic
+        Jacobian Drake derives from it, small; a recorder uses it to log the values of those
+        subexpressions on floats.
+        """
+        previous, self._lifter = self._lifter, lifter
+        try:
+            yield
+        finally:
+            self._lifter = previous
+
+    def lift(self, name: str, value, lower: float = -math.inf, upper: float = math.inf):
+        """Marks ``value`` as a shared intermediate quantity; identity unless lifting is active.
+
+        Args:
+            name: Short label of the quantity (for variable names and diagnostics).
+            value: The scalar.
+            lower: A bound the quantity satisfies by construction (e.g. a speed >= delta),
+                used to keep an optimiser's iterates inside the model's domain.
+            upper: Likewise.
+        """
+        if self._lifter is None:
+            return value
+        return self._lifter(name, value, lower, upper)
+
+    def _params(self, params) -> list:
+        return as_scalars(params, self.num_parameters(), "params")

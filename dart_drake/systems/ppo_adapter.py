@@ -1,0 +1,330 @@
+"""PpoParameterAdapter: a PPO policy adapting the LMPC model's psi every k plant steps.
+
+Observation (obs_dim = 10 H + n_psi; 50 for H = 4 and the 10 psi entries)
+------------------------------------------------------------------------
+H = ``history`` frames, oldest first, one per adapter update (so spaced update_every *
+period = 16 ms apart by default; H = 4 sees 64 ms, enough to read accelerations and the tilt
+response; the authors stacked 10), then the current normalised psi once:
+
+    frame (10) = [(x - goal_x) / Ls, (y - goal_y) / Ls, vx / Vs, vy / Vs,
+                  roll / Ts, pitch / Ts, roll_rate / Rs, pitch_rate / Rs,
+                  roll_cmd / Ts, pitch_cmd / Ts]
+    obs = [frame_{n-H+1}, ..., frame_n, 2 psi / psi_max - 1]
+
+with Ls = ``position_scale``, Vs = ``velocity_scale``, Ts = ``tilt_scale``, Rs =
+``tilt_rate_scale``; every frame entry is clipped to +-``observation_clip``, the psi part
+lies in (-1, 1). Before the first update the history is the current frame repeated.
+
+Action and update (act_dim = n_psi)
+-----------------------------------
+The policy (or, with ``use_external_action``, the ``action`` input) gives a in R^n_psi,
+nominally in [-1, 1]. Every update:
+
+    d_eta  = step_bound * clip(a, -1, 1)
+    target = psi_max sigmoid(clip(logit(clip(psi / psi_max, r_min, 1 - r_min)) + d_eta, ...))
+    psi   <- smoothing * psi + (1 - smoothing) * target
+
+(the bounded map of :mod:`dart_drake.dynamics.learned`; the blend is in psi space, so psi
+stays strictly inside (0, psi_max) and eta moves by at most step_bound). A non-finite input
+or action skips the update: psi and the history are held and ``num_skipped`` counts it.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from dart_drake.dynamics.base import INPUT_NAMES, NUM_INPUTS, NUM_STATES, STATE_NAMES
+from dart_drake.dynamics.learned import LearnedObjectTrayModel
+from dart_drake.rl.policy import PolicyError, PolicyHandle, load_policy
+
+__all__ = ["OBSERVATION_LAYOUT", "PpoAdapterConfig", "PpoParameterAdapter", "PolicyError",
+           "load_policy"]
+
+#: Identifies the observation definition above (stored in policy metadata).
+OBSERVATION_LAYOUT = "dart_drake.ppo_adapter.v1"
+FRAME_NAMES = ("ex", "ey", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate",
+               "roll_cmd", "pitch_cmd")
+FRAME_SIZE = len(FRAME_NAMES)
+
+
+@dataclasses.dataclass
+class PpoAdapterConfig:
+    """Configuration of :class:`PpoParameterAdapter` (loadable with ``yaml_load_typed``).
+
+    Attributes:
+        update_every: k, plant steps between updates (the authors used 8).
+        period: Plant step, s; updates run every ``update_every * period`` from t = 0.
+        history: H, frames stacked in the observation (the authors used 10).
+        step_bound: Largest |d_eta| per update (the authors' 0.02).
+        smoothing: psi <- smoothing psi + (1 - smoothing) target, 0 <= smoothing < 1 (the
+            authors' code 0.5; 0 applies the mapped step directly).
+        use_external_action: Training mode: the action comes from the ``action`` input port
+            (the gym env drives it) instead of the policy.
+        position_scale: Ls, m, divides the position error.
+        velocity_scale: Vs, m/s, divides the object velocity.
+        tilt_scale: Ts, rad, divides the tilt and the tilt command.
+        tilt_rate_scale: Rs, rad/s, divides the tilt rates.
+        observation_clip: Bound on every normalised frame entry.
+    """
+
+    update_every: int = 8
+    period: float = 0.002
+    history: int = 4
+    step_bound: float = 0.02
+    smoothing: float = 0.5
+    use_external_action: bool = False
+    position_scale: float = 0.1
+    velocity_scale: float = 0.2
+    tilt_scale: float = 0.6
+    tilt_rate_scale: float = 5.0
+    observation_clip: float = 10.0
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Checks every field.
+
+        Raises:
+            ValueError: naming the offending field and its value.
+        """
+        for name in ("update_every", "history"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"PpoAdapterConfig.{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.use_external_action, bool):
+            raise ValueError("PpoAdapterConfig.use_external_action must be a bool, got "
+                             f"{self.use_external_action!r}")
+        for name in ("period", "step_bound", "smoothing", "position_scale", "velocity_scale",
+                     "tilt_scale", "tilt_rate_scale", "observation_clip"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value):
+                raise ValueError(f"PpoAdapterConfig.{name} must be a finite number, got {value!r}")
+            if value < 0 or (value == 0 and name not in ("step_bound", "smoothing")):
+                raise ValueError(f"PpoAdapterConfig.{name} must be > 0, got {value!r}")
+        if not self.smoothing < 1.0:
+            raise ValueError(f"PpoAdapterConfig.smoothing must be < 1, got {self.smoothing!r}")
+
+    @property
+    def update_period(self) -> float:
+        """Seconds between updates, update_every * period."""
+        return self.update_every * self.period
+
+    def observation_spec(self) -> dict:
+        """What a policy must have been trained with (stored in its metadata)."""
+        return {"layout": OBSERVATION_LAYOUT, "history": self.history,
+                "position_scale": self.position_scale, "velocity_scale": self.velocity_scale,
+                "tilt_scale": self.tilt_scale, "tilt_rate_scale": self.tilt_rate_scale,
+                "observation_clip": self.observation_clip}
+
+
+class PpoParameterAdapter(LeafSystem):
+    """Adapts the learned model's psi with a policy, every ``update_every`` plant steps.
+
+    Observation, action and update rule are in the module docstring.
+
+    Input ports:
+        object_state (8): X = [x, y, vx, vy, roll, pitch, roll_rate, pitch_rate] (m, m/s,
+            rad, rad/s), in the tray frame.
+        goal (2): goal (x, y) of the object in the tray frame, m.
+        tilt_command (2): the last (roll_cmd, pitch_cmd), rad.
+        action (n_psi): only with ``use_external_action``; a, nominally in [-1, 1].
+
+    State (discrete groups):
+        0 ``psi`` (n_psi): the parameters (initially the model's nominal).
+        1 ``history`` (10 H): the last H frames, oldest first.
+        2 ``counters`` (2): num_updates, num_skipped.
+
+    Output ports:
+        parameters (n_psi): psi (held state), for the MPC's parameter input.
+        observation (10 H + n_psi): the observation the next update would build from the
+            current inputs (direct feedthrough of object_state, goal, tilt_command; not of
+            action), for the gym env.
+        diagnostics (2): num_updates, num_skipped (held state).
+
+    Args:
+        model: The LMPC model whose psi is adapted.
+        config: Rates, observation scales and the update rule.
+        policy: obs (obs_dim,) -> action (n_psi,): a :class:`PolicyHandle` (checked against
+            the model's psi names and this observation) or any callable; ignored (may be
+            None) with ``use_external_action``.
+
+    Raises:
+        TypeError: if ``model`` is not a LearnedObjectTrayModel.
+        ValueError: for an invalid config or a missing policy.
+        PolicyError: if a PolicyHandle does not fit the model or the observation.
+    """
+
+    def __init__(self, model: LearnedObjectTrayModel, config: "PpoAdapterConfig | None" = None,
+                 policy=None):
+        super().__init__()
+        if not isinstance(model, LearnedObjectTrayModel):
+            raise TypeError(f"model must be a LearnedObjectTrayModel, got {type(model).__name__}")
+        self._config = dataclasses.replace(config) if config is not None else PpoAdapterConfig()
+        self._config.validate()
+        c = self._config
+        self._model = model
+        self._n = model.num_parameters()
+        self._psi_max = model.psi_max
+        self._obs_dim = FRAME_SIZE * c.history + self._n
+        self._scales = np.array([c.position_scale] * 2 + [c.velocity_scale] * 2 +
+                                [c.tilt_scale] * 2 + [c.tilt_rate_scale] * 2 +
+                                [c.tilt_scale] * 2)
+        if c.use_external_action:
+            self._policy = None
+        elif policy is None:
+            raise ValueError("PpoParameterAdapter needs a policy unless "
+                             "config.use_external_action is set")
+        elif isinstance(policy, PolicyHandle):
+            self._check_policy(policy)
+            self._policy = policy
+        elif callable(policy):
+            self._policy = policy
+        else:
+            raise ValueError(f"policy must be callable, got {type(policy).__name__}")
+
+        self._psi_index = self.DeclareDiscreteState(model.nominal_parameters())
+        self._history_index = self.DeclareDiscreteState(FRAME_SIZE * c.history)
+        self._counters_index = self.DeclareDiscreteState(2)
+        self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
+        self._goal_port = self.DeclareVectorInputPort("goal", 2)
+        self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
+        self._action_port = (self.DeclareVectorInputPort("action", self._n)
+                             if c.use_external_action else None)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.update_period, offset_sec=0.0,
+                                                update=self._update)
+        self.DeclareStateOutputPort("parameters", self._psi_index)
+        self.DeclareVectorOutputPort(
+            "observation", self._obs_dim, self._calc_observation,
+            prerequisites_of_calc={self.xd_ticket(), self._state_port.ticket(),
+                                   self._goal_port.ticket(), self._command_port.ticket()})
+        self.DeclareStateOutputPort("diagnostics", self._counters_index)
+
+    # ---- introspection -----------------------------------------------------------------
+    @property
+    def config(self) -> PpoAdapterConfig:
+        """A copy of the adapter's configuration."""
+        return dataclasses.replace(self._config)
+
+    @property
+    def model(self) -> LearnedObjectTrayModel:
+        return self._model
+
+    @property
+    def obs_dim(self) -> int:
+        return self._obs_dim
+
+    @property
+    def act_dim(self) -> int:
+        return self._n
+
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries (``ex[n-3]``, ..., ``r_mu_x``, ...)."""
+        H = self._config.history
+        frames = [f"{name}[n-{H - 1 - i}]" if i < H - 1 else f"{name}[n]"
+                  for i in range(H) for name in FRAME_NAMES]
+        return tuple(frames + [f"r_{name}" for name in self._model.parameter_names()])
+
+    def policy_metadata(self, **info) -> dict:
+        """Metadata to save with a policy trained on this adapter (``info`` goes under
+        "info"); see :func:`dart_drake.rl.policy.save_policy`."""
+        c = self._config
+        return {"obs_dim": self._obs_dim, "act_dim": self._n,
+                "parameter_names": list(self._model.parameter_names()),
+                "observation": c.observation_spec(),
+                "info": {"update_every": c.update_every, "period": c.period,
+                         "step_bound": c.step_bound, "smoothing": c.smoothing,
+                         "state_names": list(STATE_NAMES), "input_names": list(INPUT_NAMES),
+                         **info}}
+
+    def psi_state_index(self):
+        """DiscreteStateIndex of psi."""
+        return self._psi_index
+
+    def history_state_index(self):
+        """DiscreteStateIndex of the frame history."""
+        return self._history_index
+
+    def counters_state_index(self):
+        """DiscreteStateIndex of [num_updates, num_skipped]."""
+        return self._counters_index
+
+    def _check_policy(self, policy: PolicyHandle) -> None:
+        where = f"policy {policy.describe()}"
+        if policy.obs_dim != self._obs_dim:
+            raise PolicyError(
+                f"{where}: obs_dim {policy.obs_dim} but the adapter's observation has "
+                f"{self._obs_dim} entries (history {self._config.history}, "
+                f"{self._n} parameters)")
+        if policy.act_dim != self._n:
+            raise PolicyError(f"{where}: act_dim {policy.act_dim} but the model has "
+                              f"{self._n} parameters")
+        if policy.parameter_names != self._model.parameter_names():
+            raise PolicyError(f"{where}: trained for parameters {list(policy.parameter_names)}, "
+                              f"the model has {list(self._model.parameter_names())}")
+        spec = policy.metadata.get("observation")
+        if spec is not None and spec != self._config.observation_spec():
+            raise PolicyError(f"{where}: trained with observation {spec}, the adapter builds "
+                              f"{self._config.observation_spec()}")
+
+    # ---- computation -------------------------------------------------------------------
+    def _inputs(self, context):
+        X = np.asarray(self._state_port.Eval(context), dtype=float)
+        goal = np.asarray(self._goal_port.Eval(context), dtype=float)
+        u = np.asarray(self._command_port.Eval(context), dtype=float)
+        return X, goal, u
+
+    def _frame(self, X, goal, u) -> np.ndarray:
+        raw = np.concatenate([X[0:2] - goal, X[2:8], u])
+        bound = self._config.observation_clip
+        return np.clip(raw / self._scales, -bound, bound)
+
+    def _observation(self, context):
+        """(obs, new history) from the current inputs and state."""
+        X, goal, u = self._inputs(context)
+        frame = self._frame(X, goal, u)
+        H = self._config.history
+        counters = context.get_discrete_state(self._counters_index).get_value()
+        if counters[0] == 0:
+            history = np.tile(frame, H)
+        else:
+            stored = context.get_discrete_state(self._history_index).get_value()
+            history = np.concatenate([stored[FRAME_SIZE:], frame])
+        psi = context.get_discrete_state(self._psi_index).get_value()
+        obs = np.concatenate([history, 2.0 * psi / self._psi_max - 1.0])
+        finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(goal)) and
+                      np.all(np.isfinite(u)))
+        return obs, history, finite
+
+    def _calc_observation(self, context, output):
+        output.SetFromVector(self._observation(context)[0])
+
+    def _action(self, context, obs) -> np.ndarray:
+        if self._action_port is not None:
+            return np.asarray(self._action_port.Eval(context), dtype=float)
+        action = np.asarray(self._policy(obs), dtype=float).reshape(-1)
+        if action.size != self._n:
+            raise ValueError(f"the policy returned {action.size} actions, the model has "
+                             f"{self._n} parameters")
+        return action
+
+    def _update(self, context, discrete_state):
+        c = self._config
+        counters = np.array(context.get_discrete_state(self._counters_index).get_value())
+        obs, history, finite = self._observation(context)
+        action = self._action(context, obs) if finite else None
+        if action is None or not np.all(np.isfinite(action)):
+            counters[1] += 1.0
+            discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
+            return
+        psi = np.array(context.get_discrete_state(self._psi_index).get_value())
+        d_eta = c.step_bound * np.clip(action, -1.0, 1.0)
+        target = self._model.logit_step(psi, d_eta, c.step_bound)
+        psi_new = c.smoothing * psi + (1.0 - c.smoothing) * target
+        counters[0] += 1.0
+        discrete_state.get_mutable_vector(self._psi_index).SetFromVector(psi_new)
+        discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
+        discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)

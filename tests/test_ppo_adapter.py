@@ -1,0 +1,470 @@
+"""Tests for dart_drake.systems.ppo_adapter and dart_drake.rl.policy."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from dart_drake.dynamics.learned import LearnedObjectTrayModel
+from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
+from dart_drake.rl import policy as policy_module
+from dart_drake.rl.policy import (
+    PolicyError,
+    PolicyHandle,
+    PolicyNetwork,
+    from_sb3,
+    load_policy,
+    save_policy,
+)
+from dart_drake.systems.ppo_adapter import PpoAdapterConfig, PpoParameterAdapter
+
+N_PSI, OBS_DIM = 10, 50  # default history 4: 10 * 4 + 10
+X0 = np.array([0.03, -0.02, 0.05, -0.1, 0.06, -0.12, 0.5, -1.0])
+GOAL = np.array([0.1, 0.0])
+U0 = np.array([0.3, -0.24])
+# A constant action, with entries beyond [-1, 1] to exercise the clip.
+ACTION = np.array([0.5, -1.0, 3.0, -0.25, 0.0, 1.0, -2.0, 0.1, 0.75, -0.6])
+# What constant_policy() returns: the network stores its bias in float32.
+ACTION32 = ACTION.astype(np.float32).astype(float)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return LearnedObjectTrayModel(PhysicsModelConfig(shape="cube", friction=0.1))
+
+
+def constant_policy(action=ACTION, obs_dim=OBS_DIM, parameter_names=None, **metadata):
+    """A PolicyHandle whose weights are zero and whose action_net bias is ``action``."""
+    net = PolicyNetwork(obs_dim, len(action))
+    with torch.no_grad():
+        for p in net.parameters():
+            p.zero_()
+        net.action_net.bias.copy_(torch.tensor(action, dtype=torch.float32))
+    names = parameter_names or list(LearnedObjectTrayModel().parameter_names())
+    return PolicyHandle(net, {"parameter_names": names, **metadata})
+
+
+def random_policy(seed=0, obs_dim=OBS_DIM, **metadata):
+    torch.manual_seed(seed)
+    net = PolicyNetwork(obs_dim, N_PSI)
+    names = list(LearnedObjectTrayModel().parameter_names())
+    return net, {"parameter_names": names, **metadata}
+
+
+def fix_inputs(dut, context, X=X0, goal=GOAL, u=U0):
+    dut.GetInputPort("object_state").FixValue(context, X)
+    dut.GetInputPort("goal").FixValue(context, goal)
+    dut.GetInputPort("tilt_command").FixValue(context, u)
+
+
+def step(dut, context):
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+
+
+def expected_psi(psi, action, psi_max, n_updates, step_bound=0.02, smoothing=0.5, r_min=1e-3):
+    """The update rule written out scalar by scalar with ``math`` (independent of numpy)."""
+    out, psi = [], list(psi)
+    for _ in range(n_updates):
+        new = []
+        for p, a, m in zip(psi, action, psi_max):
+            r = min(max(p / m, r_min), 1.0 - r_min)
+            lim = math.log((1.0 - r_min) / r_min)
+            eta = min(max(math.log(r / (1.0 - r)) + step_bound * min(max(a, -1.0), 1.0),
+                          -lim), lim)
+            new.append(smoothing * p + (1.0 - smoothing) * m / (1.0 + math.exp(-eta)))
+        psi = new
+        out.append(np.array(psi))
+    return out
+
+
+# ---- config and ports ------------------------------------------------------------------
+def test_config_defaults_validation_and_yaml():
+    c = PpoAdapterConfig()
+    assert (c.update_every, c.period, c.history, c.step_bound, c.smoothing,
+            c.use_external_action) == (8, 0.002, 4, 0.02, 0.5, False)
+    assert c.update_period == pytest.approx(0.016)
+    for field, value in (("update_every", 0), ("history", 1.5), ("period", 0.0),
+                         ("smoothing", 1.0), ("step_bound", -0.1), ("tilt_scale", math.nan),
+                         ("use_external_action", 1)):
+        with pytest.raises(ValueError, match=field):
+            PpoAdapterConfig(**{field: value})
+    custom = PpoAdapterConfig(update_every=4, history=2, use_external_action=True)
+    assert yaml_load_typed(schema=PpoAdapterConfig, data=yaml_dump_typed(custom)) == custom
+
+
+def test_port_names_and_sizes(model):
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy())
+    inputs = [(dut.get_input_port(i).get_name(), dut.get_input_port(i).size())
+              for i in range(dut.num_input_ports())]
+    outputs = [(dut.get_output_port(i).get_name(), dut.get_output_port(i).size())
+               for i in range(dut.num_output_ports())]
+    assert inputs == [("object_state", 8), ("goal", 2), ("tilt_command", 2)]
+    # closed_loop.py logs get_output_port(0) as the parameters.
+    assert outputs == [("parameters", N_PSI), ("observation", OBS_DIM), ("diagnostics", 2)]
+    assert (dut.obs_dim, dut.act_dim) == (OBS_DIM, N_PSI)
+    assert len(dut.observation_names()) == OBS_DIM
+    assert dut.observation_names()[:2] == ("ex[n-3]", "ey[n-3]")
+    assert dut.observation_names()[30:32] == ("ex[n]", "ey[n]")
+    assert dut.observation_names()[40] == "r_drive_scale_x"
+    # parameters and diagnostics are held state; observation does not feed through action.
+    assert not dut.HasDirectFeedthrough(0, 0)
+    ext = PpoParameterAdapter(model, PpoAdapterConfig(use_external_action=True, history=2))
+    assert [ext.get_input_port(i).get_name() for i in range(ext.num_input_ports())] == [
+        "object_state", "goal", "tilt_command", "action"]
+    assert ext.GetInputPort("action").size() == N_PSI
+    assert ext.GetOutputPort("observation").size() == 10 * 2 + N_PSI
+    assert not ext.HasDirectFeedthrough(3, 1)  # action -> observation
+    assert ext.HasDirectFeedthrough(0, 1)  # object_state -> observation
+
+
+def test_initial_state_is_nominal(model):
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy())
+    context = dut.CreateDefaultContext()
+    np.testing.assert_array_equal(dut.GetOutputPort("parameters").Eval(context),
+                                  model.nominal_parameters())
+    np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [0, 0])
+
+
+def test_constructor_errors(model):
+    with pytest.raises(ValueError, match="needs a policy"):
+        PpoParameterAdapter(model, PpoAdapterConfig())
+    with pytest.raises(TypeError, match="LearnedObjectTrayModel"):
+        PpoParameterAdapter(PhysicsObjectTrayModel(), PpoAdapterConfig(), constant_policy())
+    with pytest.raises(PolicyError, match="obs_dim 40 .* 50 entries"):
+        PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy(obs_dim=40))
+    with pytest.raises(PolicyError, match="trained for parameters"):
+        PpoParameterAdapter(model, PpoAdapterConfig(),
+                            constant_policy(parameter_names=[f"p{i}" for i in range(10)]))
+    spec = PpoAdapterConfig(position_scale=0.05).observation_spec()
+    with pytest.raises(PolicyError, match="observation"):
+        PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy(observation=spec))
+    # A matching spec is accepted.
+    PpoParameterAdapter(model, PpoAdapterConfig(),
+                        constant_policy(observation=PpoAdapterConfig().observation_spec()))
+
+
+# ---- updates -------------------------------------------------------------------------------
+@pytest.mark.parametrize("smoothing,step_bound", [(0.5, 0.02), (0.25, 0.3), (0.0, 0.02)])
+def test_constant_policy_gives_the_hand_computed_psi_sequence(model, smoothing, step_bound):
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(smoothing=smoothing,
+                                                      step_bound=step_bound),
+                              constant_policy())
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    expected = expected_psi(model.nominal_parameters(), ACTION32, model.psi_max, 6,
+                            step_bound=step_bound, smoothing=smoothing)
+    for n, psi in enumerate(expected, start=1):
+        step(dut, context)
+        got = dut.GetOutputPort("parameters").Eval(context)
+        np.testing.assert_allclose(got, psi, rtol=1e-14, atol=0)
+        np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [n, 0])
+    # First entry by hand: drive_scale_x = 1 of 2 (eta = 0), a = 0.5: d_eta = step_bound / 2.
+    first = smoothing * 1.0 + (1 - smoothing) * 2.0 / (1.0 + math.exp(-step_bound / 2))
+    np.testing.assert_allclose(expected[0][0], first, rtol=1e-15)
+    # B_x starts at its nominal 0 (boundary) and is lifted toward r_min psi_max = 0.02.
+    assert 0.0 < got[6] <= 0.02 * (1 + 1e-12)
+    if step_bound == 0.02:
+        assert got[6] == pytest.approx(0.02 * (1 - smoothing**6), rel=1e-2)
+
+
+def test_observation_layout_and_history(model):
+    seen = []
+
+    def recording_policy(obs):
+        seen.append(np.array(obs))
+        return np.zeros(N_PSI)
+
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(), recording_policy)
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    frame0 = np.concatenate([(X0[:2] - GOAL) / 0.1, X0[2:4] / 0.2, X0[4:6] / 0.6,
+                             X0[6:8] / 5.0, U0 / 0.6])
+    r0 = 2.0 * model.nominal_parameters() / model.psi_max - 1.0
+    preview = dut.GetOutputPort("observation").Eval(context)
+    np.testing.assert_allclose(preview, np.concatenate([np.tile(frame0, 4), r0]), rtol=1e-15)
+    step(dut, context)
+    np.testing.assert_array_equal(seen[0], preview)  # the port shows what the policy sees
+    X1, U1 = X0 + 0.01, np.array([7.0, -0.1])  # 7 rad / 0.6 clips to observation_clip 10
+    fix_inputs(dut, context, X=X1, u=U1)
+    frame1 = np.concatenate([(X1[:2] - GOAL) / 0.1, X1[2:4] / 0.2, X1[4:6] / 0.6,
+                             X1[6:8] / 5.0, [10.0, -0.1 / 0.6]])
+    preview = dut.GetOutputPort("observation").Eval(context)
+    step(dut, context)
+    # psi moved by the zero action only through the lifted boundary entries.
+    psi1 = expected_psi(model.nominal_parameters(), np.zeros(N_PSI), model.psi_max, 1)[0]
+    r1 = 2.0 * psi1 / model.psi_max - 1.0
+    np.testing.assert_allclose(seen[1], np.concatenate([np.tile(frame0, 3), frame1, r1]),
+                               rtol=1e-14)
+    np.testing.assert_array_equal(seen[1], preview)
+    assert frame1[8] == 10.0
+
+
+def test_updates_only_every_k_plant_steps(model):
+    k, dt = 8, 0.002
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(update_every=k, period=dt),
+                              constant_policy())
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    fix_inputs(dut, context)
+    simulator.Initialize()
+    expected = [model.nominal_parameters()] + expected_psi(
+        model.nominal_parameters(), ACTION32, model.psi_max, 5)
+    for j in range(5 * k):
+        simulator.AdvanceTo((j + 0.5) * dt)  # mid-step, away from event-time rounding
+        n = j // k + 1  # updates at t = 0, k dt, 2 k dt, ...
+        assert dut.GetOutputPort("diagnostics").Eval(context)[0] == n, j
+        np.testing.assert_allclose(dut.GetOutputPort("parameters").Eval(context),
+                                   expected[n], rtol=1e-14)
+
+
+def test_external_action_mode_uses_the_action_port(model):
+    def must_not_run(obs):
+        raise AssertionError("the policy must not run in external-action mode")
+
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(use_external_action=True, smoothing=0.0),
+                              must_not_run)
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    action = -0.5 * ACTION
+    dut.GetInputPort("action").FixValue(context, action)
+    step(dut, context)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("parameters").Eval(context),
+        expected_psi(model.nominal_parameters(), action, model.psi_max, 1, smoothing=0.0)[0],
+        rtol=1e-14)
+    # A non-finite action skips the update and counts it.
+    before = np.array(dut.GetOutputPort("parameters").Eval(context))
+    dut.GetInputPort("action").FixValue(context, np.full(N_PSI, np.nan))
+    step(dut, context)
+    np.testing.assert_array_equal(dut.GetOutputPort("parameters").Eval(context), before)
+    np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [1, 1])
+
+
+def test_non_finite_inputs_skip_the_update(model):
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy())
+    context = dut.CreateDefaultContext()
+    for port, bad in (("object_state", np.r_[np.nan, X0[1:]]), ("goal", [np.inf, 0.0]),
+                      ("tilt_command", [0.0, np.nan])):
+        fix_inputs(dut, context)
+        dut.GetInputPort(port).FixValue(context, bad)
+        step(dut, context)
+    np.testing.assert_array_equal(dut.GetOutputPort("parameters").Eval(context),
+                                  model.nominal_parameters())
+    np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [0, 3])
+    fix_inputs(dut, context)
+    step(dut, context)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("parameters").Eval(context),
+        expected_psi(model.nominal_parameters(), ACTION32, model.psi_max, 1)[0], rtol=1e-14)
+    np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [1, 3])
+
+
+def test_psi_stays_inside_bounds_under_saturated_actions(model):
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(step_bound=1.0, smoothing=0.0),
+                              constant_policy(action=np.tile([1e3, -1e3], 5)))
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    for _ in range(50):
+        step(dut, context)
+    psi = dut.GetOutputPort("parameters").Eval(context)
+    r = psi / model.psi_max
+    np.testing.assert_allclose(r, np.tile([1 - 1e-3, 1e-3], 5), rtol=1e-9)
+    assert np.all((psi > 0) & (psi < model.psi_max))
+
+
+def test_diagram_wiring(model):
+    builder = DiagramBuilder()
+    dut = builder.AddNamedSystem("ppo_adapter", PpoParameterAdapter(
+        model, PpoAdapterConfig(), constant_policy()))
+    for name, value in (("object_state", X0), ("goal", GOAL), ("tilt_command", U0)):
+        source = builder.AddNamedSystem(name + "_source", ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(0), dut.GetInputPort(name))
+    builder.ExportOutput(dut.GetOutputPort("parameters"), "parameters")
+    diagram = builder.Build()
+    dot = diagram.GetGraphvizString()
+    for needle in ("ppo_adapter", "object_state", "tilt_command", "parameters", "observation"):
+        assert needle in dot
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.05)  # updates at 0, 16, 32, 48 ms
+    psi = diagram.GetOutputPort("parameters").Eval(simulator.get_context())
+    np.testing.assert_allclose(
+        psi, expected_psi(model.nominal_parameters(), ACTION32, model.psi_max, 4)[-1],
+        rtol=1e-14)
+
+
+# ---- policy files --------------------------------------------------------------------------
+def test_save_load_round_trip_is_identical(tmp_path):
+    net, meta = random_policy(obs_mean=list(np.linspace(-1, 1, OBS_DIM)),
+                              obs_std=list(np.linspace(0.5, 2, OBS_DIM)), obs_clip=5.0,
+                              action_scale=0.5, info={"note": "test"})
+    handle = PolicyHandle(net, meta)
+    path = save_policy(tmp_path / "sub" / "policy.pt", net, meta)
+    loaded = load_policy(path)
+    assert loaded.path == path and loaded.metadata == handle.metadata
+    assert loaded.metadata["info"] == {"note": "test"}
+    assert (loaded.obs_dim, loaded.act_dim, loaded.metadata["hidden_sizes"]) == (
+        OBS_DIM, N_PSI, [64, 64])
+    torch_handle = load_policy(path, backend="torch")
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        obs = 3.0 * rng.standard_normal(OBS_DIM)
+        np.testing.assert_array_equal(loaded(obs), handle(obs))
+        np.testing.assert_array_equal(torch_handle(obs),
+                                      PolicyHandle(net, meta, backend="torch")(obs))
+        # The numpy path is the network itself (float64 vs float32).
+        with torch.no_grad():
+            x = np.clip((obs - np.array(meta["obs_mean"])) / np.array(meta["obs_std"]), -5, 5)
+            reference = 0.5 * net(torch.tensor(x, dtype=torch.float32)).numpy()
+        np.testing.assert_allclose(loaded(obs), reference, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(torch_handle(obs), reference, rtol=1e-6, atol=1e-7)
+    # Re-saving a loaded handle keeps everything.
+    again = load_policy(save_policy(tmp_path / "again.pt", loaded))
+    np.testing.assert_array_equal(again(obs), loaded(obs))
+    assert load_policy(loaded) is loaded
+
+
+def test_missing_corrupt_and_mismatched_files_raise(tmp_path):
+    missing = tmp_path / "nope.pt"
+    with pytest.raises(PolicyError, match=f"{missing}.*not found"):
+        load_policy(missing)
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(PolicyError, match=str(corrupt)):
+        load_policy(corrupt)
+    net, meta = random_policy()
+    good = save_policy(tmp_path / "good.pt", net, meta)
+    payload = torch.load(good, weights_only=True)
+    wrong = json.loads(payload["metadata"])
+    wrong["obs_dim"] = 40
+    payload["metadata"] = json.dumps(wrong)
+    bad = tmp_path / "wrong_obs_dim.pt"
+    torch.save(payload, bad)
+    with pytest.raises(PolicyError, match=f"{bad}.*policy_net.0.weight.*'obs_dim': 40"):
+        load_policy(bad)
+    # A wrong obs_dim for the adapter names the file too.
+    net40, meta40 = random_policy(obs_dim=40)
+    path40 = save_policy(tmp_path / "obs40.pt", net40, meta40)
+    with pytest.raises(PolicyError, match=f"{path40}.*obs_dim 40"):
+        PpoParameterAdapter(LearnedObjectTrayModel(), PpoAdapterConfig(), load_policy(path40))
+    for key, value, needle in (("format", "other", "not a dart_drake.policy"),
+                               ("version", 99, "version"), ("metadata", "{not json", "JSON")):
+        broken = dict(torch.load(good, weights_only=True), **{key: value})
+        path = tmp_path / f"broken_{key}.pt"
+        torch.save(broken, path)
+        with pytest.raises(PolicyError, match=f"{path}.*{needle}"):
+            load_policy(path)
+    with pytest.raises(PolicyError, match="parameter_names"):
+        save_policy(tmp_path / "x.pt", net, {"parameter_names": ["a"]})
+    with pytest.raises(PolicyError, match="obs_std"):
+        save_policy(tmp_path / "x.pt", net, dict(meta, obs_mean=[0.0] * OBS_DIM,
+                                                 obs_std=[0.0] * OBS_DIM))
+
+
+_side_effects = []
+
+
+def _record_side_effect(*args):
+    _side_effects.append(args)
+    return "executed"
+
+
+class _Exploit:
+    def __reduce__(self):
+        return (_record_side_effect, ("pwned",))
+
+
+def test_loading_is_weights_only(tmp_path, monkeypatch):
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "dart_drake.policy", "version": 1, "metadata": "{}",
+                "state_dict": {"x": _Exploit()}}, evil)
+    with pytest.raises(PolicyError, match=f"{evil}.*safe"):
+        load_policy(evil)
+    assert _side_effects == []  # the pickled callable never ran
+    calls = []
+    real_load = torch.load
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs)
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(policy_module.torch, "load", spy)
+    net, meta = random_policy()
+    load_policy(save_policy(tmp_path / "p.pt", net, meta))
+    assert calls and all(c.get("weights_only") is True for c in calls)
+
+
+def test_default_policy_path(tmp_path, monkeypatch):
+    monkeypatch.setattr("dart_drake.parser.assets_dir", lambda: tmp_path)
+    with pytest.raises(PolicyError, match="lmpc_policy.pt.*not found"):
+        load_policy(None)
+    net, meta = random_policy()
+    save_policy(tmp_path / "policies" / "lmpc_policy.pt", net, meta)
+    handle = load_policy()
+    assert handle.path == tmp_path / "policies" / "lmpc_policy.pt"
+    obs = np.ones(OBS_DIM)
+    np.testing.assert_array_equal(handle(obs), PolicyHandle(net, meta)(obs))
+
+
+def test_adapter_runs_a_loaded_policy_like_the_handle(tmp_path, model):
+    dut0 = PpoParameterAdapter(model, PpoAdapterConfig(use_external_action=True))
+    net, _ = random_policy(seed=4)
+    path = save_policy(tmp_path / "p.pt", net, dut0.policy_metadata(run="unit-test"))
+    handle = load_policy(path)
+    assert handle.metadata["info"]["run"] == "unit-test"
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(), handle)
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    obs = dut.GetOutputPort("observation").Eval(context)
+    step(dut, context)
+    np.testing.assert_allclose(
+        dut.GetOutputPort("parameters").Eval(context),
+        expected_psi(model.nominal_parameters(), handle(obs), model.psi_max, 1)[0], rtol=1e-14)
+
+
+def test_from_sb3_copies_the_actor():
+    pytest.importorskip("stable_baselines3")
+    gym = pytest.importorskip("gymnasium")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    class Env(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (12,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (N_PSI,), np.float32)
+
+        def reset(self, seed=None, options=None):
+            return np.zeros(12, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(12, np.float32), 0.0, True, False, {}
+
+    names = list(LearnedObjectTrayModel().parameter_names())
+    venv = VecNormalize(DummyVecEnv([Env]), norm_reward=False)
+    venv.obs_rms.mean = np.linspace(-1, 1, 12)
+    venv.obs_rms.var = np.linspace(0.5, 2, 12)
+    for kwargs in ({}, {"policy_kwargs": {"net_arch": [32], "activation_fn": torch.nn.ReLU}}):
+        ppo = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu", **kwargs)
+        with torch.no_grad():  # non-trivial biases so the copy is fully checked
+            for p in ppo.policy.parameters():
+                p.add_(0.1 * torch.randn_like(p))
+        handle = from_sb3(ppo, {"parameter_names": names}, vec_normalize=venv)
+        arch = {k: handle.metadata[k] for k in ("hidden_sizes", "activation")}
+        assert arch == ({"hidden_sizes": [64, 64], "activation": "tanh"} if not kwargs else
+                        {"hidden_sizes": [32], "activation": "relu"})
+        rng = np.random.default_rng(2)
+        for _ in range(3):
+            obs = 2.0 * rng.standard_normal(12)
+            normalized = venv.normalize_obs(obs.astype(np.float32)[None])
+            with torch.no_grad():
+                mean = ppo.policy.get_distribution(
+                    torch.as_tensor(normalized, dtype=torch.float32)).distribution.mean
+            np.testing.assert_allclose(handle(obs), mean.numpy()[0], rtol=1e-4, atol=1e-5)
+    ppo_bad = PPO("MlpPolicy", DummyVecEnv([Env]), n_steps=16, batch_size=16, device="cpu",
+                  use_sde=True)
+    with pytest.raises(PolicyError, match="DiagGaussian"):
+        from_sb3(ppo_bad, {"parameter_names": names})
