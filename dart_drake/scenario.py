@@ -20,7 +20,7 @@ from dart_drake.dynamics.residual import ResidualModelConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
-# MPC-PENDING from dart_drake.systems.mpc import TrayTiltMpcConfig
+from dart_drake.systems.mpc import TrayTiltMpcConfig
 from dart_drake.systems.object_state import ObjectStateEstimatorConfig
 from dart_drake.systems.ppo_adapter import PpoAdapterConfig
 from dart_drake.systems.rls import RlsEstimatorConfig
@@ -64,13 +64,24 @@ class GimbalConfig:
     """The gimbal station: the tray on a pitch-then-roll joint pair whose actuators are
     the plant's implicit PD controllers, tracking the shaped tilt reference.
 
+    The reference is the tilt shaper's (same rate and acceleration limits) with its
+    natural frequency and damping replaced per axis by a second-order fit of the dual-arm
+    station's measured tilt step response (0.1 rad steps, `dart_drake.evaluation.servo_fit`:
+    roll wn 24.6 rad/s zeta 0.88, pitch wn 16.5 rad/s zeta 0.68, rms 0.6 / 0.4 mrad), so the
+    gimbal tilts like the arms do.
+
     Attributes:
         kp: joint stiffness (N m/rad).
         kd: joint damping (N m s/rad).
+        roll_wn, roll_zeta, pitch_wn, pitch_zeta: the fitted per-axis response.
     """
 
     kp: float = 2000.0
     kd: float = 40.0
+    roll_wn: float = 24.6
+    roll_zeta: float = 0.88
+    pitch_wn: float = 16.5
+    pitch_zeta: float = 0.68
 
 
 @dc.dataclass
@@ -140,7 +151,7 @@ class Scenario:
     estimator: ObjectStateEstimatorConfig = dc.field(
         default_factory=ObjectStateEstimatorConfig)
     model: NominalModelConfig = dc.field(default_factory=NominalModelConfig)
-    # MPC-PENDING mpc: TrayTiltMpcConfig = dc.field(default_factory=TrayTiltMpcConfig)
+    mpc: TrayTiltMpcConfig = dc.field(default_factory=TrayTiltMpcConfig)
     rls_model: ResidualModelConfig = dc.field(default_factory=ResidualModelConfig)
     rls: RlsEstimatorConfig = dc.field(default_factory=RlsEstimatorConfig)
     learned_model: LearnedModelConfig = dc.field(default_factory=LearnedModelConfig)

@@ -289,9 +289,10 @@ class TiltServoReference(LeafSystem):
     joint order) and ``tilt_reference`` (4: roll, pitch, roll rate, pitch rate).
     """
 
-    def __init__(self, shaper: TiltShaper):
+    def __init__(self, roll_shaper: TiltShaper, pitch_shaper: TiltShaper | None = None):
         super().__init__()
-        self._shaper = shaper
+        self._shapers = (roll_shaper, pitch_shaper or roll_shaper)
+        shaper = roll_shaper
         self._u = self.DeclareVectorInputPort("tilt_command", 2)
         state = self.DeclareDiscreteState(4)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=shaper.dt, offset_sec=0.0,
@@ -304,7 +305,10 @@ class TiltServoReference(LeafSystem):
         u = np.asarray(self._u.Eval(context))
         if not np.all(np.isfinite(u)):
             u = x[:2]  # Hold the current reference on a non-finite command.
-        theta, rate, _ = self._shaper.step(x[:2], x[2:], u)
+        theta, rate = x[:2].copy(), x[2:].copy()
+        for axis, shaper in enumerate(self._shapers):
+            th, r, _ = shaper.step(x[:2], x[2:], u)
+            theta[axis], rate[axis] = th[axis], r[axis]
         discrete_state.set_value(np.concatenate([theta, rate]))
 
     def _desired(self, context, output):
@@ -446,8 +450,11 @@ def _build_gimbal(scenario: Scenario, meshcat):
     plant.Finalize()
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO_initial(scenario))
     _export_common(builder, plant, scene_graph, tray_body, object_body)
-    shaper = TiltShaper(scenario.tilt_shaper, scenario.plant_config.time_step)
-    servo = builder.AddNamedSystem("tilt_servo", TiltServoReference(shaper))
+    dt = scenario.plant_config.time_step
+    g = scenario.gimbal
+    roll = TiltShaper(dc.replace(scenario.tilt_shaper, wn=g.roll_wn, zeta=g.roll_zeta), dt)
+    pitch = TiltShaper(dc.replace(scenario.tilt_shaper, wn=g.pitch_wn, zeta=g.pitch_zeta), dt)
+    servo = builder.AddNamedSystem("tilt_servo", TiltServoReference(roll, pitch))
     builder.Connect(servo.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(instance))
     builder.Connect(_zeros(builder, 2).get_output_port(0),

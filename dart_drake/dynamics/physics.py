@@ -114,7 +114,7 @@ class PhysicsModelConfig:
     stribeck_velocity: float = 0.01
     viscous_damping: float = 0.0
     tanh_eps: float = 0.02
-    friction_direction: str = "isotropic"
+    friction_direction: str = "per_axis"
     speed_smoothing: float = 1e-4
 
     def __post_init__(self):
@@ -210,7 +210,7 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         """Per-axis Stribeck friction per unit mass (without the viscous term)."""
         mu, ratio, v_s, _, eps, _ = p
         delta = self._config.speed_smoothing
-        s = self.lift(f"speed_{axis}", sqrt(v * v + delta * delta), lower=delta)
+        s = sqrt(v * v + delta * delta)
         return self.lift(f"friction_{axis}",
                          tanh(v / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)))
 
@@ -248,7 +248,7 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
             return ax, ay
         mu, ratio, v_s, _, eps, _ = p
         delta = c.speed_smoothing
-        s = self.lift("speed", sqrt(vx * vx + vy * vy + delta * delta), lower=delta)
+        s = sqrt(vx * vx + vy * vy + delta * delta)
         magnitude_over_s = self.lift(
             "friction_over_speed", tanh(s / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)) / s)
         ax = g_eff[0] - magnitude_over_s * vx - B * vx

@@ -1,0 +1,148 @@
+"""The MPC's optimal-control problem in CasADi + Ipopt, for the benchmark.
+
+`CasadiProgram(prog)` translates a Drake `MathematicalProgram` term by term (every cost and
+constraint evaluated on symbolic variables, each Drake `Expression` converted node by node
+to CasADi SX) and builds one CasADi ``nlpsol`` with Ipopt and its exact Hessian. `solve()`
+reads the program's *current* bounds and initial guess, so after `TrayTiltMpc` has updated
+its program for a state, both solvers see exactly the same problem. CasADi is the paper's
+stack (an optional ``benchmark`` extra); nothing else in dart_drake imports it.
+"""
+
+import time
+
+import numpy as np
+from pydrake.solvers import BoundingBoxConstraint
+from pydrake.symbolic import Expression, ExpressionKind
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError("the CasADi comparison needs `pip install dart_drake[benchmark]`")\
+            from e
+    return casadi
+
+
+class _Translator:
+    def __init__(self, ca, var_map):
+        self.ca = ca
+        self.var_map = var_map  # Variable.get_id() -> SX
+        self.memo = {}
+
+    def __call__(self, e: Expression):
+        key = e.get_hash()
+        bucket = self.memo.setdefault(key, [])
+        for other, value in bucket:
+            if other.EqualTo(e):
+                return value
+        value = self._convert(e)
+        bucket.append((e, value))
+        return value
+
+    def _convert(self, e):
+        ca = self.ca
+        kind = e.get_kind()
+        if kind == ExpressionKind.Constant:
+            return float(e.Evaluate())
+        if kind == ExpressionKind.Var:
+            (var,) = list(e.GetVariables())
+            return self.var_map[var.get_id()]
+        _, args = e.Unapply()
+        sub = [self(a) if isinstance(a, Expression) else float(a) for a in args]
+        unary = {
+            ExpressionKind.Sin: ca.sin, ExpressionKind.Cos: ca.cos, ExpressionKind.Tan: ca.tan,
+            ExpressionKind.Asin: ca.asin, ExpressionKind.Acos: ca.acos,
+            ExpressionKind.Atan: ca.atan, ExpressionKind.Sinh: ca.sinh,
+            ExpressionKind.Cosh: ca.cosh, ExpressionKind.Tanh: ca.tanh,
+            ExpressionKind.Exp: ca.exp, ExpressionKind.Log: ca.log,
+            ExpressionKind.Sqrt: ca.sqrt, ExpressionKind.Abs: ca.fabs,
+        }
+        if kind in unary:
+            return unary[kind](sub[0])
+        if kind == ExpressionKind.Add:
+            total = sub[0]
+            for s in sub[1:]:
+                total = total + s
+            return total
+        if kind == ExpressionKind.Mul:
+            prod = sub[0]
+            for s in sub[1:]:
+                prod = prod * s
+            return prod
+        if kind == ExpressionKind.Div:
+            return sub[0] / sub[1]
+        if kind == ExpressionKind.Pow:
+            return sub[0] ** sub[1]
+        if kind == ExpressionKind.Atan2:
+            return ca.atan2(sub[0], sub[1])
+        if kind == ExpressionKind.Min:
+            return ca.fmin(sub[0], sub[1])
+        if kind == ExpressionKind.Max:
+            return ca.fmax(sub[0], sub[1])
+        raise NotImplementedError(f"no CasADi translation for {kind}: {e}")
+
+
+class CasadiProgram:
+    """One CasADi NLP mirroring a Drake MathematicalProgram (see the module docstring)."""
+
+    def __init__(self, prog, ipopt_options: dict | None = None):
+        ca = _casadi()
+        self.prog = prog
+        variables = prog.decision_variables()
+        n = len(variables)
+        x = ca.SX.sym("x", n)
+        var_map = {v.get_id(): x[i] for i, v in enumerate(variables)}
+        tr = _Translator(ca, var_map)
+
+        def sym_eval(binding):
+            vars_ = [Expression(v) for v in binding.variables()]
+            return binding.evaluator().Eval(np.array(vars_, dtype=object))
+
+        f = 0
+        for binding in prog.GetAllCosts():
+            for term in np.atleast_1d(sym_eval(binding)):
+                f = f + tr(Expression(term))
+        self._box = []
+        g, self._rows = [], []
+        for binding in prog.GetAllConstraints():
+            if isinstance(binding.evaluator(), BoundingBoxConstraint):
+                idx = prog.FindDecisionVariableIndices(binding.variables())
+                self._box.append((binding, np.asarray(idx)))
+                continue
+            values = np.atleast_1d(sym_eval(binding))
+            start = len(g)
+            g.extend(tr(Expression(v)) for v in values)
+            self._rows.append((binding, start, len(values)))
+        self.num_constraints = len(g)
+        options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
+                   "ipopt.tol": 1e-4, "ipopt.acceptable_tol": 1e-3, "ipopt.max_iter": 100}
+        options.update(ipopt_options or {})
+        nlp = {"x": x, "f": f, "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
+        self.solver = ca.nlpsol("mpc", "ipopt", nlp, options)
+        self._n = n
+
+    def _bounds(self):
+        lbx, ubx = np.full(self._n, -np.inf), np.full(self._n, np.inf)
+        for binding, idx in self._box:
+            ev = binding.evaluator()
+            lbx[idx] = np.maximum(lbx[idx], ev.lower_bound())
+            ubx[idx] = np.minimum(ubx[idx], ev.upper_bound())
+        lbg, ubg = np.empty(self.num_constraints), np.empty(self.num_constraints)
+        for binding, start, size in self._rows:
+            ev = binding.evaluator()
+            lbg[start:start + size] = ev.lower_bound()
+            ubg[start:start + size] = ev.upper_bound()
+        return lbx, ubx, lbg, ubg
+
+    def solve(self, x0: np.ndarray | None = None):
+        """Solves with the program's current bounds. Returns (x*, success, wall ms)."""
+        lbx, ubx, lbg, ubg = self._bounds()
+        if x0 is None:
+            x0 = np.nan_to_num(self.prog.GetInitialGuess(self.prog.decision_variables()))
+        x0 = np.clip(x0, lbx, ubx)
+        start = time.perf_counter()
+        sol = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        ms = (time.perf_counter() - start) * 1e3
+        success = bool(self.solver.stats()["success"])
+        return np.asarray(sol["x"]).ravel(), success, ms

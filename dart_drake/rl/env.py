@@ -1,0 +1,177 @@
+"""The LMPC training environment: `pydrake.gym.DrakeGymEnv` over the closed loop.
+
+Each episode builds a fresh LMPC closed loop (pydrake diagrams do not pickle, so every
+subprocess worker builds its own) on the gimbal station by default, domain-randomised over
+the paper's 18 configurations (shape x mass x friction) and a goal sampled at radius
+0.08-0.12 m with a uniform angle. The PPO adapter runs in external-action mode: the env's
+action is the adapter's ``action`` input (d_eta / step_bound in [-1, 1]^n_psi), the
+observation is the adapter's ``observation`` output, and one env step is one adapter update
+(``update_every`` plant steps). The reward is the paper's (`TrayReward`); an episode ends
+when the object leaves the tray (reward -off_tray_penalty) or after ``episode_seconds``.
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from dart_drake.scenario import Scenario
+
+SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
+MASSES = (1.0, 2.0)
+FRICTIONS = (0.05, 0.1, 0.2)
+
+
+@dc.dataclass
+class RewardConfig:
+    """The paper's reward, exp(-|p - p*|^2 / 2 s_p^2) (w_p + w_v exp(-|v|^2 / 2 s_v^2))
+    - w_du |du|_1, plus a dense shaping term -w_dist |p - p*| (ours: with s_p = 2 cm the
+    paper's term is ~0 further than ~6 cm from the goal and gives no gradient there), a
+    success bonus while within `success_radius` and slow, and a penalty for leaving the tray.
+    Authors' values: s_p = s_v = 0.02, w_p 40, w_v 0.1, w_du 10, +20 success, -20 off tray.
+    """
+
+    sigma_p: float = 0.02
+    sigma_v: float = 0.02
+    w_p: float = 40.0
+    w_v: float = 0.1
+    w_du: float = 10.0
+    w_dist: float = 20.0
+    success_radius: float = 0.005
+    success_speed: float = 0.01
+    success_bonus: float = 1.0
+    off_tray_penalty: float = 20.0
+    scale: float = 0.05  # overall scale keeps per-step rewards O(1) for PPO's value net
+
+
+class TrayReward(LeafSystem):
+    """The per-env-step reward, held between steps.
+
+    Input ports: ``object_state`` (8), ``goal`` (2), ``tilt_command`` (2).
+    State: [reward, previous command (2)], updated every `period` (one env step).
+    Output port: ``reward`` (1).
+    """
+
+    def __init__(self, config: RewardConfig, period: float, tray_half_extents):
+        super().__init__()
+        self._config = config
+        self._limits = tuple(tray_half_extents)
+        self._x = self.DeclareVectorInputPort("object_state", 8)
+        self._goal = self.DeclareVectorInputPort("goal", 2)
+        self._u = self.DeclareVectorInputPort("tilt_command", 2)
+        state = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=period,
+                                                update=self._update)
+        self.DeclareVectorOutputPort("reward", 1, lambda c, out: out.SetFromVector(
+            c.get_discrete_state(state).value()[:1]), prerequisites_of_calc={self.xd_ticket()})
+
+    def reward(self, x, goal, u, u_prev) -> float:
+        """The reward for state `x`, goal, command `u` after the previous command."""
+        c = self._config
+        if not np.all(np.isfinite(x)):
+            return -c.off_tray_penalty * c.scale
+        e = np.asarray(x[:2]) - np.asarray(goal)
+        dist2 = float(e @ e)
+        speed2 = float(np.dot(x[2:4], x[2:4]))
+        r = math.exp(-dist2 / (2 * c.sigma_p**2)) * (
+            c.w_p + c.w_v * math.exp(-speed2 / (2 * c.sigma_v**2)))
+        r -= c.w_du * float(np.abs(np.asarray(u) - np.asarray(u_prev)).sum())
+        r -= c.w_dist * math.sqrt(dist2)
+        if dist2 <= c.success_radius**2 and speed2 <= c.success_speed**2:
+            r += c.success_bonus
+        if abs(x[0]) > self._limits[0] or abs(x[1]) > self._limits[1]:
+            r -= c.off_tray_penalty
+        return r * c.scale
+
+    def _update(self, context, discrete_state):
+        state = context.get_discrete_state_vector().value()
+        u = self._u.Eval(context)
+        r = self.reward(self._x.Eval(context), self._goal.Eval(context), u, state[1:3])
+        discrete_state.set_value(np.r_[r, u])
+
+
+@dc.dataclass
+class TrainingEnvConfig:
+    """Attributes:
+        station: "gimbal" (default, fast) or "dual_arm".
+        episode_seconds: simulated seconds per training episode.
+        goal_radius: [min, max] radius of the sampled goals (m).
+        shapes, masses, frictions: the randomisation grid (the paper's 18 configurations).
+        reward: the reward.
+    """
+
+    station: str = "gimbal"
+    episode_seconds: float = 6.0
+    goal_radius: list[float] = dc.field(default_factory=lambda: [0.08, 0.12])
+    shapes: list[str] = dc.field(default_factory=lambda: ["cube", "cylinder", "sphere"])
+    masses: list[float] = dc.field(default_factory=lambda: list(MASSES))
+    frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
+    reward: RewardConfig = dc.field(default_factory=RewardConfig)
+
+
+def sample_goal(rng: np.random.Generator, radius=(0.08, 0.12)) -> list:
+    """A goal at a uniform angle and a radius uniform in `radius`."""
+    angle = rng.uniform(0.0, 2 * math.pi)
+    r = rng.uniform(*radius)
+    return [r * math.cos(angle), r * math.sin(angle)]
+
+
+def randomized_scenario(base: Scenario, config: TrainingEnvConfig,
+                        rng: np.random.Generator) -> Scenario:
+    """`base` with a random configuration from the grid and a random goal."""
+    s = dc.replace(base, object=dc.replace(base.object), station=config.station)
+    shape = config.shapes[rng.integers(len(config.shapes))]
+    s.object.shape = shape
+    s.object.size, s.object.length = SHAPE_SIZES[shape]
+    s.object.mass = float(config.masses[rng.integers(len(config.masses))])
+    s.object.friction = float(config.frictions[rng.integers(len(config.frictions))])
+    s.goal = sample_goal(rng, config.goal_radius)
+    s.duration = config.episode_seconds
+    return s
+
+
+def make_training_env(base: Scenario | None = None,
+                      config: TrainingEnvConfig | None = None):
+    """A gymnasium env (DrakeGymEnv) for training the PPO adapter."""
+    import gymnasium as gym
+    from pydrake.gym import DrakeGymEnv
+
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.scenario import LoadScenario
+    base = base if base is not None else LoadScenario("default")
+    config = config or TrainingEnvConfig()
+    adapter_config = base.ppo_adapter
+    env_dt = adapter_config.update_every * base.plant_config.time_step
+    probe = MakeClosedLoop(dc.replace(base, station="gimbal"), "lmpc", external_action=True)
+    obs_dim = probe.diagram.GetOutputPort("observation").size()
+    act_dim = probe.diagram.GetInputPort("action").size()
+    del probe
+
+    def make_simulator(generator):
+        from pydrake.systems.analysis import Simulator
+        rng = np.random.default_rng(int(generator()))
+        scenario = randomized_scenario(base, config, rng)
+        loop = MakeClosedLoop(scenario, "lmpc", external_action=True,
+                              reward=(config.reward, env_dt))
+        simulator = Simulator(loop.diagram)
+        from dart_drake.closed_loop import _EpisodeMonitor
+        simulator.set_monitor(_EpisodeMonitor(loop, simulator.get_mutable_context()))
+        simulator.Initialize()
+        return simulator
+
+    def reward(system, context):
+        return float(system.GetOutputPort("reward").Eval(context)[0])
+
+    def reset_handler(simulator, context, seed):
+        simulator.Initialize()
+
+    env = DrakeGymEnv(
+        simulator=make_simulator, time_step=env_dt,
+        action_space=gym.spaces.Box(-1.0, 1.0, shape=(act_dim,), dtype=np.float64),
+        observation_space=gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,),
+                                         dtype=np.float64),
+        reward=reward, action_port_id="action", observation_port_id="observation",
+        reset_handler=reset_handler)
+    max_steps = int(round(config.episode_seconds / env_dt))
+    return gym.wrappers.TimeLimit(env, max_episode_steps=max_steps)

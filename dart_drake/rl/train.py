@@ -1,0 +1,161 @@
+"""`dart-drake train`: stable-baselines3 PPO for the LMPC parameter adapter.
+
+Vectorised envs run in subprocesses (each builds its own Drake diagrams); the run writes
+``DIR/progress.csv`` (SB3's CSV logger), ``DIR/learning_curve.png``, periodic checkpoints
+``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the final SB3 model
+``DIR/ppo_final.zip`` and the exported policy ``DIR/policy.pt`` in dart_drake's safe format
+(`dart_drake.rl.policy`), which ``dart-drake run --method lmpc --policy DIR/policy.pt`` uses.
+"""
+
+import dataclasses as dc
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dart_drake.objects import ConfigError
+
+
+@dc.dataclass
+class TrainConfig:
+    """PPO settings (the paper's lr 3e-4, value coefficient 0.5, entropy 0.01; the authors'
+    2x64 tanh MLPs, clip 0.2, gamma 0.99, GAE 0.95)."""
+
+    timesteps: int = 200_000
+    workers: int = 2
+    seed: int = 0
+    learning_rate: float = 3e-4
+    vf_coef: float = 0.5
+    ent_coef: float = 0.01
+    n_steps: int = 512
+    batch_size: int = 64
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    net_arch: list[int] = dc.field(default_factory=lambda: [64, 64])
+    checkpoint_every: int = 20_000
+    eval_every: int = 20_000
+    eval_episodes: int = 3
+    episode_seconds: float = 6.0
+    progress_bar: bool = True
+
+
+def smoke_config() -> TrainConfig:
+    """A tiny run that exercises everything end to end in well under two minutes."""
+    return TrainConfig(timesteps=256, workers=1, n_steps=128, batch_size=64, n_epochs=2,
+                       checkpoint_every=128, eval_every=128, eval_episodes=1,
+                       episode_seconds=0.8, progress_bar=False)
+
+
+def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file):
+    def _init():
+        from stable_baselines3.common.monitor import Monitor
+
+        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
+        from dart_drake.scenario import LoadScenario
+        base = LoadScenario(scenario_file)
+        env = make_training_env(base, TrainingEnvConfig(episode_seconds=episode_seconds))
+        env.reset(seed=seed + 1000 * rank)
+        return Monitor(env)
+    return _init
+
+
+def plot_learning_curve(csv_path: Path, out: Path) -> Path | None:
+    """PNG of the mean episode return vs timesteps from SB3's progress.csv."""
+    import csv
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = list(csv.DictReader(open(csv_path))) if csv_path.exists() else []
+    pts = [(float(r["time/total_timesteps"]), float(r["rollout/ep_rew_mean"]))
+           for r in rows if r.get("rollout/ep_rew_mean") not in (None, "")]
+    if not pts:
+        return None
+    x, y = zip(*pts)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(x, y, marker=".")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("mean episode return")
+    ax.set_title("LMPC adapter: PPO learning curve")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def train(config: TrainConfig, out_dir: Path, scenario_file="default",
+          resume: bool = False) -> dict:
+    """Trains PPO and exports the policy. Returns a summary dict (also DIR/train.json)."""
+    try:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+        from stable_baselines3.common.logger import configure
+        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ConfigError("training needs stable-baselines3 and gymnasium "
+                          "(pip install dart_drake[train])") from e
+    import torch
+
+    from dart_drake.rl.policy import from_sb3, save_policy
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot create {str(out_dir)!r}: {e}") from e
+    torch.set_num_threads(1)
+    fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file)
+           for i in range(config.workers)]
+    vec = SubprocVecEnv(fns, start_method="spawn") if config.workers > 1 else DummyVecEnv(fns)
+    eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, config.episode_seconds,
+                                         scenario_file)])
+    checkpoints = out_dir / "checkpoints"
+    latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
+                    key=lambda p: int(p.stem.split("_")[-2])) if resume else []
+    if latest:
+        model = PPO.load(latest[-1], env=vec, device="cpu")
+        print(f"resuming from {latest[-1]}")
+    else:
+        model = PPO(
+            "MlpPolicy", vec, learning_rate=config.learning_rate, n_steps=config.n_steps,
+            batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+            gae_lambda=config.gae_lambda, clip_range=config.clip_range,
+            ent_coef=config.ent_coef, vf_coef=config.vf_coef, seed=config.seed,
+            device="cpu", verbose=0,
+            policy_kwargs=dict(net_arch=dict(pi=list(config.net_arch),
+                                             vf=list(config.net_arch)),
+                               activation_fn=torch.nn.Tanh))
+    model.set_logger(configure(str(out_dir), ["csv", "stdout"] if not config.progress_bar
+                               else ["csv"]))
+    per_worker = max(1, config.checkpoint_every // config.workers)
+    callbacks = [
+        CheckpointCallback(save_freq=per_worker, save_path=str(checkpoints), name_prefix="ppo"),
+        EvalCallback(eval_env, n_eval_episodes=config.eval_episodes,
+                     eval_freq=max(1, config.eval_every // config.workers),
+                     log_path=str(out_dir / "eval"), deterministic=True, verbose=0),
+    ]
+    start = time.perf_counter()
+    model.learn(total_timesteps=config.timesteps, callback=callbacks,
+                progress_bar=config.progress_bar, reset_num_timesteps=not latest)
+    wall = time.perf_counter() - start
+    model.save(out_dir / "ppo_final.zip")
+    # The adapter's own metadata (observation layout, psi names) goes with the weights.
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.scenario import LoadScenario
+    probe = MakeClosedLoop(dc.replace(LoadScenario(scenario_file), station="gimbal"), "lmpc",
+                           external_action=True)
+    metadata = probe.parameter_source.policy_metadata(
+        seed=config.seed, timesteps=int(model.num_timesteps), wall_time_s=wall)
+    handle = from_sb3(model, metadata)
+    policy_path = save_policy(out_dir / "policy.pt", handle)
+    curve = plot_learning_curve(out_dir / "progress.csv", out_dir / "learning_curve.png")
+    vec.close()
+    eval_env.close()
+    summary = {"timesteps": int(model.num_timesteps), "wall_time_s": wall,
+               "steps_per_second": config.timesteps / wall if wall else float("nan"),
+               "policy": str(policy_path), "learning_curve": str(curve) if curve else None,
+               "config": dc.asdict(config)}
+    (out_dir / "train.json").write_text(json.dumps(summary, indent=2))
+    return summary

@@ -1,0 +1,603 @@
+"""Nonlinear MPC that tilts the tray to bring the object to a goal (paper problem (1)).
+
+    min   sum_{k=0}^{N-1} ( e_k' Q e_k + [u_k; du_k]' Q_R [u_k; du_k] ) + e_N' Q_N e_N
+    s.t.  X_{k+1} = Phi(X_k, u_k, params)           (RK4 or semi-implicit Euler of the model)
+          |u_k| <= u_max,  |du_k| <= du_max,  |v_k| <= v_max (k >= 1),  X_0 = measured state
+
+with e = (p_TO - goal, v_TO) weighted Q = diag(Qp I2, Qv I2) (plus optional light weights on
+the realised tilt and its rate), du_0 = u_0 - u_prev, Q_N = Q_N_scale Q, Q_R = diag(QR_u I2,
+QR_du I2). The e_0 term is a constant (X_0 is fixed) and is left out.
+
+What makes it fast (measured on a 2-core machine, pydrake 1.51.1; see ``TrayTiltMpcConfig``):
+
+* The MathematicalProgram is transcribed once, with the model evaluated on
+  ``symbolic.Expression``. The measured state, goal, previous command and model parameters
+  are decision variables pinned by bounding boxes whose bounds are rewritten each solve
+  (Ipopt removes fixed variables), so nothing is rebuilt.
+* The transcription is *lifted*: every RK4 stage state, every stage acceleration and the
+  model's marked intermediates (``ObjectTrayModel.lift``: normal force, speed, friction
+  magnitude) are decision variables tied by equality constraints. Drake evaluates a symbolic
+  constraint's Jacobian by walking expression trees without common-subexpression
+  elimination, so one nested RK4 expression of the friction model costs ~10-50x more per
+  Jacobian than its lifted pieces.
+* Ipopt with tol 1e-4 / acceptable_tol 1e-3, ``spral_scaling=none``, a small
+  ``bound_push``/``bound_frac`` and ``mu_init`` so that the warm start (the previous plan
+  shifted by one period) is not pushed away from.
+"""
+
+import dataclasses
+import math
+import time
+import typing
+
+import numpy as np
+from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions
+from pydrake.math import eq
+from pydrake.symbolic import Expression, Polynomial
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from dart_drake.dynamics.base import INTEGRATORS, NUM_INPUTS, NUM_STATES, ObjectTrayModel
+
+#: Layout of the ``status`` output port.
+STATUS_FIELDS = ("status_code", "solve_time_ms", "consecutive_failures", "total_failures",
+                 "num_solves")
+STATUS_OK = 0
+STATUS_FALLBACK = 1
+STATUS_SAFE = 2
+
+
+@dataclasses.dataclass
+class TrayTiltMpcConfig:
+    """Configuration of :class:`TrayTiltMpc` (loadable with ``yaml_load_typed``).
+
+    The defaults are the measured choice for a ~1 s horizon (see the module docstring and
+    the report in ``TrayTiltMpc``); :meth:`paper` returns the paper's Table I values.
+
+    Attributes:
+        time_step: MPC discretisation step dt, s.
+        horizon: Number of steps N (the horizon is N dt).
+        period: Re-solve period, s; ``None`` means ``time_step``.
+        integrator: "rk4" or "semi_implicit_euler" (the model's Phi).
+        Qp: Weight on the position error, 1/m^2.
+        Qv: Weight on the velocity (goal velocity is zero), s^2/m^2.
+        Q_tilt: Weight on the realised roll and pitch, 1/rad^2 (0 = unpenalised).
+        Q_tilt_rate: Weight on the realised tilt rates.
+        Q_N_scale: Terminal weight Q_N = Q_N_scale Q.
+        QR_u: Weight on the command u_k.
+        QR_du: Weight on du_k = u_k - u_{k-1} (du_0 = u_0 - u_prev).
+        u_max: Bound on |roll_cmd| and |pitch_cmd|, rad.
+        du_max: Bound on each component of du_k, rad per MPC step.
+        v_max: Bound on |vx| and |vy| at knots 1..N, m/s (soft, see ``v_max_penalty``).
+        v_max_penalty: Weight of the exact L1 penalty on the violation of ``v_max``, s/m. The
+            bound holds exactly whenever it can; beyond that the problem stays feasible.
+        max_consecutive_failures: After this many failed updates in a row, command a level
+            tray (u = 0, status 2) until a solve succeeds again.
+        ipopt_max_iter: Ipopt ``max_iter``.
+        ipopt_tol: Ipopt ``tol``.
+        ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
+        ipopt_acceptable_iter: Ipopt ``acceptable_iter``.
+        ipopt_max_cpu_time: Ipopt ``max_cpu_time``, s (a solve hitting it counts as failed).
+        ipopt_mu_strategy: Ipopt ``mu_strategy`` ("monotone" or "adaptive").
+        ipopt_mu_init: Ipopt ``mu_init``.
+        ipopt_bound_push: Ipopt ``bound_push`` (and ``bound_frac``).
+        ipopt_spral_scaling: Ipopt ``spral_scaling`` (the wheel's only linear solver is SPRAL).
+        ipopt_extra_options: Further Ipopt options; values that parse as int or float are
+            passed as numbers, the rest as strings.
+    """
+
+    time_step: float = 0.04
+    horizon: int = 25
+    period: typing.Optional[float] = None
+    integrator: str = "rk4"
+    Qp: float = 250.0
+    Qv: float = 2.0
+    Q_tilt: float = 0.0
+    Q_tilt_rate: float = 0.0
+    Q_N_scale: float = 1.0
+    QR_u: float = 0.2
+    QR_du: float = 0.2
+    u_max: float = 0.6
+    du_max: float = 0.12
+    v_max: float = 0.2
+    v_max_penalty: float = 1000.0
+    max_consecutive_failures: int = 5
+    lift: str = "model,accel,stage"
+    group_constraints: bool = True
+    ipopt_max_iter: int = 100
+    ipopt_tol: float = 1e-4
+    ipopt_acceptable_tol: float = 1e-3
+    ipopt_acceptable_iter: int = 5
+    ipopt_max_cpu_time: float = 0.5
+    ipopt_mu_strategy: str = "adaptive"
+    ipopt_mu_init: float = 1e-2
+    ipopt_bound_push: float = 1e-4
+    ipopt_spral_scaling: str = "none"
+    ipopt_extra_options: typing.Dict[str, str] = dataclasses.field(default_factory=dict)
+
+    @staticmethod
+    def paper() -> "TrayTiltMpcConfig":
+        """The paper's Table I: Ts 2 ms, N 20 (a 40 ms horizon), Qp 250, Qv 2, QR 0.2 I4."""
+        return TrayTiltMpcConfig(time_step=0.002, horizon=20, Qp=250.0, Qv=2.0, QR_u=0.2,
+                                 QR_du=0.2, u_max=0.6, du_max=0.06, v_max=0.2)
+
+    def resolved_period(self) -> float:
+        """The re-solve period, s."""
+        return self.time_step if self.period is None else self.period
+
+    def validate(self) -> None:
+        """Checks the fields.
+
+        Raises:
+            ValueError: naming the offending field and its value.
+        """
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"TrayTiltMpcConfig.integrator must be one of {INTEGRATORS}, "
+                             f"got {self.integrator!r}")
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ValueError(f"TrayTiltMpcConfig.horizon must be an int >= 1, got {self.horizon!r}")
+        if self.max_consecutive_failures < 1:
+            raise ValueError("TrayTiltMpcConfig.max_consecutive_failures must be >= 1, got "
+                             f"{self.max_consecutive_failures!r}")
+        positive = ("time_step", "u_max", "du_max", "v_max", "ipopt_tol", "ipopt_acceptable_tol",
+                    "ipopt_max_cpu_time", "ipopt_mu_init", "ipopt_bound_push")
+        nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
+                       "v_max_penalty")
+        for name in positive + nonnegative:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"TrayTiltMpcConfig.{name} must be a finite number, got {value!r}")
+            if (name in positive and value <= 0) or value < 0:
+                raise ValueError(f"TrayTiltMpcConfig.{name} must be "
+                                 f"{'> 0' if name in positive else '>= 0'}, got {value!r}")
+        if self.period is not None and not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"TrayTiltMpcConfig.period must be > 0 or None, got {self.period!r}")
+        if self.ipopt_max_iter < 1:
+            raise ValueError(f"TrayTiltMpcConfig.ipopt_max_iter must be >= 1, got "
+                             f"{self.ipopt_max_iter!r}")
+
+
+@dataclasses.dataclass
+class MpcSolution:
+    """Result of :meth:`TrayTiltMpc.solve`.
+
+    Attributes:
+        success: Whether Ipopt reported a (possibly acceptable-level) solution.
+        solver_status: Ipopt's status as text.
+        X: Planned states, shape (N+1, 8); X[0] is the measured state.
+        U: Planned commands, shape (N, 2); U[0] is the command to apply now.
+        decision_variables: The full decision vector (for warm starts).
+        cost: Optimal cost (nan when not successful).
+        solve_time_ms: Wall time of ``IpoptSolver.Solve``.
+    """
+
+    success: bool
+    solver_status: str
+    X: np.ndarray
+    U: np.ndarray
+    decision_variables: np.ndarray
+    cost: float
+    solve_time_ms: float
+
+
+def _is_affine(e: Expression) -> bool:
+    return e.is_polynomial() and Polynomial(e).TotalDegree() <= 1
+
+
+class _SymbolicBackend:
+    """Transcription backend that creates decision variables and constraints."""
+
+    def __init__(self, prog: MathematicalProgram, kinds=("model", "accel", "stage"),
+                 group: bool = True):
+        self.prog = prog
+        self.kinds = kinds
+        self.group = group
+        self.knot_vars: list = []
+        self._residuals: list = []
+
+    def lift(self, name, value, lower=-math.inf, upper=math.inf, kind="model"):
+        if kind not in self.kinds and name not in self.kinds:
+            return value
+        z = self.prog.NewContinuousVariables(1, name)[0]
+        self.add_equality(Expression(z) - value)
+        if math.isfinite(lower) or math.isfinite(upper):
+            self.prog.AddBoundingBoxConstraint(lower, upper, z)
+        self.knot_vars.append(z)
+        return Expression(z)
+
+    def add_equality(self, residual: Expression):
+        if self.group:
+            self._residuals.append(residual)
+        else:
+            self.prog.AddConstraint(residual, 0.0, 0.0)
+
+    def flush(self):
+        """Adds the collected residuals: affine ones as one linear equality, the rest as one
+        nonlinear vector constraint."""
+        affine = [e for e in self._residuals if _is_affine(e)]
+        nonlinear = [e for e in self._residuals if not _is_affine(e)]
+        if affine:
+            self.prog.AddLinearEqualityConstraint(np.array(affine), np.zeros(len(affine)))
+        if nonlinear:
+            self.prog.AddConstraint(eq(np.array(nonlinear), 0.0))
+        self._residuals = []
+
+
+class _NumericBackend:
+    """Transcription backend that evaluates the same steps on floats, recording each lift."""
+
+    def __init__(self, kinds=("model", "accel", "stage")):
+        self.kinds = kinds
+        self.knot_values: list = []
+
+    def lift(self, name, value, lower=-math.inf, upper=math.inf, kind="model"):
+        if kind in self.kinds or name in self.kinds:
+            self.knot_values.append(float(value))
+        return float(value)
+
+
+class TrayTiltMpc(LeafSystem):
+    """Receding-horizon tray-tilt controller (the paper's high-level MPC).
+
+    Inputs (named ports):
+        object_state (8): X = [x, y, vx, vy, roll, pitch, roll_rate, pitch_rate] (m, m/s,
+            rad, rad/s), p_TO/v_TO in the tray frame and the realised tilt.
+        goal (2): goal p_TO xy, m (the goal velocity is zero).
+        parameters (num_parameters of the model): model parameters; optional: if left
+            unconnected the model's nominal parameters are used. Values are clipped to the
+            model's bounds; a non-finite entry makes the update fail.
+
+    State (discrete, updated every ``config.period`` s from t = 0):
+        tilt command (2), planned trajectory ((N+1)*8), status (5), and the last successful
+        decision vector (the warm start; also used to replay the shifted plan on failures).
+
+    Outputs (named ports, all held state):
+        tilt_command (2): u = (roll_cmd, pitch_cmd), rad.
+        planned_trajectory ((N+1)*8): planned states, row-major by knot.
+        status (5): [status_code (0 ok, 1 fallback to the shifted previous plan, 2 safe level
+            tray u = 0), solve_time_ms, consecutive_failures, total_failures, num_solves]
+            where num_solves counts updates (including those whose input was rejected as
+            non-finite, in which case the solver is not called and solve_time_ms is 0).
+
+    Args:
+        model: The object-tray model used as the state-transition constraint.
+        config: MPC settings; defaults to ``TrayTiltMpcConfig()``.
+    """
+
+    def __init__(self, model: ObjectTrayModel, config: typing.Optional[TrayTiltMpcConfig] = None):
+        super().__init__()
+        self._config = dataclasses.replace(config) if config is not None else TrayTiltMpcConfig()
+        self._config.validate()
+        self._model = model
+        c = self._config
+        self._N = c.horizon
+        self._shift = max(0, int(round(c.resolved_period() / c.time_step)))
+        self._lift_kinds = tuple(c.lift.split(",")) if c.lift else ()
+        self._group = c.group_constraints
+        self._build_program()
+        self._solver = IpoptSolver()
+        self._solver_options = self._make_solver_options()
+
+        n_params = model.num_parameters()
+        self._object_state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
+        self._goal_port = self.DeclareVectorInputPort("goal", 2)
+        self._parameters_port = self.DeclareVectorInputPort("parameters", n_params)
+
+        self._u_index = self.DeclareDiscreteState(NUM_INPUTS)
+        self._plan_index = self.DeclareDiscreteState((self._N + 1) * NUM_STATES)
+        self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
+        # [has_solution flag, decision vector of the last successful solve]
+        self._solution_index = self.DeclareDiscreteState(1 + self._prog.num_vars())
+        self.DeclareStateOutputPort("tilt_command", self._u_index)
+        self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
+        self.DeclareStateOutputPort("status", self._status_index)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=c.resolved_period(), offset_sec=0.0, update=self._discrete_update)
+
+    # ---- accessors ----------------------------------------------------------------------
+    @property
+    def config(self) -> TrayTiltMpcConfig:
+        """A copy of the configuration."""
+        return dataclasses.replace(self._config)
+
+    @property
+    def model(self) -> ObjectTrayModel:
+        return self._model
+
+    @property
+    def horizon(self) -> int:
+        return self._N
+
+    def num_decision_variables(self) -> int:
+        return self._prog.num_vars()
+
+    def prog(self) -> MathematicalProgram:
+        """The transcribed program (for inspection; its bounds change on every solve)."""
+        return self._prog
+
+    # ---- transcription ------------------------------------------------------------------
+    def _step(self, backend, Xk, Uk, P):
+        """One integrator step, written once for the symbolic and the numeric backend.
+
+        Every stage state and acceleration goes through ``backend.lift``; the caller ties
+        the returned next state to the next knot.
+        """
+        model, dt = self._model, self._config.time_step
+        wn, zeta = model.servo_natural_frequency, model.servo_damping_ratio
+        wn2, c2 = wn * wn, 2.0 * zeta * wn
+
+        def lifter(name, value, lower, upper):
+            return backend.lift(name, value, lower, upper)
+
+        def derivative(xs):
+            with model.lifting(lifter):
+                ax, ay = model.object_acceleration(xs, Uk, P)
+            ax = backend.lift("ax", ax, kind="accel")
+            ay = backend.lift("ay", ay, kind="accel")
+            return [xs[2], xs[3], ax, ay, xs[6], xs[7],
+                    wn2 * (Uk[0] - xs[4]) - c2 * xs[6], wn2 * (Uk[1] - xs[5]) - c2 * xs[7]]
+
+        Xk = list(Xk)
+        if self._config.integrator == "semi_implicit_euler":
+            d = derivative(Xk)
+            vx, vy = Xk[2] + dt * d[2], Xk[3] + dt * d[3]
+            wr, wp = Xk[6] + dt * d[6], Xk[7] + dt * d[7]
+            return [Xk[0] + dt * vx, Xk[1] + dt * vy, vx, vy,
+                    Xk[4] + dt * wr, Xk[5] + dt * wp, wr, wp]
+        k1 = derivative(Xk)
+        x2 = [backend.lift("rk2", kind="stage", value=Xk[i] + 0.5 * dt * k1[i]) for i in range(NUM_STATES)]
+        k2 = derivative(x2)
+        x3 = [backend.lift("rk3", kind="stage", value=Xk[i] + 0.5 * dt * k2[i]) for i in range(NUM_STATES)]
+        k3 = derivative(x3)
+        x4 = [backend.lift("rk4", kind="stage", value=Xk[i] + dt * k3[i]) for i in range(NUM_STATES)]
+        k4 = derivative(x4)
+        return [Xk[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+                for i in range(NUM_STATES)]
+
+    def _build_program(self):
+        c, N, model = self._config, self._N, self._model
+        prog = MathematicalProgram()
+        X = prog.NewContinuousVariables(N + 1, NUM_STATES, "X")
+        U = prog.NewContinuousVariables(N, NUM_INPUTS, "U")
+        P = prog.NewContinuousVariables(model.num_parameters(), "P")
+        goal = prog.NewContinuousVariables(2, "goal")
+        u_prev = prog.NewContinuousVariables(NUM_INPUTS, "u_prev")
+        P_expr = [Expression(v) for v in P]
+        self._slack = prog.NewContinuousVariables(N, 2, "v_slack")
+
+        knot_vars = []
+        for k in range(N):
+            backend = _SymbolicBackend(prog, self._lift_kinds, self._group)
+            Xk = [Expression(v) for v in X[k]]
+            Uk = [Expression(v) for v in U[k]]
+            X_next = self._step(backend, Xk, Uk, P_expr)
+            for i in range(NUM_STATES):
+                backend.add_equality(Expression(X[k + 1, i]) - X_next[i])
+            backend.flush()
+            knot_vars.append(list(U[k]) + backend.knot_vars + list(X[k + 1])
+                             + list(self._slack[k]))
+        self._knot_indices = np.array(
+            [prog.FindDecisionVariableIndices(vs) for vs in knot_vars], dtype=int)
+
+        Q_state = np.diag([c.Qp, c.Qp, c.Qv, c.Qv, c.Q_tilt, c.Q_tilt, c.Q_tilt_rate,
+                           c.Q_tilt_rate])
+        for k in range(1, N + 1):
+            scale = c.Q_N_scale if k == N else 1.0
+            e = np.concatenate([X[k, 0:2] - goal, X[k, 2:]])
+            prog.AddQuadraticCost(scale * (e @ Q_state @ e), is_convex=True)
+        for k in range(N):
+            du = U[k] - (u_prev if k == 0 else U[k - 1])
+            prog.AddQuadraticCost(c.QR_u * (U[k] @ U[k]) + c.QR_du * (du @ du), is_convex=True)
+            prog.AddLinearConstraint(du, -c.du_max * np.ones(2), c.du_max * np.ones(2))
+        prog.AddBoundingBoxConstraint(-c.u_max, c.u_max, U.reshape(-1))
+
+        # Soft velocity bound with an exact (L1) penalty: |v_k| <= v_max + slack_k, slack >= 0.
+        # A hard bound makes the problem infeasible whenever the object is moving faster
+        # than the tilt servo can brake it within a few knots (measured: "Local
+        # infeasibility" in closed loop), and then no command is produced at all.
+        slack = self._slack
+        prog.AddBoundingBoxConstraint(0.0, math.inf, slack.reshape(-1))
+        for k in range(N):
+            for i in range(2):
+                v = X[k + 1, 2 + i]
+                prog.AddLinearConstraint(v - slack[k, i] <= c.v_max)
+                prog.AddLinearConstraint(v + slack[k, i] >= -c.v_max)
+        prog.AddLinearCost(c.v_max_penalty * np.ones(2 * N), 0.0, slack.reshape(-1))
+        zeros = np.zeros
+        self._x0_bounds = prog.AddBoundingBoxConstraint(zeros(8), zeros(8), X[0])
+        nominal = model.nominal_parameters()
+        self._param_bounds = prog.AddBoundingBoxConstraint(nominal, nominal, P)
+        self._goal_bounds = prog.AddBoundingBoxConstraint(zeros(2), zeros(2), goal)
+        self._u_prev_bounds = prog.AddBoundingBoxConstraint(zeros(2), zeros(2), u_prev)
+
+        self._prog = prog
+        self._X, self._U, self._P, self._goal, self._u_prev = X, U, P, goal, u_prev
+        self._X0_indices = np.array(prog.FindDecisionVariableIndices(X[0]), dtype=int)
+        self._X_indices = np.array(prog.FindDecisionVariableIndices(X.reshape(-1)), dtype=int)
+        self._U_indices = np.array(prog.FindDecisionVariableIndices(U.reshape(-1)), dtype=int)
+        self._P_indices = np.array(prog.FindDecisionVariableIndices(P), dtype=int)
+        self._goal_indices = np.array(prog.FindDecisionVariableIndices(goal), dtype=int)
+        self._u_prev_indices = np.array(prog.FindDecisionVariableIndices(u_prev), dtype=int)
+
+    def _make_solver_options(self) -> SolverOptions:
+        c = self._config
+        options = SolverOptions()
+        ipopt = IpoptSolver.id()
+        values = {
+            "print_level": 0,
+            "sb": "yes",
+            "tol": c.ipopt_tol,
+            "acceptable_tol": c.ipopt_acceptable_tol,
+            "acceptable_iter": c.ipopt_acceptable_iter,
+            "max_iter": c.ipopt_max_iter,
+            "max_cpu_time": c.ipopt_max_cpu_time,
+            "mu_strategy": c.ipopt_mu_strategy,
+            "mu_init": c.ipopt_mu_init,
+            "bound_push": c.ipopt_bound_push,
+            "bound_frac": c.ipopt_bound_push,
+            "spral_scaling": c.ipopt_spral_scaling,
+        }
+        for key, text in c.ipopt_extra_options.items():
+            values[key] = _parse_option(text)
+        for key, value in values.items():
+            options.SetOption(ipopt, key, value)
+        return options
+
+    # ---- solving ------------------------------------------------------------------------
+    def rollout_guess(self, X0, params, U_guess) -> np.ndarray:
+        """A dynamically consistent decision vector: the model rolled out under ``U_guess``.
+
+        Args:
+            X0: Initial state (8).
+            params: Model parameters.
+            U_guess: Commands, shape (N, 2).
+        """
+        guess = np.zeros(self._prog.num_vars())
+        x = [float(v) for v in X0]
+        P = [float(v) for v in params]
+        for k in range(self._N):
+            backend = _NumericBackend(self._lift_kinds)
+            u = [float(v) for v in U_guess[k]]
+            x_next = self._step(backend, x, u, P)
+            slack = np.maximum(0.0, np.abs(x_next[2:4]) - self._config.v_max)
+            guess[self._knot_indices[k]] = np.concatenate([u, backend.knot_values, x_next, slack])
+            x = x_next
+        guess[self._X0_indices] = X0
+        guess[self._P_indices] = P
+        return guess
+
+    def shifted_guess(self, decision_variables: np.ndarray, shift: int) -> np.ndarray:
+        """The decision vector of a previous solve moved ``shift`` knots earlier.
+
+        Knot k takes the values of knot k + shift; the last knots repeat the final one.
+        """
+        guess = np.array(decision_variables, dtype=float, copy=True)
+        source = np.minimum(np.arange(self._N) + shift, self._N - 1)
+        guess[self._knot_indices.reshape(-1)] = decision_variables[
+            self._knot_indices[source].reshape(-1)]
+        return guess
+
+    def solve(self, X0, goal, params=None, u_prev=None, initial_guess=None) -> MpcSolution:
+        """Solves the MPC problem once.
+
+        Args:
+            X0: Measured state (8).
+            goal: Goal p_TO xy (2), m.
+            params: Model parameters; ``None`` means nominal. Clipped to the model's bounds.
+            u_prev: Command executed during the last step (for du_0); ``None`` means zero.
+            initial_guess: Full decision vector (e.g. :meth:`shifted_guess` of a previous
+                ``MpcSolution.decision_variables``); ``None`` rolls the model out from X0
+                holding ``u_prev``.
+
+        Returns:
+            The solution (``success`` False on solver failure; X and U then hold Ipopt's
+            last iterate).
+        """
+        c, model = self._config, self._model
+        X0 = np.asarray(X0, dtype=float).reshape(NUM_STATES)
+        goal = np.asarray(goal, dtype=float).reshape(2)
+        params = model.nominal_parameters() if params is None else np.asarray(params, float)
+        params = np.clip(params.reshape(-1), model.parameter_lower_bounds(),
+                         model.parameter_upper_bounds())
+        u_prev = np.zeros(2) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(2)
+        if not all(np.all(np.isfinite(v)) for v in (X0, goal, params, u_prev)):
+            nan = np.full(self._prog.num_vars(), math.nan)
+            return MpcSolution(False, "non-finite input (solver not called)",
+                               np.full((self._N + 1, NUM_STATES), math.nan),
+                               np.full((self._N, NUM_INPUTS), math.nan), nan, math.nan, 0.0)
+        if initial_guess is None:
+            initial_guess = self.rollout_guess(X0, params, np.tile(u_prev, (self._N, 1)))
+        guess = np.array(initial_guess, dtype=float, copy=True)
+
+        self._x0_bounds.evaluator().set_bounds(X0, X0)
+        self._goal_bounds.evaluator().set_bounds(goal, goal)
+        self._u_prev_bounds.evaluator().set_bounds(u_prev, u_prev)
+        self._param_bounds.evaluator().set_bounds(params, params)
+        guess[self._X0_indices] = X0
+        guess[self._goal_indices] = goal
+        guess[self._u_prev_indices] = u_prev
+        guess[self._P_indices] = params
+
+        start = time.perf_counter()
+        result = self._solver.Solve(self._prog, guess, self._solver_options)
+        solve_time_ms = 1e3 * (time.perf_counter() - start)
+        z = result.GetSolution()
+        success = bool(result.is_success()) and bool(np.all(np.isfinite(z)))
+        return MpcSolution(
+            success=success,
+            solver_status=_status_text(result),
+            X=z[self._X_indices].reshape(self._N + 1, NUM_STATES),
+            U=z[self._U_indices].reshape(self._N, NUM_INPUTS),
+            decision_variables=z,
+            cost=float(result.get_optimal_cost()) if success else math.nan,
+            solve_time_ms=solve_time_ms,
+        )
+
+    # ---- system -------------------------------------------------------------------------
+    def _discrete_update(self, context, discrete_state) -> EventStatus:
+        c, N = self._config, self._N
+        X0 = np.asarray(self._object_state_port.Eval(context), dtype=float)
+        goal = np.asarray(self._goal_port.Eval(context), dtype=float)
+        if self._parameters_port.HasValue(context):
+            params = np.asarray(self._parameters_port.Eval(context), dtype=float)
+        else:
+            params = self._model.nominal_parameters()
+        u_prev = np.array(context.get_discrete_state(self._u_index).get_value())
+        status = np.array(context.get_discrete_state(self._status_index).get_value())
+        stored = np.array(context.get_discrete_state(self._solution_index).get_value())
+        have_previous, previous = stored[0] > 0.5, stored[1:]
+        consecutive, total, num_solves = int(status[2]), int(status[3]), int(status[4]) + 1
+
+        solution = None
+        solve_time_ms = 0.0
+        inputs_finite = all(np.all(np.isfinite(v)) for v in (X0, goal, params))
+        if inputs_finite:
+            guess = (self.shifted_guess(previous, self._shift * (consecutive + 1))
+                     if have_previous else None)
+            solution = self.solve(X0, goal, params, u_prev, initial_guess=guess)
+            solve_time_ms = solution.solve_time_ms
+
+        if solution is not None and solution.success:
+            discrete_state.set_value(self._u_index, solution.U[0])
+            discrete_state.set_value(self._plan_index, solution.X.reshape(-1))
+            discrete_state.set_value(self._solution_index,
+                                     np.concatenate([[1.0], solution.decision_variables]))
+            discrete_state.set_value(self._status_index, np.array(
+                [STATUS_OK, solve_time_ms, 0, total, num_solves], dtype=float))
+            return EventStatus.Succeeded()
+
+        consecutive += 1
+        total += 1
+        plan = np.array(context.get_discrete_state(self._plan_index).get_value())
+        if consecutive >= c.max_consecutive_failures:
+            code, u = STATUS_SAFE, np.zeros(NUM_INPUTS)
+        elif not have_previous:
+            # Nothing to replay yet: keep the tray level.
+            code, u = STATUS_FALLBACK, np.zeros(NUM_INPUTS)
+        else:
+            # Replay the last successful plan, advanced by the time since it was computed
+            # (its final command is held once the plan is exhausted).
+            code = STATUS_FALLBACK
+            shifted = self.shifted_guess(previous, self._shift * consecutive)
+            u = shifted[self._U_indices[:NUM_INPUTS]]
+            plan = shifted[self._X_indices]
+        discrete_state.set_value(self._u_index, u)
+        discrete_state.set_value(self._plan_index, plan)
+        discrete_state.set_value(self._status_index, np.array(
+            [code, solve_time_ms, consecutive, total, num_solves], dtype=float))
+        return EventStatus.Succeeded()
+
+
+def _status_text(result) -> str:
+    details = result.get_solver_details()
+    if hasattr(details, "ConvertStatusToString"):
+        return details.ConvertStatusToString()
+    return f"{result.get_solution_result()} (info {getattr(details, 'info', '?')})"
+
+
+def _parse_option(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text

@@ -1,0 +1,51 @@
+"""The three shapes side by side: the same goal, PMPC on the gimbal station.
+
+    python examples/three_shapes.py [--station dual_arm] [--out results/three_shapes.png]
+
+Prints each episode's metrics and plots the three paths on the tray in one figure.
+"""
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from dart_drake.closed_loop import episode_summary, run_episode  # noqa: E402
+from dart_drake.scenario import LoadScenario  # noqa: E402
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--station", default="gimbal", choices=("gimbal", "dual_arm"))
+    parser.add_argument("--goal", type=float, nargs=2, default=[0.08, 0.06])
+    parser.add_argument("--duration", type=float, default=6.0)
+    parser.add_argument("--out", default="results/three_shapes.png")
+    args = parser.parse_args()
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for shape, color in (("cube", "C2"), ("cylinder", "C4"), ("sphere", "C3")):
+        scenario = LoadScenario("default")
+        scenario.station = args.station
+        scenario.object.shape = shape
+        scenario.object.size = 0.05 if shape == "cube" else 0.025
+        scenario.goal = args.goal
+        scenario.duration = args.duration
+        log = run_episode(scenario, "pmpc")
+        summary = episode_summary(log)
+        print(f"{shape:>8s}: settling {summary['settling_time_s']:.2f} s, steady-state "
+              f"error {1000 * summary['steady_state_error_m']:.1f} mm ({summary['status']})")
+        ax.plot(log.p_TO[:, 0], log.p_TO[:, 1], color=color, label=shape)
+    ax.plot(*args.goal, "k*", ms=12, label="goal")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x_T [m]")
+    ax.set_ylabel("y_T [m]")
+    ax.legend()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
