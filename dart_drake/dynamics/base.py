@@ -215,6 +215,16 @@ class ObjectTrayModel(abc.ABC):
         """Elementwise upper bounds of the parameter vector."""
         return np.array([s.upper for s in self._specs], dtype=float)
 
+    def smoothed_parameters(self, params) -> np.ndarray:
+        """Parameters of a smoother version of the model, to initialise an optimiser.
+
+        A solver started far from a solution (no warm start) converges much more reliably
+        on a smooth problem; its solution then warm-starts the real one. The default is the
+        identity; models with stiff terms (e.g. friction smoothed over a small velocity)
+        override it.
+        """
+        return np.array(params, dtype=float)
+
     def parameter_index(self, name: str) -> int:
         """Index of the parameter called ``name``.
 

@@ -23,11 +23,13 @@ Sliding (cube on both axes, cylinder along its axis x): Stribeck friction (Armst
     a    = g_t - f
 
 with s = sqrt(v^2 + delta^2) a smooth |v| (delta = ``speed_smoothing``) so Ipopt sees a C-inf
-function. ``friction_direction = "per_axis"`` applies f per axis (as the paper writes it);
-``"isotropic"`` (the default for the cube) applies it along the velocity direction,
-f_vec = (v / s) tanh(s/eps)[...] + B v with s = sqrt(vx^2 + vy^2 + delta^2), which is Coulomb
-friction as Drake's contact solver models it (a diagonal slide is not braked sqrt(2) times
-harder). The cylinder's sliding axis is 1-D, so the choice does not matter for it.
+function. ``friction_direction = "isotropic"`` (the default) applies f along the velocity,
+f_vec = (v / s) tanh(s/eps)[...] + B v with s = sqrt(vx^2 + vy^2 + delta^2): Coulomb friction
+as Drake's contact solvers model it, so a diagonal slide is not braked sqrt(2) times harder
+than an axial one. ``"per_axis"`` applies the scalar law to vx and vy separately, as the paper
+writes it. The cylinder slides along one axis only, so the choice does not matter for it.
+With the tanh smoothing the friction vanishes at v = 0: an object on a tilt below the friction
+angle creeps at v* = eps atanh(tan(theta) / mu) (r_s = 1, B = 0) instead of sticking.
 
 Rolling without slipping, I = k m rho^2 about the contact line/point, rho = h - 0.005 the
 distance from the CoM to the contact (k = 2/5 solid sphere, 1/2 solid cylinder). Combining the
@@ -40,6 +42,12 @@ v = rho (w_OT) x Tz gives
 (on a static tray: 5/7 g sin(theta) for the sphere, 2/3 g sin(theta) for the cylinder). The
 sphere assumes no spin about the tray normal relative to the tray; both assume the contact
 never slips, i.e. k/(1+k) |g_t| <= mu n; B acts as a viscous rolling resistance.
+
+Lifted intermediates: the normal force (as n/g) and the friction forces go through
+``ObjectTrayModel.lift``, so an optimiser can make them decision variables (``TrayTiltMpc``
+does), which keeps Drake's symbolic Jacobians small. They are chosen O(1) in size: lifting
+quantities such as the friction magnitude over the speed (~ mu n / eps at rest) made Ipopt
+take steps of ~50 in them and need 5-10x more iterations.
 
 Parameter vector (same names and order for every shape, so adapters and regressors can be
 shape-agnostic; an entry a shape does not use has zero sensitivity and is documented so):
@@ -55,6 +63,7 @@ shape-agnostic; an entry a shape does not use has zero sensitivity and is docume
 import dataclasses
 import math
 
+import numpy as np
 from pydrake.math import exp, sqrt, tanh
 
 from dart_drake.dynamics.base import (
@@ -114,8 +123,8 @@ class PhysicsModelConfig:
     stribeck_velocity: float = 0.01
     viscous_damping: float = 0.0
     tanh_eps: float = 0.02
-    friction_direction: str = "per_axis"
-    speed_smoothing: float = 1e-4
+    friction_direction: str = "isotropic"
+    speed_smoothing: float = 1e-3
 
     def __post_init__(self):
         self.validate()
@@ -206,6 +215,20 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
                           "rolling inertia factor k, I = k m rho^2 (sphere; cylinder across)"),
         )
 
+    #: tanh smoothing velocity used by :meth:`smoothed_parameters`, m/s.
+    SMOOTHED_TANH_EPS = 0.1
+
+    def smoothed_parameters(self, params):
+        """``params`` with the friction smoothed over at least 0.1 m/s.
+
+        Measured on the default MPC (cube, 1 kg, goal 0.1 m, no warm start): Ipopt needs
+        113-114 iterations at mu 0.2-0.3 with eps 0.02, but 8-9 with eps 0.1.
+        """
+        smoothed = np.array(params, dtype=float)
+        i = self.parameter_index("tanh_eps")
+        smoothed[i] = max(smoothed[i], self.SMOOTHED_TANH_EPS)
+        return smoothed
+
     def _friction(self, v, n, p, axis: str):
         """Per-axis Stribeck friction per unit mass (without the viscous term)."""
         mu, ratio, v_s, _, eps, _ = p
@@ -225,8 +248,6 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         g_T = gravity_in_tray(roll, pitch, c.gravity)
         fictitious = inertial_acceleration(w, alpha, (x, y, c.com_height()), (vx, vy, 0.0))
         g_eff = [g_T[i] + fictitious[i] for i in range(3)]
-        # The normal force, speed and friction magnitude are lifted (see ObjectTrayModel.lift):
-        # the friction law's symbolic Jacobian is ~10x cheaper to evaluate that way.
         n = -g_eff[2]
         B, k = p[3], p[5]
         rho = c.contact_radius()
@@ -236,12 +257,12 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
             ay = (g_eff[1] + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B * vy
             return ax, ay
         if c.shape == "cylinder":
-            n = self.lift("normal", n)
+            n = c.gravity * self.lift("normal_over_g", n / c.gravity)
             ax = g_eff[0] - self._friction(vx, n, p, "x") - B * vx
             ay = (g_eff[1] + k * rho * alpha[0]) / (1.0 + k) - B * vy
             return ax, ay
         # Cube.
-        n = self.lift("normal", n)
+        n = c.gravity * self.lift("normal_over_g", n / c.gravity)
         if c.friction_direction == "per_axis":
             ax = g_eff[0] - self._friction(vx, n, p, "x") - B * vx
             ay = g_eff[1] - self._friction(vy, n, p, "y") - B * vy
@@ -249,8 +270,7 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         mu, ratio, v_s, _, eps, _ = p
         delta = c.speed_smoothing
         s = sqrt(vx * vx + vy * vy + delta * delta)
-        magnitude_over_s = self.lift(
-            "friction_over_speed", tanh(s / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)) / s)
-        ax = g_eff[0] - magnitude_over_s * vx - B * vx
-        ay = g_eff[1] - magnitude_over_s * vy - B * vy
+        magnitude_over_s = tanh(s / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)) / s
+        ax = g_eff[0] - self.lift("friction_x", magnitude_over_s * vx) - B * vx
+        ay = g_eff[1] - self.lift("friction_y", magnitude_over_s * vy) - B * vy
         return ax, ay

@@ -32,9 +32,8 @@ import typing
 
 import numpy as np
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions
-from pydrake.math import eq
 from pydrake.symbolic import Expression, Polynomial
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from dart_drake.dynamics.base import INTEGRATORS, NUM_INPUTS, NUM_STATES, ObjectTrayModel
 
@@ -72,21 +71,31 @@ class TrayTiltMpcConfig:
             bound holds exactly whenever it can; beyond that the problem stays feasible.
         max_consecutive_failures: After this many failed updates in a row, command a level
             tray (u = 0, status 2) until a solve succeeds again.
+        lift: Comma-separated quantities to transcribe as extra decision variables tied by
+            equality constraints: "model" (every ``ObjectTrayModel.lift`` of the model, or
+            name single ones such as "normal_over_g"), "accel" (each stage's object
+            acceleration), "stage" (each RK4 stage state). "" lifts nothing.
         ipopt_max_iter: Ipopt ``max_iter``.
         ipopt_tol: Ipopt ``tol``.
         ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
         ipopt_acceptable_iter: Ipopt ``acceptable_iter``.
         ipopt_max_cpu_time: Ipopt ``max_cpu_time``, s (a solve hitting it counts as failed).
+        ipopt_max_cpu_time_cold: ``max_cpu_time`` of each of the two solves of a cold start
+            (no warm start: the first update of an episode, or after a run of failures).
         ipopt_mu_strategy: Ipopt ``mu_strategy`` ("monotone" or "adaptive").
         ipopt_mu_init: Ipopt ``mu_init``.
         ipopt_bound_push: Ipopt ``bound_push`` (and ``bound_frac``).
         ipopt_spral_scaling: Ipopt ``spral_scaling`` (the wheel's only linear solver is SPRAL).
+        ipopt_spral_nemin: Ipopt ``spral_nemin`` (supernode amalgamation size; small is
+            faster for these small, banded KKT systems).
+        ipopt_constr_mult_init_max: Ipopt ``constr_mult_init_max``; 0 skips the least-squares
+            estimate of the initial multipliers (Drake passes no dual warm start anyway).
         ipopt_extra_options: Further Ipopt options; values that parse as int or float are
             passed as numbers, the rest as strings.
     """
 
-    time_step: float = 0.04
-    horizon: int = 25
+    time_step: float = 0.05
+    horizon: int = 16
     period: typing.Optional[float] = None
     integrator: str = "rk4"
     Qp: float = 250.0
@@ -102,16 +111,18 @@ class TrayTiltMpcConfig:
     v_max_penalty: float = 1000.0
     max_consecutive_failures: int = 5
     lift: str = "model,accel,stage"
-    group_constraints: bool = True
     ipopt_max_iter: int = 100
-    ipopt_tol: float = 1e-4
-    ipopt_acceptable_tol: float = 1e-3
-    ipopt_acceptable_iter: int = 5
+    ipopt_tol: float = 1e-3
+    ipopt_acceptable_tol: float = 1e-2
+    ipopt_acceptable_iter: int = 1
     ipopt_max_cpu_time: float = 0.5
+    ipopt_max_cpu_time_cold: float = 2.0
     ipopt_mu_strategy: str = "adaptive"
     ipopt_mu_init: float = 1e-2
     ipopt_bound_push: float = 1e-4
     ipopt_spral_scaling: str = "none"
+    ipopt_spral_nemin: int = 4
+    ipopt_constr_mult_init_max: float = 0.0
     ipopt_extra_options: typing.Dict[str, str] = dataclasses.field(default_factory=dict)
 
     @staticmethod
@@ -139,7 +150,7 @@ class TrayTiltMpcConfig:
             raise ValueError("TrayTiltMpcConfig.max_consecutive_failures must be >= 1, got "
                              f"{self.max_consecutive_failures!r}")
         positive = ("time_step", "u_max", "du_max", "v_max", "ipopt_tol", "ipopt_acceptable_tol",
-                    "ipopt_max_cpu_time", "ipopt_mu_init", "ipopt_bound_push")
+                    "ipopt_max_cpu_time", "ipopt_max_cpu_time_cold", "ipopt_mu_init", "ipopt_bound_push")
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_penalty")
         for name in positive + nonnegative:
@@ -168,6 +179,8 @@ class MpcSolution:
         decision_variables: The full decision vector (for warm starts).
         cost: Optimal cost (nan when not successful).
         solve_time_ms: Wall time of ``IpoptSolver.Solve``.
+        stopped_by_limit: Whether Ipopt stopped at its iteration or time limit (its last
+            iterate is then usually a good warm start although it is not a solution).
     """
 
     success: bool
@@ -177,6 +190,7 @@ class MpcSolution:
     decision_variables: np.ndarray
     cost: float
     solve_time_ms: float
+    stopped_by_limit: bool = False
 
 
 def _is_affine(e: Expression) -> bool:
@@ -184,18 +198,24 @@ def _is_affine(e: Expression) -> bool:
 
 
 class _SymbolicBackend:
-    """Transcription backend that creates decision variables and constraints."""
+    """Transcription backend that creates decision variables and constraints.
 
-    def __init__(self, prog: MathematicalProgram, kinds=("model", "accel", "stage"),
-                 group: bool = True):
+    Nonlinear residuals become one scalar ``ExpressionConstraint`` each; affine residuals are
+    collected and added per knot as one sparse ``LinearEqualityConstraint`` by :meth:`flush`.
+    (Measured: grouping the nonlinear rows of a knot into one vector constraint is ~2x
+    slower to evaluate, because Drake then differentiates every row with respect to the
+    union of the rows' variables; one binding per affine row costs ~1-2 us of overhead
+    each per evaluation.)
+    """
+
+    def __init__(self, prog: MathematicalProgram, lifted: tuple):
         self.prog = prog
-        self.kinds = kinds
-        self.group = group
+        self.lifted = lifted
         self.knot_vars: list = []
-        self._residuals: list = []
+        self._affine: list = []
 
     def lift(self, name, value, lower=-math.inf, upper=math.inf, kind="model"):
-        if kind not in self.kinds and name not in self.kinds:
+        if kind not in self.lifted and name not in self.lifted:
             return value
         z = self.prog.NewContinuousVariables(1, name)[0]
         self.add_equality(Expression(z) - value)
@@ -205,32 +225,27 @@ class _SymbolicBackend:
         return Expression(z)
 
     def add_equality(self, residual: Expression):
-        if self.group:
-            self._residuals.append(residual)
+        if _is_affine(residual):
+            self._affine.append(residual)
         else:
             self.prog.AddConstraint(residual, 0.0, 0.0)
 
     def flush(self):
-        """Adds the collected residuals: affine ones as one linear equality, the rest as one
-        nonlinear vector constraint."""
-        affine = [e for e in self._residuals if _is_affine(e)]
-        nonlinear = [e for e in self._residuals if not _is_affine(e)]
-        if affine:
-            self.prog.AddLinearEqualityConstraint(np.array(affine), np.zeros(len(affine)))
-        if nonlinear:
-            self.prog.AddConstraint(eq(np.array(nonlinear), 0.0))
-        self._residuals = []
+        if self._affine:
+            self.prog.AddLinearEqualityConstraint(np.array(self._affine),
+                                                  np.zeros(len(self._affine)))
+        self._affine = []
 
 
 class _NumericBackend:
     """Transcription backend that evaluates the same steps on floats, recording each lift."""
 
-    def __init__(self, kinds=("model", "accel", "stage")):
-        self.kinds = kinds
+    def __init__(self, lifted: tuple):
+        self.lifted = lifted
         self.knot_values: list = []
 
     def lift(self, name, value, lower=-math.inf, upper=math.inf, kind="model"):
-        if kind in self.kinds or name in self.kinds:
+        if kind in self.lifted or name in self.lifted:
             self.knot_values.append(float(value))
         return float(value)
 
@@ -271,11 +286,22 @@ class TrayTiltMpc(LeafSystem):
         c = self._config
         self._N = c.horizon
         self._shift = max(0, int(round(c.resolved_period() / c.time_step)))
-        self._lift_kinds = tuple(c.lift.split(",")) if c.lift else ()
-        self._group = c.group_constraints
-        self._build_program()
+        self._lifted = tuple(name.strip() for name in c.lift.split(",") if name.strip())
+        if c.integrator == "semi_implicit_euler":
+            # Semi-implicit Euler of the servo theta'' = -wn^2 theta - 2 zeta wn theta' is
+            # stable only while (wn dt)^2 + 4 zeta wn dt < 4.
+            wn, zeta = model.servo_natural_frequency, model.servo_damping_ratio
+            if (wn * c.time_step) ** 2 + 4.0 * zeta * wn * c.time_step >= 4.0:
+                raise ValueError(
+                    f"TrayTiltMpcConfig.time_step {c.time_step} is too long for "
+                    f"semi_implicit_euler with the servo wn={wn}, zeta={zeta} (unstable); "
+                    "use rk4 or a shorter step")
+        # numpy flags spurious "invalid value" warnings on object arrays of Variables.
+        with np.errstate(invalid="ignore"):
+            self._build_program()
         self._solver = IpoptSolver()
-        self._solver_options = self._make_solver_options()
+        self._solver_options = self._make_solver_options(c.ipopt_max_cpu_time)
+        self._cold_solver_options = self._make_solver_options(c.ipopt_max_cpu_time_cold)
 
         n_params = model.num_parameters()
         self._object_state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
@@ -285,8 +311,11 @@ class TrayTiltMpc(LeafSystem):
         self._u_index = self.DeclareDiscreteState(NUM_INPUTS)
         self._plan_index = self.DeclareDiscreteState((self._N + 1) * NUM_STATES)
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
-        # [has_solution flag, decision vector of the last successful solve]
+        # [flag, decision vector] of the last successful solve (replayed on failures) and of
+        # the last usable iterate (the next warm start; a solve stopped by the time or
+        # iteration limit leaves a good one).
         self._solution_index = self.DeclareDiscreteState(1 + self._prog.num_vars())
+        self._warm_index = self.DeclareDiscreteState(1 + self._prog.num_vars())
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
         self.DeclareStateOutputPort("status", self._status_index)
@@ -316,25 +345,27 @@ class TrayTiltMpc(LeafSystem):
 
     # ---- transcription ------------------------------------------------------------------
     def _step(self, backend, Xk, Uk, P):
-        """One integrator step, written once for the symbolic and the numeric backend.
+        """One step of the model's integrator (the formulas of
+        ``ObjectTrayModel.discrete_step``), written once for both backends.
 
-        Every stage state and acceleration goes through ``backend.lift``; the caller ties
-        the returned next state to the next knot.
+        Each stage evaluates ``model.continuous_dynamics`` with the model's lifts routed to
+        ``backend.lift``; the stage accelerations ("accel") and the RK4 stage states
+        ("stage") are lifted too. The caller ties the returned next state to knot k + 1.
         """
         model, dt = self._model, self._config.time_step
-        wn, zeta = model.servo_natural_frequency, model.servo_damping_ratio
-        wn2, c2 = wn * wn, 2.0 * zeta * wn
 
         def lifter(name, value, lower, upper):
             return backend.lift(name, value, lower, upper)
 
         def derivative(xs):
             with model.lifting(lifter):
-                ax, ay = model.object_acceleration(xs, Uk, P)
-            ax = backend.lift("ax", ax, kind="accel")
-            ay = backend.lift("ay", ay, kind="accel")
-            return [xs[2], xs[3], ax, ay, xs[6], xs[7],
-                    wn2 * (Uk[0] - xs[4]) - c2 * xs[6], wn2 * (Uk[1] - xs[5]) - c2 * xs[7]]
+                d = list(model.continuous_dynamics(xs, Uk, P))
+            d[2] = backend.lift("ax", d[2], kind="accel")
+            d[3] = backend.lift("ay", d[3], kind="accel")
+            return d
+
+        def stage(name, xs):
+            return [backend.lift(name, xs[i], kind="stage") for i in range(NUM_STATES)]
 
         Xk = list(Xk)
         if self._config.integrator == "semi_implicit_euler":
@@ -344,12 +375,9 @@ class TrayTiltMpc(LeafSystem):
             return [Xk[0] + dt * vx, Xk[1] + dt * vy, vx, vy,
                     Xk[4] + dt * wr, Xk[5] + dt * wp, wr, wp]
         k1 = derivative(Xk)
-        x2 = [backend.lift("rk2", kind="stage", value=Xk[i] + 0.5 * dt * k1[i]) for i in range(NUM_STATES)]
-        k2 = derivative(x2)
-        x3 = [backend.lift("rk3", kind="stage", value=Xk[i] + 0.5 * dt * k2[i]) for i in range(NUM_STATES)]
-        k3 = derivative(x3)
-        x4 = [backend.lift("rk4", kind="stage", value=Xk[i] + dt * k3[i]) for i in range(NUM_STATES)]
-        k4 = derivative(x4)
+        k2 = derivative(stage("rk2", [Xk[i] + 0.5 * dt * k1[i] for i in range(NUM_STATES)]))
+        k3 = derivative(stage("rk3", [Xk[i] + 0.5 * dt * k2[i] for i in range(NUM_STATES)]))
+        k4 = derivative(stage("rk4", [Xk[i] + dt * k3[i] for i in range(NUM_STATES)]))
         return [Xk[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
                 for i in range(NUM_STATES)]
 
@@ -366,7 +394,7 @@ class TrayTiltMpc(LeafSystem):
 
         knot_vars = []
         for k in range(N):
-            backend = _SymbolicBackend(prog, self._lift_kinds, self._group)
+            backend = _SymbolicBackend(prog, self._lifted)
             Xk = [Expression(v) for v in X[k]]
             Uk = [Expression(v) for v in U[k]]
             X_next = self._step(backend, Xk, Uk, P_expr)
@@ -378,16 +406,24 @@ class TrayTiltMpc(LeafSystem):
         self._knot_indices = np.array(
             [prog.FindDecisionVariableIndices(vs) for vs in knot_vars], dtype=int)
 
+        # The whole objective as one QuadraticCost and the du / soft-velocity rows as one
+        # LinearConstraint each: Drake's Ipopt wrapper pays a per-binding overhead per
+        # evaluation, which matters at ~1000 bindings.
         Q_state = np.diag([c.Qp, c.Qp, c.Qv, c.Qv, c.Q_tilt, c.Q_tilt, c.Q_tilt_rate,
                            c.Q_tilt_rate])
+        cost = Expression(0.0)
         for k in range(1, N + 1):
             scale = c.Q_N_scale if k == N else 1.0
             e = np.concatenate([X[k, 0:2] - goal, X[k, 2:]])
-            prog.AddQuadraticCost(scale * (e @ Q_state @ e), is_convex=True)
+            cost += scale * (e @ Q_state @ e)
+        du_rows = []
         for k in range(N):
             du = U[k] - (u_prev if k == 0 else U[k - 1])
-            prog.AddQuadraticCost(c.QR_u * (U[k] @ U[k]) + c.QR_du * (du @ du), is_convex=True)
-            prog.AddLinearConstraint(du, -c.du_max * np.ones(2), c.du_max * np.ones(2))
+            cost += c.QR_u * (U[k] @ U[k]) + c.QR_du * (du @ du)
+            du_rows.extend(du)
+        prog.AddQuadraticCost(cost, is_convex=True)
+        prog.AddLinearConstraint(np.array(du_rows), -c.du_max * np.ones(2 * N),
+                                 c.du_max * np.ones(2 * N))
         prog.AddBoundingBoxConstraint(-c.u_max, c.u_max, U.reshape(-1))
 
         # Soft velocity bound with an exact (L1) penalty: |v_k| <= v_max + slack_k, slack >= 0.
@@ -396,12 +432,12 @@ class TrayTiltMpc(LeafSystem):
         # infeasibility" in closed loop), and then no command is produced at all.
         slack = self._slack
         prog.AddBoundingBoxConstraint(0.0, math.inf, slack.reshape(-1))
-        for k in range(N):
-            for i in range(2):
-                v = X[k + 1, 2 + i]
-                prog.AddLinearConstraint(v - slack[k, i] <= c.v_max)
-                prog.AddLinearConstraint(v + slack[k, i] >= -c.v_max)
-        prog.AddLinearCost(c.v_max_penalty * np.ones(2 * N), 0.0, slack.reshape(-1))
+        v = X[1:, 2:4].reshape(-1)
+        s_flat = slack.reshape(-1)
+        prog.AddLinearConstraint(np.concatenate([v - s_flat, v + s_flat]),
+                                 np.concatenate([np.full(2 * N, -math.inf), np.full(2 * N, -c.v_max)]),
+                                 np.concatenate([np.full(2 * N, c.v_max), np.full(2 * N, math.inf)]))
+        prog.AddLinearCost(c.v_max_penalty * np.ones(2 * N), 0.0, s_flat)
         zeros = np.zeros
         self._x0_bounds = prog.AddBoundingBoxConstraint(zeros(8), zeros(8), X[0])
         nominal = model.nominal_parameters()
@@ -418,7 +454,7 @@ class TrayTiltMpc(LeafSystem):
         self._goal_indices = np.array(prog.FindDecisionVariableIndices(goal), dtype=int)
         self._u_prev_indices = np.array(prog.FindDecisionVariableIndices(u_prev), dtype=int)
 
-    def _make_solver_options(self) -> SolverOptions:
+    def _make_solver_options(self, max_cpu_time: float) -> SolverOptions:
         c = self._config
         options = SolverOptions()
         ipopt = IpoptSolver.id()
@@ -429,12 +465,14 @@ class TrayTiltMpc(LeafSystem):
             "acceptable_tol": c.ipopt_acceptable_tol,
             "acceptable_iter": c.ipopt_acceptable_iter,
             "max_iter": c.ipopt_max_iter,
-            "max_cpu_time": c.ipopt_max_cpu_time,
+            "max_cpu_time": max_cpu_time,
             "mu_strategy": c.ipopt_mu_strategy,
             "mu_init": c.ipopt_mu_init,
             "bound_push": c.ipopt_bound_push,
             "bound_frac": c.ipopt_bound_push,
             "spral_scaling": c.ipopt_spral_scaling,
+            "spral_nemin": c.ipopt_spral_nemin,
+            "constr_mult_init_max": c.ipopt_constr_mult_init_max,
         }
         for key, text in c.ipopt_extra_options.items():
             values[key] = _parse_option(text)
@@ -455,7 +493,7 @@ class TrayTiltMpc(LeafSystem):
         x = [float(v) for v in X0]
         P = [float(v) for v in params]
         for k in range(self._N):
-            backend = _NumericBackend(self._lift_kinds)
+            backend = _NumericBackend(self._lifted)
             u = [float(v) for v in U_guess[k]]
             x_next = self._step(backend, x, u, P)
             slack = np.maximum(0.0, np.abs(x_next[2:4]) - self._config.v_max)
@@ -485,14 +523,16 @@ class TrayTiltMpc(LeafSystem):
             params: Model parameters; ``None`` means nominal. Clipped to the model's bounds.
             u_prev: Command executed during the last step (for du_0); ``None`` means zero.
             initial_guess: Full decision vector (e.g. :meth:`shifted_guess` of a previous
-                ``MpcSolution.decision_variables``); ``None`` rolls the model out from X0
-                holding ``u_prev``.
+                ``MpcSolution.decision_variables``). ``None`` means a cold start: the model
+                is rolled out from X0 holding ``u_prev``, the problem is first solved with
+                ``model.smoothed_parameters(params)``, and that solution warm-starts the
+                real one (``solve_time_ms`` covers both).
 
         Returns:
             The solution (``success`` False on solver failure; X and U then hold Ipopt's
             last iterate).
         """
-        c, model = self._config, self._model
+        model = self._model
         X0 = np.asarray(X0, dtype=float).reshape(NUM_STATES)
         goal = np.asarray(goal, dtype=float).reshape(2)
         params = model.nominal_parameters() if params is None else np.asarray(params, float)
@@ -505,8 +545,22 @@ class TrayTiltMpc(LeafSystem):
                                np.full((self._N + 1, NUM_STATES), math.nan),
                                np.full((self._N, NUM_INPUTS), math.nan), nan, math.nan, 0.0)
         if initial_guess is None:
-            initial_guess = self.rollout_guess(X0, params, np.tile(u_prev, (self._N, 1)))
-        guess = np.array(initial_guess, dtype=float, copy=True)
+            guess = self.rollout_guess(X0, params, np.tile(u_prev, (self._N, 1)))
+            smoothed = np.clip(model.smoothed_parameters(params), model.parameter_lower_bounds(),
+                               model.parameter_upper_bounds())
+            options = self._cold_solver_options
+            if not np.array_equal(smoothed, params):
+                first = self._solve_once(X0, goal, smoothed, u_prev, guess, options)
+                if first.success or first.stopped_by_limit:
+                    guess = first.decision_variables
+                second = self._solve_once(X0, goal, params, u_prev, guess, options)
+                second.solve_time_ms += first.solve_time_ms
+                return second
+            return self._solve_once(X0, goal, params, u_prev, guess, options)
+        return self._solve_once(X0, goal, params, u_prev, initial_guess, self._solver_options)
+
+    def _solve_once(self, X0, goal, params, u_prev, guess, options) -> MpcSolution:
+        guess = np.array(guess, dtype=float, copy=True)
 
         self._x0_bounds.evaluator().set_bounds(X0, X0)
         self._goal_bounds.evaluator().set_bounds(goal, goal)
@@ -518,23 +572,26 @@ class TrayTiltMpc(LeafSystem):
         guess[self._P_indices] = params
 
         start = time.perf_counter()
-        result = self._solver.Solve(self._prog, guess, self._solver_options)
+        result = self._solver.Solve(self._prog, guess, options)
         solve_time_ms = 1e3 * (time.perf_counter() - start)
         z = result.GetSolution()
-        success = bool(result.is_success()) and bool(np.all(np.isfinite(z)))
+        finite = bool(np.all(np.isfinite(z)))
+        success = bool(result.is_success()) and finite
+        status_text = _status_text(result)
         return MpcSolution(
             success=success,
-            solver_status=_status_text(result),
+            solver_status=status_text,
             X=z[self._X_indices].reshape(self._N + 1, NUM_STATES),
             U=z[self._U_indices].reshape(self._N, NUM_INPUTS),
             decision_variables=z,
             cost=float(result.get_optimal_cost()) if success else math.nan,
             solve_time_ms=solve_time_ms,
+            stopped_by_limit=finite and not success and "exceeded" in status_text.lower(),
         )
 
     # ---- system -------------------------------------------------------------------------
     def _discrete_update(self, context, discrete_state) -> EventStatus:
-        c, N = self._config, self._N
+        c = self._config
         X0 = np.asarray(self._object_state_port.Eval(context), dtype=float)
         goal = np.asarray(self._goal_port.Eval(context), dtype=float)
         if self._parameters_port.HasValue(context):
@@ -545,16 +602,21 @@ class TrayTiltMpc(LeafSystem):
         status = np.array(context.get_discrete_state(self._status_index).get_value())
         stored = np.array(context.get_discrete_state(self._solution_index).get_value())
         have_previous, previous = stored[0] > 0.5, stored[1:]
+        warm = np.array(context.get_discrete_state(self._warm_index).get_value())
         consecutive, total, num_solves = int(status[2]), int(status[3]), int(status[4]) + 1
 
         solution = None
         solve_time_ms = 0.0
         inputs_finite = all(np.all(np.isfinite(v)) for v in (X0, goal, params))
         if inputs_finite:
-            guess = (self.shifted_guess(previous, self._shift * (consecutive + 1))
-                     if have_previous else None)
+            guess = self.shifted_guess(warm[1:], self._shift) if warm[0] > 0.5 else None
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess)
             solve_time_ms = solution.solve_time_ms
+            if solution.success or solution.stopped_by_limit:
+                discrete_state.set_value(
+                    self._warm_index, np.concatenate([[1.0], solution.decision_variables]))
+            else:
+                discrete_state.set_value(self._warm_index, np.zeros(warm.size))
 
         if solution is not None and solution.success:
             discrete_state.set_value(self._u_index, solution.U[0])
@@ -570,6 +632,8 @@ class TrayTiltMpc(LeafSystem):
         plan = np.array(context.get_discrete_state(self._plan_index).get_value())
         if consecutive >= c.max_consecutive_failures:
             code, u = STATUS_SAFE, np.zeros(NUM_INPUTS)
+            # Start the next attempt afresh rather than from a run of failed iterates.
+            discrete_state.set_value(self._warm_index, np.zeros(warm.size))
         elif not have_previous:
             # Nothing to replay yet: keep the tray level.
             code, u = STATUS_FALLBACK, np.zeros(NUM_INPUTS)
@@ -577,9 +641,11 @@ class TrayTiltMpc(LeafSystem):
             # Replay the last successful plan, advanced by the time since it was computed
             # (its final command is held once the plan is exhausted).
             code = STATUS_FALLBACK
-            shifted = self.shifted_guess(previous, self._shift * consecutive)
-            u = shifted[self._U_indices[:NUM_INPUTS]]
-            plan = shifted[self._X_indices]
+            j = self._shift * consecutive
+            X_plan = previous[self._X_indices].reshape(self._N + 1, NUM_STATES)
+            U_plan = previous[self._U_indices].reshape(self._N, NUM_INPUTS)
+            u = U_plan[min(j, self._N - 1)]
+            plan = X_plan[np.minimum(np.arange(self._N + 1) + j, self._N)].reshape(-1)
         discrete_state.set_value(self._u_index, u)
         discrete_state.set_value(self._plan_index, plan)
         discrete_state.set_value(self._status_index, np.array(

@@ -1,0 +1,436 @@
+"""Tests of dart_drake.dynamics: tray kinematics, the physics model and its scalar types."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RollPitchYaw
+from pydrake.symbolic import Expression, MakeVectorContinuousVariable
+
+from dart_drake.dynamics import (
+    NUM_STATES,
+    STATE_NAMES,
+    PhysicsModelConfig,
+    PhysicsObjectTrayModel,
+    gravity_in_tray,
+    tray_angular_acceleration,
+    tray_angular_velocity,
+)
+
+G = 9.81
+SHAPES = ("cube", "cylinder", "sphere")
+
+
+def make_model(**kwargs) -> PhysicsObjectTrayModel:
+    return PhysicsObjectTrayModel(PhysicsModelConfig(**kwargs))
+
+
+def hold_command(model, X) -> np.ndarray:
+    """The command for which the servo acceleration is zero at X."""
+    c = 2.0 * model.servo_damping_ratio / model.servo_natural_frequency
+    return np.array([X[4] + c * X[6], X[5] + c * X[7]])
+
+
+def command_for_tilt_acceleration(model, X, roll_acc, pitch_acc) -> np.ndarray:
+    wn2 = model.servo_natural_frequency**2
+    return hold_command(model, X) + np.array([roll_acc, pitch_acc]) / wn2
+
+
+def accel(model, X, u=None, params=None) -> np.ndarray:
+    X = np.asarray(X, dtype=float)
+    u = hold_command(model, X) if u is None else u
+    params = model.nominal_parameters() if params is None else params
+    return np.array(model.object_acceleration(X, u, params), dtype=float)
+
+
+def state(x=0.0, y=0.0, vx=0.0, vy=0.0, roll=0.0, pitch=0.0, roll_rate=0.0, pitch_rate=0.0):
+    return np.array([x, y, vx, vy, roll, pitch, roll_rate, pitch_rate])
+
+
+class TestTrayKinematics:
+    @pytest.mark.parametrize("roll, pitch", [(0.2, -0.3), (-0.5, 0.4), (0.0, 0.6)])
+    def test_gravity_in_tray_matches_rotation_matrix(self, roll, pitch):
+        R_WT = RollPitchYaw(roll, pitch, 0.0).ToRotationMatrix()
+        expected = R_WT.inverse().multiply(np.array([0.0, 0.0, -G]))
+        np.testing.assert_allclose(gravity_in_tray(roll, pitch, G), expected, atol=1e-12)
+        # The closed form quoted in the conventions.
+        np.testing.assert_allclose(
+            expected,
+            [G * math.sin(pitch), -G * math.cos(pitch) * math.sin(roll),
+             -G * math.cos(pitch) * math.cos(roll)], atol=1e-12)
+
+    def test_angular_velocity_matches_rotation_derivative(self):
+        roll, pitch, roll_rate, pitch_rate, h = 0.3, -0.4, 0.7, -1.1, 1e-6
+
+        def R(t):
+            return RollPitchYaw(roll + roll_rate * t, pitch + pitch_rate * t, 0.0) \
+                .ToRotationMatrix().matrix()
+
+        # [w_T]x = R^T dR/dt.
+        W = R(0.0).T @ (R(h) - R(-h)) / (2 * h)
+        w_fd = [W[2, 1], W[0, 2], W[1, 0]]
+        np.testing.assert_allclose(tray_angular_velocity(roll, pitch, roll_rate, pitch_rate),
+                                   w_fd, atol=1e-8)
+        # Not (roll_rate, pitch_rate, 0): the pitch axis is the world y axis.
+        assert abs(w_fd[2] - (-pitch_rate * math.sin(roll))) < 1e-8
+
+    def test_angular_acceleration_is_derivative_of_angular_velocity(self):
+        q0 = np.array([0.3, -0.4])
+        qd0 = np.array([0.7, -1.1])
+        qdd = np.array([3.0, -5.0])
+        h = 1e-5
+
+        def w(t):
+            q = q0 + qd0 * t + 0.5 * qdd * t * t
+            qd = qd0 + qdd * t
+            return np.array(tray_angular_velocity(q[0], q[1], qd[0], qd[1]))
+
+        np.testing.assert_allclose(
+            tray_angular_acceleration(q0[0], qd0[0], qd0[1], qdd[0], qdd[1]),
+            (w(h) - w(-h)) / (2 * h), atol=1e-7)
+
+
+class TestClosedForm:
+    @pytest.mark.parametrize("shape", SHAPES)
+    def test_level_tray_at_rest_has_zero_acceleration(self, shape):
+        model = make_model(shape=shape, friction=0.1)
+        for x, y in [(0.0, 0.0), (0.12, -0.08)]:
+            np.testing.assert_array_equal(accel(model, state(x=x, y=y)), [0.0, 0.0])
+        Xdot = model.continuous_dynamics(state(), np.zeros(2), model.nominal_parameters())
+        np.testing.assert_array_equal(Xdot, np.zeros(NUM_STATES))
+
+    @pytest.mark.parametrize("direction", ["isotropic", "per_axis"])
+    def test_sliding_cube_on_static_tilt(self, direction):
+        mu, theta = 0.1, 0.3
+        model = make_model(shape="cube", friction=mu, friction_direction=direction)
+        # Well past break-away: v = 0.5 m/s >> eps = 0.02 and v_s = 0.01 m/s.
+        down = accel(model, state(vx=0.5, pitch=theta))
+        up = accel(model, state(vx=-0.5, pitch=theta))
+        # |v| is smoothed as sqrt(v^2 + delta^2): relative error <= delta^2 / (2 v^2) = 2e-6.
+        tol = 1e-5
+        np.testing.assert_allclose(down, [G * math.sin(theta) - mu * G * math.cos(theta), 0.0],
+                                   atol=tol)
+        np.testing.assert_allclose(up, [G * math.sin(theta) + mu * G * math.cos(theta), 0.0],
+                                   atol=tol)
+        # The same along y for a roll (positive roll pushes toward -y).
+        side = accel(model, state(vy=-0.5, roll=theta))
+        np.testing.assert_allclose(side, [0.0, -G * math.sin(theta) + mu * G * math.cos(theta)],
+                                   atol=tol)
+
+    def test_isotropic_friction_brakes_a_diagonal_slide_like_an_axial_one(self):
+        mu, speed = 0.2, 0.3
+        iso = make_model(shape="cube", friction=mu)
+        per_axis = make_model(shape="cube", friction=mu, friction_direction="per_axis")
+        v = speed / math.sqrt(2.0)
+        X = state(vx=v, vy=v)
+        np.testing.assert_allclose(np.linalg.norm(accel(iso, X)), mu * G, rtol=1e-4)
+        np.testing.assert_allclose(np.linalg.norm(accel(per_axis, X)), math.sqrt(2) * mu * G,
+                                   rtol=1e-4)
+
+    def test_stribeck_curve(self):
+        mu, ratio, v_s, eps, B = 0.1, 2.0, 0.05, 0.001, 0.5
+        model = make_model(shape="cube", friction=mu, stiction_ratio=ratio, stribeck_velocity=v_s,
+                           tanh_eps=eps, viscous_damping=B, friction_direction="per_axis")
+        F_c = mu * G
+        for v in (0.003, 0.01, 0.05, 0.3):
+            s = math.sqrt(v * v + model.config.speed_smoothing**2)
+            expected = math.tanh(v / eps) * (F_c + (ratio - 1) * F_c * math.exp(-s / v_s)) + B * v
+            np.testing.assert_allclose(-accel(model, state(vx=v))[0], expected, rtol=1e-12)
+        # The stiction peak: just past eps the friction is close to F_s, far past v_s it has
+        # dropped to F_c (plus the viscous part).
+        assert -accel(model, state(vx=0.005))[0] > 0.9 * ratio * F_c
+        np.testing.assert_allclose(-accel(model, state(vx=1.0))[0], F_c + B * 1.0, rtol=1e-6)
+
+    def test_static_friction_threshold_by_simulation(self):
+        """Below the friction angle the cube only creeps at v* = eps atanh(tan/mu)."""
+        mu, eps, T, dt = 0.1, 0.002, 1.0, 1e-3
+        model = make_model(shape="cube", friction=mu, tanh_eps=eps, speed_smoothing=1e-6)
+
+        def slide(theta):
+            X = state(pitch=theta)
+            u = hold_command(model, X)
+            for _ in range(int(T / dt)):
+                X = model.discrete_step(X, u, model.nominal_parameters(), dt)
+            return X
+
+        below, above = slide(math.atan(0.8 * mu)), slide(math.atan(1.2 * mu))
+        creep = eps * math.atanh(0.8)
+        np.testing.assert_allclose(below[2], creep, rtol=1e-3)
+        assert below[0] < creep * T
+        a = G * math.cos(math.atan(1.2 * mu)) * (1.2 * mu - mu)
+        np.testing.assert_allclose(above[0], 0.5 * a * T * T, rtol=0.03)
+        assert above[0] > 40 * below[0]
+
+    @pytest.mark.parametrize("theta", [0.1, -0.25])
+    def test_rolling_sphere(self, theta):
+        model = make_model(shape="sphere", friction=0.1)
+        np.testing.assert_allclose(accel(model, state(pitch=theta)), [5 / 7 * G * math.sin(theta), 0],
+                                   atol=1e-12)
+        np.testing.assert_allclose(accel(model, state(roll=theta)), [0, -5 / 7 * G * math.sin(theta)],
+                                   atol=1e-12)
+
+    def test_cylinder_rolls_across_and_slides_along_its_axis(self):
+        mu, theta = 0.1, 0.2
+        model = make_model(shape="cylinder", friction=mu)
+        np.testing.assert_allclose(accel(model, state(roll=theta)), [0, -2 / 3 * G * math.sin(theta)],
+                                   atol=1e-12)
+        np.testing.assert_allclose(accel(model, state(vx=0.5, pitch=theta)),
+                                   [G * math.sin(theta) - mu * G * math.cos(theta), 0.0], atol=1e-9)
+        # Rolling is frictionless in y whatever mu is.
+        np.testing.assert_allclose(
+            accel(make_model(shape="cylinder", friction=0.5), state(vy=0.3, roll=theta))[1],
+            -2 / 3 * G * math.sin(theta), atol=1e-12)
+
+    @pytest.mark.parametrize("shape", SHAPES)
+    def test_sign_convention(self, shape):
+        model = make_model(shape=shape, friction=0.1)
+        ax, ay = accel(model, state(pitch=0.3))
+        assert ax > 0 and abs(ay) < 1e-12
+        ax, ay = accel(model, state(roll=0.3))
+        assert ay < 0 and abs(ax) < 1e-12
+
+    def test_centrifugal_acceleration_of_a_constant_roll_rate(self):
+        w, y = 2.0, 0.1
+        model = make_model(shape="cube", friction=0.0)
+        h = model.config.com_height()
+        ax, ay = accel(model, state(y=y, roll_rate=w))
+        np.testing.assert_allclose([ax, ay], [0.0, w * w * y], atol=1e-12)
+        # The same rate about the pitch axis flings along x, and also lifts the normal force
+        # by w^2 h, which a frictional object feels as a larger Coulomb force.
+        np.testing.assert_allclose(accel(model, state(x=-y, pitch_rate=w)), [-w * w * y, 0],
+                                   atol=1e-12)
+        # The object sits above the rotation axis, so the same centrifugal term unloads it:
+        # n = g - w^2 h; sliding across the axis adds the Coriolis term 2 w vy to n.
+        mu, v = 0.2, 0.5
+        rough = make_model(shape="cube", friction=mu, speed_smoothing=1e-6)
+        np.testing.assert_allclose(accel(rough, state(vx=v, roll_rate=w)),
+                                   [-mu * (G - w * w * h), 0.0], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(accel(rough, state(vy=-v, roll_rate=w)),
+                                   [0.0, mu * (G - w * w * h - 2 * w * v)], rtol=1e-9, atol=1e-12)
+
+    def test_euler_acceleration_of_a_roll_acceleration(self):
+        alpha = 40.0
+        X = state()
+        cube = make_model(shape="cube", friction=0.0)
+        h = cube.config.com_height()
+        u = command_for_tilt_acceleration(cube, X, alpha, 0.0)
+        # The tray rotates about its CoM, below the object: a positive roll acceleration
+        # moves the surface under the object toward -y, so it slides toward +y.
+        np.testing.assert_allclose(accel(cube, X, u), [0.0, alpha * h], atol=1e-12)
+        sphere = make_model(shape="sphere")
+        rho, k = sphere.config.contact_radius(), 0.4
+        h = sphere.config.com_height()
+        u = command_for_tilt_acceleration(sphere, X, alpha, 0.0)
+        np.testing.assert_allclose(accel(sphere, X, u), [0.0, alpha * (h + k * rho) / (1 + k)],
+                                   atol=1e-12)
+        u = command_for_tilt_acceleration(sphere, X, 0.0, alpha)
+        np.testing.assert_allclose(accel(sphere, X, u), [-alpha * (h + k * rho) / (1 + k), 0.0],
+                                   atol=1e-12)
+
+    @pytest.mark.parametrize("mu", [0.0, 0.15])
+    def test_cube_motion_is_consistent_with_newton_in_the_world_frame(self, mu):
+        """Integrate in T, map to W, differentiate twice: the contact force (a_W - g_W) must
+        be the model's normal force along Tz plus its friction force in the plane."""
+        model = make_model(shape="cube", friction=mu)
+        params = model.nominal_parameters()
+        h_com = model.config.com_height()
+        dt, steps = 2e-4, 2500
+        X = state(x=0.05, y=-0.03, vx=0.2, vy=0.1, roll=0.1, pitch=-0.2, roll_rate=1.0,
+                  pitch_rate=-2.0)
+
+        def u_of(t):
+            return np.array([0.3 * math.sin(4 * t), -0.2 + 0.4 * math.cos(3 * t)])
+
+        states = [X]
+        for i in range(steps):
+            X = model.discrete_step(X, u_of(i * dt), params, dt)
+            states.append(X)
+
+        def p_W(X):
+            R = RollPitchYaw(X[4], X[5], 0.0).ToRotationMatrix().matrix()
+            return R @ np.array([X[0], X[1], h_com]), R
+
+        checked = 0
+        for i in range(200, steps - 1, 300):
+            # The central difference averages the two steps around t_i, whose (held) commands
+            # differ; the tilt acceleration is affine in u, so evaluate at their mean.
+            u_mid = 0.5 * (u_of((i - 1) * dt) + u_of(i * dt))
+            a_W = (p_W(states[i + 1])[0] - 2 * p_W(states[i])[0] + p_W(states[i - 1])[0]) / dt**2
+            _, R = p_W(states[i])
+            contact_T = R.T @ (a_W - np.array([0.0, 0.0, -G]))
+            recorded = {}
+
+            def recorder(name, value, lower, upper):
+                recorded[name] = value
+                return value
+
+            with model.lifting(recorder):
+                model.object_acceleration(states[i], u_mid, params)
+            friction = np.array([recorded["friction_x"], recorded["friction_y"]])
+            np.testing.assert_allclose(contact_T[:2], -friction, atol=1e-4)
+            np.testing.assert_allclose(contact_T[2], G * recorded["normal_over_g"], atol=1e-4)
+            checked += 1
+        assert checked >= 7
+
+
+class TestScalarTypes:
+    @pytest.mark.parametrize("shape, direction",
+                             [("cube", "isotropic"), ("cube", "per_axis"), ("cylinder", "isotropic"),
+                              ("sphere", "isotropic")])
+    def test_autodiff_matches_central_differences(self, shape, direction):
+        model = make_model(shape=shape, friction=0.12, stiction_ratio=1.5, viscous_damping=0.3,
+                           friction_direction=direction)
+        rng = np.random.default_rng(3)
+        X = np.array([0.05, -0.04, 0.08, -0.05, 0.1, -0.15, 0.6, -0.9]) + 0.01 * rng.normal(size=8)
+        u = np.array([0.2, -0.1])
+        p = model.nominal_parameters()
+        z0 = np.concatenate([X, u, p])
+
+        def f(z):
+            return model.continuous_dynamics(z[:8], z[8:10], z[10:])
+
+        z_ad = InitializeAutoDiff(z0).reshape(-1)
+        y_ad = f(z_ad)
+        np.testing.assert_allclose(ExtractValue(y_ad).reshape(-1), f(z0), rtol=1e-14)
+        J_ad = ExtractGradient(y_ad)
+        J_fd = np.zeros_like(J_ad)
+        for j in range(z0.size):
+            h = 1e-6 * max(1.0, abs(z0[j]))
+            zp, zm = z0.copy(), z0.copy()
+            zp[j] += h
+            zm[j] -= h
+            J_fd[:, j] = (f(zp) - f(zm)) / (2 * h)
+        np.testing.assert_allclose(J_ad, J_fd, rtol=1e-5, atol=1e-5)
+        # Sensitivities that must be exactly zero.
+        k_column = 10 + model.parameter_index("rolling_inertia")
+        mu_column = 10 + model.parameter_index("mu")
+        if shape == "cube":
+            assert np.all(J_ad[:, k_column] == 0.0)
+        if shape == "sphere":
+            assert np.all(J_ad[:, mu_column] == 0.0)
+
+    @pytest.mark.parametrize("shape", SHAPES)
+    @pytest.mark.parametrize("method", ["rk4", "semi_implicit_euler"])
+    def test_symbolic_evaluation_equals_float(self, shape, method):
+        model = make_model(shape=shape, friction=0.1, stiction_ratio=1.3)
+        Xs = MakeVectorContinuousVariable(8, "X")
+        us = MakeVectorContinuousVariable(2, "u")
+        ps = MakeVectorContinuousVariable(model.num_parameters(), "p")
+        step = model.discrete_step(Xs, us, ps, 0.02, method)
+        assert step.dtype == object and isinstance(step[0], Expression)
+        X = np.array([0.03, -0.02, 0.1, 0.05, -0.1, 0.2, 0.4, -0.3])
+        u = np.array([-0.2, 0.3])
+        p = model.nominal_parameters()
+        env = {**dict(zip(Xs, X)), **dict(zip(us, u)), **dict(zip(ps, p))}
+        symbolic = np.array([e.Evaluate(env) for e in step])
+        np.testing.assert_allclose(symbolic, model.discrete_step(X, u, p, 0.02, method),
+                                   rtol=1e-12, atol=1e-14)
+
+    def test_lifting_is_transparent_on_floats(self):
+        model = make_model(shape="cube")
+        X = state(vx=0.1, vy=-0.05, roll=0.1, pitch=0.2, roll_rate=0.3)
+        names = []
+
+        def recorder(name, value, lower, upper):
+            names.append(name)
+            return value
+
+        plain = accel(model, X)
+        with model.lifting(recorder):
+            lifted = accel(model, X)
+        np.testing.assert_array_equal(plain, lifted)
+        assert names == ["normal_over_g", "friction_x", "friction_y"]
+        assert model.lift("anything", 3.0) == 3.0  # the recorder is gone again
+
+
+class TestIntegrators:
+    def test_orders_of_accuracy(self):
+        model = make_model(shape="sphere")
+        X0 = state(vx=0.05, roll=0.1)
+        u = np.array([0.2, -0.3])
+        p = model.nominal_parameters()
+
+        def run(dt, method, T=0.4):
+            X = X0
+            for _ in range(int(round(T / dt))):
+                X = model.discrete_step(X, u, p, dt, method)
+            return X
+
+        ref = run(1e-4, "rk4")
+        e1, e2 = (np.linalg.norm(run(dt, "rk4") - ref) for dt in (0.01, 0.005))
+        assert 12 < e1 / e2 < 20  # fourth order
+        e1, e2 = (np.linalg.norm(run(dt, "semi_implicit_euler") - ref) for dt in (0.002, 0.001))
+        assert 1.7 < e1 / e2 < 2.3  # first order
+
+    def test_servo_follows_the_command(self):
+        model = make_model(shape="cube")
+        X = state()
+        u = np.array([0.1, -0.2])
+        for _ in range(200):
+            X = model.discrete_step(X, u, model.nominal_parameters(), 0.005)
+        np.testing.assert_allclose(X[4:6], u, atol=1e-6)
+        np.testing.assert_allclose(X[6:8], 0.0, atol=1e-5)
+
+    def test_unknown_method_and_wrong_sizes(self):
+        model = make_model()
+        with pytest.raises(ValueError, match="method"):
+            model.discrete_step(state(), np.zeros(2), model.nominal_parameters(), 0.01, "euler")
+        with pytest.raises(ValueError, match="params"):
+            model.continuous_dynamics(state(), np.zeros(2), np.zeros(3))
+        with pytest.raises(ValueError, match="X"):
+            model.continuous_dynamics(np.zeros(7), np.zeros(2), model.nominal_parameters())
+
+
+class TestConfigAndParameters:
+    @pytest.mark.parametrize("field, value", [
+        ("shape", "pyramid"), ("mass", 0.0), ("mass", -1.0), ("friction", -0.1),
+        ("cube_edge", 0.0), ("sphere_radius", -0.02), ("cylinder_length", 0.0),
+        ("gravity", math.nan), ("tanh_eps", math.inf), ("servo_natural_frequency", 0.0),
+        ("stiction_ratio", 0.5), ("friction_direction", "diagonal"), ("viscous_damping", -1.0),
+    ])
+    def test_validation_names_the_field(self, field, value):
+        with pytest.raises(ValueError, match=f"PhysicsModelConfig.{field}"):
+            PhysicsModelConfig(**{field: value})
+        config = PhysicsModelConfig()
+        setattr(config, field, value)  # as yaml_load_typed would
+        with pytest.raises(ValueError, match=field):
+            PhysicsObjectTrayModel(config)
+
+    def test_yaml_round_trip(self):
+        config = yaml_load_typed(schema=PhysicsModelConfig,
+                                 data="shape: cylinder\nfriction: 0.05\nmass: 2.0\n")
+        assert (config.shape, config.friction, config.mass) == ("cylinder", 0.05, 2.0)
+        again = yaml_load_typed(schema=PhysicsModelConfig, data=yaml_dump_typed(config))
+        assert again == config
+
+    @pytest.mark.parametrize("shape, k", [("cube", 0.0), ("cylinder", 0.5), ("sphere", 0.4)])
+    def test_parameter_vector(self, shape, k):
+        model = make_model(shape=shape, friction=0.2, tanh_eps=0.03, viscous_damping=0.1)
+        assert model.parameter_names() == ("mu", "stiction_ratio", "stribeck_velocity",
+                                           "viscous_damping", "tanh_eps", "rolling_inertia")
+        assert model.num_parameters() == 6
+        np.testing.assert_array_equal(model.nominal_parameters(), [0.2, 1.0, 0.01, 0.1, 0.03, k])
+        lower, upper = model.parameter_lower_bounds(), model.parameter_upper_bounds()
+        assert np.all(lower <= model.nominal_parameters())
+        assert np.all(model.nominal_parameters() <= upper)
+        assert np.all(lower[[2, 4]] > 0)  # v_s and eps divide
+        assert model.parameter_index("tanh_eps") == 4
+        with pytest.raises(KeyError):
+            model.parameter_index("mass")
+
+    def test_heights(self):
+        assert make_model(shape="cube").config.com_height() == pytest.approx(0.03)
+        assert make_model(shape="sphere").config.com_height() == pytest.approx(0.03)
+        assert make_model(shape="cylinder", cylinder_radius=0.03).config.com_height() == \
+            pytest.approx(0.035)
+
+    def test_config_is_copied(self):
+        config = PhysicsModelConfig(friction=0.1)
+        model = PhysicsObjectTrayModel(config)
+        config.friction = 0.3
+        assert model.nominal_parameters()[0] == 0.1
+        assert dataclasses.asdict(model.config)["friction"] == 0.1
+        assert STATE_NAMES[4:6] == ("roll", "pitch")

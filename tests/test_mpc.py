@@ -1,0 +1,279 @@
+"""Tests of dart_drake.systems.mpc: the program, closed-loop convergence and the LeafSystem."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from dart_drake.dynamics import PhysicsModelConfig, PhysicsObjectTrayModel
+from dart_drake.systems.mpc import (
+    STATUS_FALLBACK,
+    STATUS_FIELDS,
+    STATUS_OK,
+    STATUS_SAFE,
+    TrayTiltMpc,
+    TrayTiltMpcConfig,
+)
+
+GOAL = np.array([0.1, 0.0])
+
+
+def make_model(shape="cube", **kwargs):
+    return PhysicsObjectTrayModel(PhysicsModelConfig(shape=shape, mass=1.0, friction=0.1, **kwargs))
+
+
+@pytest.fixture(scope="module")
+def cube_mpc():
+    return TrayTiltMpc(make_model("cube"))
+
+
+class ObjectTrayPlant(LeafSystem):
+    """The model itself as a plant: integrates it with RK4 under the held tilt command.
+
+    Input ``tilt_command`` (2); output ``object_state`` (8), the held discrete state.
+    """
+
+    def __init__(self, model, time_step=0.005, X0=None):
+        super().__init__()
+        self._model = model
+        self._dt = time_step
+        self._u = self.DeclareVectorInputPort("tilt_command", 2)
+        index = self.DeclareDiscreteState(np.zeros(8) if X0 is None else np.asarray(X0, float))
+        self.DeclareStateOutputPort("object_state", index)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=time_step, offset_sec=0.0,
+                                                update=self._step)
+
+    def _step(self, context, discrete_state):
+        X = context.get_discrete_state_vector().get_value()
+        u = self._u.Eval(context)
+        discrete_state.set_value(
+            self._model.discrete_step(X, u, self._model.nominal_parameters(), self._dt))
+
+
+class TestConfig:
+    @pytest.mark.parametrize("field, value", [
+        ("horizon", 0), ("time_step", 0.0), ("u_max", -0.1), ("Qp", -1.0), ("v_max", math.nan),
+        ("integrator", "euler"), ("max_consecutive_failures", 0), ("period", -0.1),
+        ("ipopt_tol", 0.0),
+    ])
+    def test_validation_names_the_field(self, field, value):
+        config = TrayTiltMpcConfig()
+        setattr(config, field, value)
+        with pytest.raises(ValueError, match=f"TrayTiltMpcConfig.{field}"):
+            config.validate()
+
+    def test_unstable_semi_implicit_step_is_rejected(self):
+        with pytest.raises(ValueError, match="time_step"):
+            TrayTiltMpc(make_model(), TrayTiltMpcConfig(integrator="semi_implicit_euler",
+                                                        time_step=0.05))
+
+    def test_paper_preset_and_yaml(self):
+        paper = TrayTiltMpcConfig.paper()
+        assert (paper.time_step, paper.horizon, paper.Qp, paper.Qv, paper.QR_u, paper.QR_du,
+                paper.u_max) == (0.002, 20, 250.0, 2.0, 0.2, 0.2, 0.6)
+        config = yaml_load_typed(schema=TrayTiltMpcConfig,
+                                 data="horizon: 12\nipopt_extra_options: {print_level: '0'}\n")
+        assert config.horizon == 12 and config.ipopt_extra_options == {"print_level": "0"}
+        assert yaml_load_typed(schema=TrayTiltMpcConfig, data=yaml_dump_typed(config)) == config
+        assert config.resolved_period() == config.time_step
+
+
+class TestSolve:
+    def test_first_plan_from_rest(self, cube_mpc):
+        mpc, model = cube_mpc, cube_mpc.model
+        c = mpc.config
+        X0 = np.zeros(8)
+        sol = mpc.solve(X0, GOAL)
+        assert sol.success, sol.solver_status
+        assert sol.X.shape == (c.horizon + 1, 8) and sol.U.shape == (c.horizon, 2)
+        np.testing.assert_array_equal(sol.X[0], X0)
+        # Toward +x: pitch up, no roll.
+        assert sol.U[0, 1] > 0.05 and abs(sol.U[0, 0]) < 1e-3
+        assert np.all(np.abs(sol.U) <= c.u_max + 1e-6)
+        du = np.diff(np.vstack([np.zeros(2), sol.U]), axis=0)
+        assert np.all(np.abs(du) <= c.du_max + 1e-6)
+        # The plan obeys the model's own RK4 step to Ipopt's constraint tolerance.
+        p = model.nominal_parameters()
+        for k in range(c.horizon):
+            np.testing.assert_allclose(
+                model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-4)
+        # It gets to the goal within the 0.8 s horizon.
+        assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
+
+    def test_parameters_change_the_plan(self, cube_mpc):
+        model = cube_mpc.model
+        slippery = model.nominal_parameters()
+        rough = slippery.copy()
+        rough[model.parameter_index("mu")] = 0.3
+        a, b = cube_mpc.solve(np.zeros(8), GOAL, slippery), cube_mpc.solve(np.zeros(8), GOAL, rough)
+        assert a.success and b.success
+        # More friction needs more tilt.
+        assert b.U[:4, 1].sum() > a.U[:4, 1].sum() + 0.05
+
+    def test_non_finite_input_does_not_call_the_solver(self, cube_mpc):
+        X0 = np.zeros(8)
+        X0[2] = math.nan
+        sol = cube_mpc.solve(X0, GOAL)
+        assert not sol.success and sol.solve_time_ms == 0.0
+        assert "non-finite" in sol.solver_status
+
+    def test_shifted_guess(self, cube_mpc):
+        z = np.arange(cube_mpc.num_decision_variables(), dtype=float)
+        shifted = cube_mpc.shifted_guess(z, 1)
+        N = cube_mpc.horizon
+        X_of = lambda v: v[cube_mpc._X_indices].reshape(N + 1, 8)  # noqa: E731
+        U_of = lambda v: v[cube_mpc._U_indices].reshape(N, 2)  # noqa: E731
+        np.testing.assert_array_equal(U_of(shifted)[:-1], U_of(z)[1:])
+        np.testing.assert_array_equal(U_of(shifted)[-1], U_of(z)[-1])
+        np.testing.assert_array_equal(X_of(shifted)[1:-1], X_of(z)[2:])
+        np.testing.assert_array_equal(X_of(shifted)[0], X_of(z)[0])  # X0 is not a knot var
+
+
+def closed_loop(mpc, plant_model, goal, T, substeps=10):
+    """Runs solve() in a loop against the model integrated with RK4 substeps."""
+    c = mpc.config
+    X, u, warm = np.zeros(8), np.zeros(2), None
+    errors, fails = [], 0
+    for _ in range(int(round(T / c.time_step))):
+        guess = mpc.shifted_guess(warm, 1) if warm is not None else None
+        sol = mpc.solve(X, goal, None, u, initial_guess=guess)
+        if sol.success or sol.stopped_by_limit:
+            warm = sol.decision_variables
+        if sol.success:
+            u = sol.U[0]
+        else:
+            fails += 1
+        for _ in range(substeps):
+            X = plant_model.discrete_step(X, u, plant_model.nominal_parameters(),
+                                          c.time_step / substeps)
+        errors.append(np.linalg.norm(X[:2] - goal))
+    return np.array(errors), fails
+
+
+class TestClosedLoop:
+    @pytest.mark.parametrize("shape, goal", [
+        ("cube", (0.1, 0.0)), ("cylinder", (0.0, -0.1)), ("sphere", (-0.0707, 0.0707))])
+    def test_reaches_the_goal_within_a_millimetre(self, shape, goal):
+        """1 kg, mu 0.1, from the centre to a goal 0.1 m away: |e| < 1 mm from t = 2 s to 3 s
+        (measured ~1 s with these defaults)."""
+        model = make_model(shape)
+        mpc = TrayTiltMpc(model)
+        errors, fails = closed_loop(mpc, model, np.array(goal), T=3.0)
+        steps_per_s = int(round(1.0 / mpc.config.time_step))
+        assert np.all(errors[2 * steps_per_s - 1:] < 1e-3), errors[::steps_per_s // 4]
+        assert fails <= 3
+
+
+class TestLeafSystem:
+    def test_ports(self, cube_mpc):
+        N = cube_mpc.horizon
+        inputs = {cube_mpc.get_input_port(i).get_name(): cube_mpc.get_input_port(i).size()
+                  for i in range(cube_mpc.num_input_ports())}
+        outputs = {cube_mpc.get_output_port(i).get_name(): cube_mpc.get_output_port(i).size()
+                   for i in range(cube_mpc.num_output_ports())}
+        assert inputs == {"object_state": 8, "goal": 2, "parameters": 6}
+        assert outputs == {"tilt_command": 2, "planned_trajectory": (N + 1) * 8, "status": 5}
+        assert len(STATUS_FIELDS) == 5
+
+    def test_outputs_hold_the_last_solve(self, cube_mpc):
+        mpc = cube_mpc
+        period = mpc.config.resolved_period()
+        context = mpc.CreateDefaultContext()
+        X0 = np.array([0.01, -0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        mpc.GetInputPort("object_state").FixValue(context, X0)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        out = lambda name: mpc.GetOutputPort(name).Eval(context)  # noqa: E731
+        np.testing.assert_array_equal(out("tilt_command"), [0.0, 0.0])
+        np.testing.assert_array_equal(out("status"), np.zeros(5))
+
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(0.5 * period)  # the update at t = 0
+        first = mpc.solve(X0, GOAL, None, np.zeros(2))
+        assert first.success
+        np.testing.assert_allclose(out("tilt_command"), first.U[0], atol=1e-12)
+        np.testing.assert_allclose(out("planned_trajectory"), first.X.reshape(-1), atol=1e-12)
+        status = out("status")
+        assert status[0] == STATUS_OK and status[1] > 0.0
+        np.testing.assert_array_equal(status[2:], [0, 0, 1])
+
+        # Held: a new input changes nothing until the next update.
+        X1 = X0 + np.array([0.002, 0, 0.01, 0, 0, 0.01, 0, 0])
+        mpc.GetInputPort("object_state").FixValue(context, X1)
+        np.testing.assert_allclose(out("tilt_command"), first.U[0], atol=1e-12)
+
+        simulator.AdvanceTo(1.5 * period)  # the update at t = period, warm-started
+        second = mpc.solve(X1, GOAL, None, first.U[0],
+                           initial_guess=mpc.shifted_guess(first.decision_variables, 1))
+        np.testing.assert_allclose(out("tilt_command"), second.U[0], atol=1e-12)
+        np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 0, 2])
+
+    def test_failures_fall_back_then_level_the_tray(self):
+        config = TrayTiltMpcConfig(max_consecutive_failures=3)
+        mpc = TrayTiltMpc(make_model("cube"), config)
+        period = config.resolved_period()
+        context = mpc.CreateDefaultContext()
+        state_port = mpc.GetInputPort("object_state")
+        state_port.FixValue(context, np.zeros(8))
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        out = lambda name: mpc.GetOutputPort(name).Eval(context)  # noqa: E731
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(0.5 * period)
+        good = mpc.solve(np.zeros(8), GOAL, None, np.zeros(2))
+        np.testing.assert_allclose(out("tilt_command"), good.U[0], atol=1e-12)
+
+        bad = np.zeros(8)
+        bad[0] = math.nan
+        state_port.FixValue(context, bad)
+        expected = [
+            # status, solve_ms, consecutive, total, solves; command
+            ([STATUS_FALLBACK, 0.0, 1, 1, 2], good.U[1]),
+            ([STATUS_FALLBACK, 0.0, 2, 2, 3], good.U[2]),
+            ([STATUS_SAFE, 0.0, 3, 3, 4], np.zeros(2)),
+            ([STATUS_SAFE, 0.0, 4, 4, 5], np.zeros(2)),
+        ]
+        for i, (status, u) in enumerate(expected):
+            simulator.AdvanceTo((i + 1.5) * period)
+            np.testing.assert_array_equal(out("status"), status)
+            np.testing.assert_allclose(out("tilt_command"), u, atol=1e-12)
+        # The last fallback (two periods after the good solve) published the plan shifted by
+        # two knots, its end repeated; the safe updates leave it as it was.
+        N = mpc.horizon
+        np.testing.assert_allclose(out("planned_trajectory").reshape(N + 1, 8),
+                                   good.X[np.minimum(np.arange(N + 1) + 2, N)], atol=1e-12)
+
+        # A finite state again: the next solve succeeds and the counter resets.
+        state_port.FixValue(context, np.zeros(8))
+        simulator.AdvanceTo(5.5 * period)
+        np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 4, 6])
+
+    def test_closed_loop_diagram(self):
+        model = make_model("cube")
+        builder = DiagramBuilder()
+        mpc = builder.AddNamedSystem("mpc", TrayTiltMpc(model))
+        plant = builder.AddNamedSystem("plant", ObjectTrayPlant(model))
+        goal = builder.AddNamedSystem("goal", ConstantVectorSource(GOAL))
+        params = builder.AddNamedSystem("params", ConstantVectorSource(model.nominal_parameters()))
+        builder.Connect(plant.get_output_port(), mpc.GetInputPort("object_state"))
+        builder.Connect(goal.get_output_port(), mpc.GetInputPort("goal"))
+        builder.Connect(params.get_output_port(), mpc.GetInputPort("parameters"))
+        builder.Connect(mpc.GetOutputPort("tilt_command"), plant.get_input_port())
+        builder.ExportOutput(mpc.GetOutputPort("status"), "status")
+        diagram = builder.Build()
+        graph = diagram.GetGraphvizString()
+        for port in ("object_state", "goal", "parameters", "tilt_command", "planned_trajectory"):
+            assert port in graph
+
+        simulator = Simulator(diagram)
+        simulator.AdvanceTo(2.0)
+        context = diagram.GetMutableSubsystemContext(plant, simulator.get_mutable_context())
+        X = plant.get_output_port().Eval(context)
+        assert np.linalg.norm(X[:2] - GOAL) < 1e-3
+        status = diagram.GetOutputPort("status").Eval(simulator.get_context())
+        period = mpc.config.resolved_period()
+        # Updates at t = 0, period, ..., strictly before 2.0 s.
+        assert status[4] == pytest.approx(round(2.0 / period))
+        assert status[0] == STATUS_OK and status[3] <= 3
