@@ -194,12 +194,14 @@ class Scenario:
 
 
 def reachable_half_extents(scenario: Scenario) -> tuple[float, float]:
-    """Half extents of the region of p_TO where the whole object footprint (at any yaw)
-    stays on the tray surface."""
+    """Half extents of the region of p_TO where the object's footprint (at its initial
+    yaw, axis-aligned for yaw 0) stays on the tray surface. The paper's goals, up to
+    0.12 m from the centre in any direction, lie inside it for all three objects."""
     obj = scenario.object
     fx, fy = obj.footprint_half_extents()
-    radius = float(np.hypot(fx, fy))
-    return (scenario.tray.size[0] / 2 - radius, scenario.tray.size[1] / 2 - radius)
+    c, s = abs(np.cos(obj.initial_yaw)), abs(np.sin(obj.initial_yaw))
+    fx, fy = c * fx + s * fy, s * fx + c * fy
+    return (scenario.tray.size[0] / 2 - fx, scenario.tray.size[1] / 2 - fy)
 
 
 def scenarios_dir() -> Path:

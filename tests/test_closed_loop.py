@@ -106,3 +106,11 @@ def test_run_json_has_the_keys(tmp_path):
     assert rc == (0 if data["status"] == "ok" else 1)
     for name in ("error.png", "tilt.png", "path.png", "episode.npz"):
         assert (out / name).exists()
+
+
+def test_dual_arm_pmpc_brings_the_cube_to_the_goal():
+    log = run_episode(_scenario("dual_arm", "cube", duration=8.0), "pmpc")
+    summary = episode_summary(log)
+    assert log.status == "ok", log.reason
+    assert summary["steady_state_error_m"] <= 5e-3, summary
+    assert np.all(np.abs(log.tau) <= np.tile([50, 50, 30, 30, 30, 20, 20], 2) + 1e-6)

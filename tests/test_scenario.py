@@ -1,5 +1,6 @@
 """Scenario loading, dumping and validation."""
 
+import numpy as np
 import pytest
 
 from dart_drake.objects import ConfigError
@@ -59,6 +60,13 @@ def test_missing_file_is_a_clear_error(tmp_path):
 def test_reachable_area_accounts_for_the_footprint():
     s = Scenario()
     hx, hy = reachable_half_extents(s)
-    r = (2 * 0.025**2) ** 0.5
-    assert hx == pytest.approx(0.2 - r)
-    assert hy == pytest.approx(0.15 - r)
+    assert hx == pytest.approx(0.2 - 0.025)
+    assert hy == pytest.approx(0.15 - 0.025)
+    s.object.initial_yaw = np.pi / 4  # the cube's footprint grows to its half diagonal
+    hx, hy = reachable_half_extents(s)
+    assert hy == pytest.approx(0.15 - 0.025 * 2**0.5)
+    # Every paper goal (radius <= 0.12 m) is on the tray for every shape at yaw 0.
+    for shape, size in (("cube", 0.05), ("cylinder", 0.025), ("sphere", 0.025)):
+        s = Scenario()
+        s.object.shape, s.object.size = shape, size
+        assert min(reachable_half_extents(s)) >= 0.12

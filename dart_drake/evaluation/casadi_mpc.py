@@ -28,17 +28,13 @@ class _Translator:
     def __init__(self, ca, var_map):
         self.ca = ca
         self.var_map = var_map  # Variable.get_id() -> SX
-        self.memo = {}
 
-    def __call__(self, e: Expression):
-        key = e.get_hash()
-        bucket = self.memo.setdefault(key, [])
-        for other, value in bucket:
-            if other.EqualTo(e):
-                return value
-        value = self._convert(e)
-        bucket.append((e, value))
-        return value
+    def __call__(self, e):
+        if not isinstance(e, Expression):
+            e = Expression(e)
+        # pydrake Expressions are not hashable; the MPC's lifted transcription keeps each
+        # expression small, so a plain tree walk is cheap enough for a one-off build.
+        return self._convert(e)
 
     def _convert(self, e):
         ca = self.ca
@@ -96,13 +92,12 @@ class CasadiProgram:
         tr = _Translator(ca, var_map)
 
         def sym_eval(binding):
-            vars_ = [Expression(v) for v in binding.variables()]
-            return binding.evaluator().Eval(np.array(vars_, dtype=object))
+            return binding.evaluator().Eval(binding.variables())
 
         f = 0
         for binding in prog.GetAllCosts():
             for term in np.atleast_1d(sym_eval(binding)):
-                f = f + tr(Expression(term))
+                f = f + tr(term)
         self._box = []
         g, self._rows = [], []
         for binding in prog.GetAllConstraints():
@@ -112,7 +107,7 @@ class CasadiProgram:
                 continue
             values = np.atleast_1d(sym_eval(binding))
             start = len(g)
-            g.extend(tr(Expression(v)) for v in values)
+            g.extend(tr(v) for v in values)
             self._rows.append((binding, start, len(values)))
         self.num_constraints = len(g)
         options = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
@@ -146,3 +141,43 @@ class CasadiProgram:
         ms = (time.perf_counter() - start) * 1e3
         success = bool(self.solver.stats()["success"])
         return np.asarray(sol["x"]).ravel(), success, ms
+
+
+def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 40) -> dict:
+    """Re-solves the MPC problem at states of an episode with Drake + Ipopt and with the
+    same program in CasADi + Ipopt (exact Hessian), warm-started alike.
+
+    The states, goal, parameters and previous commands are the episode's own at its MPC
+    solve instants (up to `max_states` of them, evenly spaced). Returns median/p99 times
+    and the ratio drake / casadi of the medians, or ``{"casadi": "not installed"}``.
+    """
+    try:
+        _casadi()
+    except ImportError:
+        return {"casadi": "not installed"}
+    from dart_drake.closed_loop import MakeMpcModel
+    from dart_drake.systems.mpc import TrayTiltMpc
+    model = MakeMpcModel(scenario, method)
+    mpc = TrayTiltMpc(model, scenario.mpc)
+    counts = log.mpc_status[:, 4]
+    first = np.nonzero(np.r_[True, np.diff(counts) > 0] & (counts > 0))[0]
+    picks = first[np.linspace(0, len(first) - 1, min(max_states, len(first))).astype(int)]
+    casadi_program = None
+    drake_ms, casadi_ms, cost_gap = [], [], []
+    guess = None
+    for i in picks:
+        u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
+        params = log.parameters[i] if log.parameters.size else None
+        sol = mpc.solve(log.object_state[i], log.goal, params, u_prev, initial_guess=guess)
+        if casadi_program is None:
+            casadi_program = CasadiProgram(mpc.prog())
+        prog = mpc.prog()
+        x0 = prog.GetInitialGuess(prog.decision_variables())
+        x_ca, ok, ms = casadi_program.solve(np.nan_to_num(x0))
+        drake_ms.append(sol.solve_time_ms)
+        casadi_ms.append(ms)
+        guess = sol.decision_variables if sol.success else None
+    d, c = np.median(drake_ms), np.median(casadi_ms)
+    return {"casadi_ms_median": float(c), "casadi_ms_p99": float(np.percentile(casadi_ms, 99)),
+            "drake_resolve_ms_median": float(d), "ratio": float(d / c) if c > 0 else None,
+            "compared_states": int(len(picks))}

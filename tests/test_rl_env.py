@@ -1,0 +1,85 @@
+"""The LMPC training env, its reward, and the smoke training run."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dart_drake.rl.env import (FRICTIONS, MASSES, RewardConfig, TrainingEnvConfig, TrayReward,
+                               randomized_scenario, sample_goal)
+from dart_drake.scenario import Scenario, reachable_half_extents
+
+
+def test_reward_by_hand():
+    c = RewardConfig()
+    dut = TrayReward(c, 0.016, (0.2, 0.15))
+    x = np.zeros(8)
+    x[:4] = [0.11, 0.0, 0.01, 0.0]
+    r = dut.reward(x, [0.1, 0.0], [0.1, 0.0], [0.05, 0.0])
+    e2, v2 = 0.01**2, 0.01**2
+    expected = (math.exp(-e2 / (2 * c.sigma_p**2)) * (c.w_p + c.w_v * math.exp(-v2 / (
+        2 * c.sigma_v**2))) - c.w_du * 0.05 - c.w_dist * 0.01) * c.scale
+    assert r == pytest.approx(expected)
+    # At the goal and at rest: the success bonus; off the tray: the penalty.
+    at_goal = np.zeros(8)
+    at_goal[:2] = [0.1, 0.0]
+    assert dut.reward(at_goal, [0.1, 0.0], [0, 0], [0, 0]) == pytest.approx(
+        (c.w_p + c.w_v + c.success_bonus) * c.scale)
+    off = np.zeros(8)
+    off[0] = 0.25
+    assert dut.reward(off, [0.1, 0.0], [0, 0], [0, 0]) < -c.off_tray_penalty * c.scale + 1e-9
+    assert dut.reward(np.full(8, np.nan), [0.1, 0], [0, 0], [0, 0]) == \
+        -c.off_tray_penalty * c.scale
+
+
+def test_reward_system_holds_the_value_and_the_previous_command():
+    dut = TrayReward(RewardConfig(), 0.016, (0.2, 0.15))
+    context = dut.CreateDefaultContext()
+    x = np.zeros(8)
+    dut.GetInputPort("object_state").FixValue(context, x)
+    dut.GetInputPort("goal").FixValue(context, [0.1, 0.0])
+    dut.GetInputPort("tilt_command").FixValue(context, [0.2, 0.0])
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
+    expected = dut.reward(x, [0.1, 0.0], [0.2, 0.0], [0.0, 0.0])
+    assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(expected)
+    np.testing.assert_array_equal(context.get_discrete_state_vector().value()[1:], [0.2, 0])
+
+
+def test_domain_randomisation_covers_the_grid_and_goals_stay_on_the_tray():
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(400):
+        s = randomized_scenario(Scenario(), TrainingEnvConfig(), rng)
+        s.validate()
+        seen.add((s.object.shape, s.object.mass, s.object.friction))
+        r = np.hypot(*s.goal)
+        assert 0.08 <= r <= 0.12
+        hx, hy = reachable_half_extents(s)
+        assert abs(s.goal[0]) <= hx and abs(s.goal[1]) <= hy
+    assert len(seen) == 3 * len(MASSES) * len(FRICTIONS) == 18
+    a = [sample_goal(np.random.default_rng(5)) for _ in range(2)]
+    assert a[0] == a[1]  # reproducible from the seed
+
+
+def test_env_passes_gymnasium_check_env():
+    pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    from dart_drake.rl.env import make_training_env
+    env = make_training_env(config=TrainingEnvConfig(episode_seconds=0.3))
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == env.observation_space.shape
+    obs, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+    assert np.isfinite(reward) and not terminated
+
+
+def test_smoke_training_writes_a_policy_that_loads(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from dart_drake.cli import main
+    from dart_drake.rl.policy import load_policy
+    assert main(["train", "--smoke", "--out", str(tmp_path)]) == 0
+    policy = load_policy(tmp_path / "policy.pt")
+    assert policy.obs_dim == 50 and policy.act_dim == 10
+    assert (tmp_path / "progress.csv").exists()
+    assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
