@@ -167,16 +167,15 @@ class TestClosedForm:
     @pytest.mark.parametrize("theta", [0.1, -0.25])
     def test_rolling_sphere(self, theta):
         model = make_model(shape="sphere", friction=0.1)
-        np.testing.assert_allclose(accel(model, state(pitch=theta)), [5 / 7 * G * math.sin(theta), 0],
-                                   atol=1e-12)
-        np.testing.assert_allclose(accel(model, state(roll=theta)), [0, -5 / 7 * G * math.sin(theta)],
-                                   atol=1e-12)
+        a = 5 / 7 * G * math.sin(theta)
+        np.testing.assert_allclose(accel(model, state(pitch=theta)), [a, 0], atol=1e-12)
+        np.testing.assert_allclose(accel(model, state(roll=theta)), [0, -a], atol=1e-12)
 
     def test_cylinder_rolls_across_and_slides_along_its_axis(self):
         mu, theta = 0.1, 0.2
         model = make_model(shape="cylinder", friction=mu)
-        np.testing.assert_allclose(accel(model, state(roll=theta)), [0, -2 / 3 * G * math.sin(theta)],
-                                   atol=1e-12)
+        np.testing.assert_allclose(accel(model, state(roll=theta)),
+                                   [0, -2 / 3 * G * math.sin(theta)], atol=1e-12)
         np.testing.assert_allclose(accel(model, state(vx=0.5, pitch=theta)),
                                    [G * math.sin(theta) - mu * G * math.cos(theta), 0.0], atol=1e-9)
         # Rolling is frictionless in y whatever mu is.
@@ -278,8 +277,8 @@ class TestClosedForm:
 
 class TestScalarTypes:
     @pytest.mark.parametrize("shape, direction",
-                             [("cube", "isotropic"), ("cube", "per_axis"), ("cylinder", "isotropic"),
-                              ("sphere", "isotropic")])
+                             [("cube", "isotropic"), ("cube", "per_axis"),
+                              ("cylinder", "isotropic"), ("sphere", "isotropic")])
     def test_autodiff_matches_central_differences(self, shape, direction):
         model = make_model(shape=shape, friction=0.12, stiction_ratio=1.5, viscous_damping=0.3,
                            friction_direction=direction)
@@ -346,6 +345,30 @@ class TestScalarTypes:
         assert model.lift("anything", 3.0) == 3.0  # the recorder is gone again
 
 
+    def test_lifting_reaches_wrapped_models(self):
+        inner = make_model(shape="cylinder")
+
+        class Wrapped(type(inner).__mro__[1]):  # ObjectTrayModel
+            def parameter_specs(self):
+                return inner.parameter_specs()
+
+            def object_acceleration(self, X, u, params):
+                ax, ay = inner.object_acceleration(X, u, params)
+                return 2.0 * ax, 2.0 * ay
+
+        outer = Wrapped(inner.servo_natural_frequency, inner.servo_damping_ratio)
+        names = []
+
+        def recorder(name, value, lower, upper):
+            names.append(name)
+            return value
+
+        with outer.lifting(recorder):
+            outer.object_acceleration(state(vx=0.1, pitch=0.1), np.zeros(2),
+                                      outer.nominal_parameters())
+        assert names == ["normal_over_g", "friction_x"]
+
+
 class TestIntegrators:
     def test_orders_of_accuracy(self):
         model = make_model(shape="sphere")
@@ -382,6 +405,36 @@ class TestIntegrators:
             model.continuous_dynamics(state(), np.zeros(2), np.zeros(3))
         with pytest.raises(ValueError, match="X"):
             model.continuous_dynamics(np.zeros(7), np.zeros(2), model.nominal_parameters())
+
+
+class TestStepRegularisation:
+    def test_eps_floor(self):
+        model = make_model(shape="cube", friction=0.2, stiction_ratio=1.5, tanh_eps=0.02)
+        p = model.nominal_parameters()
+        i = model.parameter_index("tanh_eps")
+        for dt, method, c in [(0.05, "rk4", 2.0), (0.02, "semi_implicit_euler", 1.0)]:
+            adjusted = model.parameters_for_step(p, dt, method)
+            np.testing.assert_allclose(adjusted[i], 1.5 * 0.2 * G * dt / c, rtol=1e-12)
+            np.testing.assert_array_equal(np.delete(adjusted, i), np.delete(p, i))
+        # A step the smoothing already resolves is left alone.
+        np.testing.assert_array_equal(model.parameters_for_step(p, 0.002, "rk4"), p)
+
+    def test_floor_makes_the_step_stable_at_rest(self):
+        """RK4 of dv/dt = -(mu g / eps) v near v = 0 amplifies by R(-mu g dt / eps)."""
+        mu, eps, dt, v0 = 0.2, 0.02, 0.05, 1e-6
+        model = make_model(shape="cube", friction=mu, tanh_eps=eps, speed_smoothing=1e-12)
+        X = state(vx=v0)
+        u = hold_command(model, X)
+        raw = model.discrete_step(X, u, model.nominal_parameters(), dt)
+
+        def R(z):
+            return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+
+        np.testing.assert_allclose(raw[2], R(-mu * G * dt / eps) * v0, rtol=1e-3)
+        assert abs(raw[2]) > 10 * v0
+        fixed = model.discrete_step(X, u, model.parameters_for_step(
+            model.nominal_parameters(), dt), dt)
+        np.testing.assert_allclose(fixed[2], R(-2.0) * v0, rtol=1e-3)
 
 
 class TestConfigAndParameters:

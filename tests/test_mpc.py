@@ -26,9 +26,17 @@ def make_model(shape="cube", **kwargs):
     return PhysicsObjectTrayModel(PhysicsModelConfig(shape=shape, mass=1.0, friction=0.1, **kwargs))
 
 
+def config_for_tests(**kwargs) -> TrayTiltMpcConfig:
+    """The default config with generous Ipopt time caps: a solve that hits a CPU-time cap
+    on a loaded machine would make results depend on the load (iteration counts do not)."""
+    kwargs.setdefault("ipopt_max_cpu_time", 3.0)
+    kwargs.setdefault("ipopt_max_cpu_time_cold", 6.0)
+    return TrayTiltMpcConfig(**kwargs)
+
+
 @pytest.fixture(scope="module")
 def cube_mpc():
-    return TrayTiltMpc(make_model("cube"))
+    return TrayTiltMpc(make_model("cube"), config_for_tests())
 
 
 class ObjectTrayPlant(LeafSystem):
@@ -96,13 +104,26 @@ class TestSolve:
         assert np.all(np.abs(sol.U) <= c.u_max + 1e-6)
         du = np.diff(np.vstack([np.zeros(2), sol.U]), axis=0)
         assert np.all(np.abs(du) <= c.du_max + 1e-6)
-        # The plan obeys the model's own RK4 step to Ipopt's constraint tolerance.
-        p = model.nominal_parameters()
+        # The plan obeys the model's own RK4 step to Ipopt's constraint tolerance, with the
+        # friction smoothing raised to what the step resolves.
+        p = model.parameters_for_step(model.nominal_parameters(), c.time_step, "rk4")
+        assert p[model.parameter_index("tanh_eps")] > model.nominal_parameters()[4]
         for k in range(c.horizon):
             np.testing.assert_allclose(
                 model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-4)
         # It gets to the goal within the 0.8 s horizon.
         assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
+
+    def test_semi_implicit_plan_obeys_the_model(self):
+        model = make_model("sphere")
+        mpc = TrayTiltMpc(model, config_for_tests(integrator="semi_implicit_euler", time_step=0.02,
+                                             horizon=20))
+        sol = mpc.solve(np.zeros(8), GOAL)
+        assert sol.success, sol.solver_status
+        for k in range(mpc.horizon):
+            np.testing.assert_allclose(
+                model.discrete_step(sol.X[k], sol.U[k], model.nominal_parameters(), 0.02,
+                                    "semi_implicit_euler"), sol.X[k + 1], atol=1e-4)
 
     def test_parameters_change_the_plan(self, cube_mpc):
         model = cube_mpc.model
@@ -159,12 +180,22 @@ class TestClosedLoop:
         ("cube", (0.1, 0.0)), ("cylinder", (0.0, -0.1)), ("sphere", (-0.0707, 0.0707))])
     def test_reaches_the_goal_within_a_millimetre(self, shape, goal):
         """1 kg, mu 0.1, from the centre to a goal 0.1 m away: |e| < 1 mm from t = 2 s to 3 s
-        (measured ~1 s with these defaults)."""
+        (measured 0.75-1.05 s with these defaults)."""
         model = make_model(shape)
-        mpc = TrayTiltMpc(model)
+        mpc = TrayTiltMpc(model, config_for_tests())
         errors, fails = closed_loop(mpc, model, np.array(goal), T=3.0)
         steps_per_s = int(round(1.0 / mpc.config.time_step))
         assert np.all(errors[2 * steps_per_s - 1:] < 1e-3), errors[::steps_per_s // 4]
+        assert fails <= 3
+
+    def test_rough_cube(self):
+        """mu 0.2 needs the step-regularised friction (measured: 1.9-2.1 s to 1 mm, 0.3 mm
+        left over because the MPC's model creeps where the plant's sticks)."""
+        model = PhysicsObjectTrayModel(PhysicsModelConfig(shape="cube", mass=1.0, friction=0.2))
+        mpc = TrayTiltMpc(model, config_for_tests())
+        errors, fails = closed_loop(mpc, model, GOAL, T=3.5)
+        steps_per_s = int(round(1.0 / mpc.config.time_step))
+        assert np.all(errors[int(2.5 * steps_per_s) - 1:] < 1e-3), errors[::steps_per_s // 4]
         assert fails <= 3
 
 
@@ -212,7 +243,7 @@ class TestLeafSystem:
         np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 0, 2])
 
     def test_failures_fall_back_then_level_the_tray(self):
-        config = TrayTiltMpcConfig(max_consecutive_failures=3)
+        config = config_for_tests(max_consecutive_failures=3)
         mpc = TrayTiltMpc(make_model("cube"), config)
         period = config.resolved_period()
         context = mpc.CreateDefaultContext()
@@ -253,7 +284,7 @@ class TestLeafSystem:
     def test_closed_loop_diagram(self):
         model = make_model("cube")
         builder = DiagramBuilder()
-        mpc = builder.AddNamedSystem("mpc", TrayTiltMpc(model))
+        mpc = builder.AddNamedSystem("mpc", TrayTiltMpc(model, config_for_tests()))
         plant = builder.AddNamedSystem("plant", ObjectTrayPlant(model))
         goal = builder.AddNamedSystem("goal", ConstantVectorSource(GOAL))
         params = builder.AddNamedSystem("params", ConstantVectorSource(model.nominal_parameters()))

@@ -14,18 +14,24 @@ from dart_drake.dynamics.base import (
     tray_angular_velocity,
 )
 from dart_drake.dynamics.physics import (
+    FRICTION_DIRECTIONS,
     SHAPES,
+    SOLID_ROLLING_INERTIA,
+    TRAY_HALF_THICKNESS,
     PhysicsModelConfig,
     PhysicsObjectTrayModel,
 )
 
 __all__ = [
+    "FRICTION_DIRECTIONS",
     "INPUT_NAMES",
     "INTEGRATORS",
     "NUM_INPUTS",
     "NUM_STATES",
     "SHAPES",
+    "SOLID_ROLLING_INERTIA",
     "STATE_NAMES",
+    "TRAY_HALF_THICKNESS",
     "ObjectTrayModel",
     "ParameterSpec",
     "PhysicsModelConfig",

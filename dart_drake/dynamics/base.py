@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import abc
 import contextlib
+import contextvars
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
@@ -48,6 +49,10 @@ NUM_STATES = len(STATE_NAMES)
 INPUT_NAMES = ("roll_cmd", "pitch_cmd")
 NUM_INPUTS = len(INPUT_NAMES)
 INTEGRATORS = ("rk4", "semi_implicit_euler")
+
+# The lifter installed by ObjectTrayModel.lifting(); shared by all models so that a model
+# wrapping another (e.g. a nominal model plus a learned residual) is lifted throughout.
+_ACTIVE_LIFTER = contextvars.ContextVar("dart_drake_active_lifter", default=None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,7 +193,6 @@ class ObjectTrayModel(abc.ABC):
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate parameter names in {names}")
         self._specs = specs
-        self._lifter = None
 
     # ---- parameters -------------------------------------------------------------------
     @abc.abstractmethod
@@ -222,6 +226,16 @@ class ObjectTrayModel(abc.ABC):
         on a smooth problem; its solution then warm-starts the real one. The default is the
         identity; models with stiff terms (e.g. friction smoothed over a small velocity)
         override it.
+        """
+        return np.array(params, dtype=float)
+
+    def parameters_for_step(self, params, dt: float, method: str = "rk4") -> np.ndarray:
+        """``params`` with numerical regularisations raised to what a step of ``dt`` resolves.
+
+        A stiff but purely numerical term (e.g. friction smoothed over a velocity eps, whose
+        slope at rest is ~ mu g / eps) makes ``discrete_step(..., dt, method)`` unstable once
+        slope * dt exceeds the integrator's stability limit; an optimiser using that step as
+        its transition then plans on garbage. The default is the identity.
         """
         return np.array(params, dtype=float)
 
@@ -310,16 +324,21 @@ class ObjectTrayModel(abc.ABC):
         An optimiser uses it to replace large shared subexpressions by new decision variables
         (plus an equality constraint), which keeps each symbolic constraint, and the symbolic
         Jacobian Drake derives from it, small; a recorder uses it to log the values of those
-        subexpressions on floats.
+        subexpressions on floats. The lifter applies to every model evaluated inside the
+        block, so lifts of a wrapped model are routed to it too.
         """
-        previous, self._lifter = self._lifter, lifter
+        token = _ACTIVE_LIFTER.set(lifter)
         try:
             yield
         finally:
-            self._lifter = previous
+            _ACTIVE_LIFTER.reset(token)
 
     def lift(self, name: str, value, lower: float = -math.inf, upper: float = math.inf):
         """Marks ``value`` as a shared intermediate quantity; identity unless lifting is active.
+
+        Lift quantities of order one (e.g. n/g rather than n, a force rather than a force
+        over a speed that can be tiny): Ipopt's steps in a lifted variable scale with it, and
+        a badly scaled one cost 5-10x more iterations when it was tried.
 
         Args:
             name: Short label of the quantity (for variable names and diagnostics).
@@ -328,9 +347,10 @@ class ObjectTrayModel(abc.ABC):
                 used to keep an optimiser's iterates inside the model's domain.
             upper: Likewise.
         """
-        if self._lifter is None:
+        lifter = _ACTIVE_LIFTER.get()
+        if lifter is None:
             return value
-        return self._lifter(name, value, lower, upper)
+        return lifter(name, value, lower, upper)
 
     def _params(self, params) -> list:
         return as_scalars(params, self.num_parameters(), "params")

@@ -136,7 +136,8 @@ class PhysicsModelConfig:
             ValueError: naming the offending field and its value.
         """
         if self.shape not in SHAPES:
-            raise ValueError(f"PhysicsModelConfig.shape must be one of {SHAPES}, got {self.shape!r}")
+            raise ValueError(
+                f"PhysicsModelConfig.shape must be one of {SHAPES}, got {self.shape!r}")
         if self.friction_direction not in FRICTION_DIRECTIONS:
             raise ValueError(
                 "PhysicsModelConfig.friction_direction must be one of "
@@ -146,18 +147,22 @@ class PhysicsModelConfig:
             value = getattr(self, field.name)
             if field.type is float:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ValueError(f"PhysicsModelConfig.{field.name} must be a number, got {value!r}")
+                    raise ValueError(
+                        f"PhysicsModelConfig.{field.name} must be a number, got {value!r}")
                 if not math.isfinite(value):
-                    raise ValueError(f"PhysicsModelConfig.{field.name} must be finite, got {value!r}")
+                    raise ValueError(
+                        f"PhysicsModelConfig.{field.name} must be finite, got {value!r}")
         positive = ("mass", "cube_edge", "sphere_radius", "cylinder_radius", "cylinder_length",
                     "gravity", "servo_natural_frequency", "servo_damping_ratio",
                     "stribeck_velocity", "tanh_eps", "speed_smoothing")
         for name in positive:
             if getattr(self, name) <= 0:
-                raise ValueError(f"PhysicsModelConfig.{name} must be > 0, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"PhysicsModelConfig.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("friction", "viscous_damping"):
             if getattr(self, name) < 0:
-                raise ValueError(f"PhysicsModelConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"PhysicsModelConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if self.stiction_ratio < 1.0:
             raise ValueError(
                 f"PhysicsModelConfig.stiction_ratio must be >= 1, got {self.stiction_ratio!r}"
@@ -228,6 +233,27 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         i = self.parameter_index("tanh_eps")
         smoothed[i] = max(smoothed[i], self.SMOOTHED_TANH_EPS)
         return smoothed
+
+    #: Largest friction slope x step kept by :meth:`parameters_for_step`, per integrator:
+    #: RK4 is stable to 2.78 on the negative real axis, (semi-implicit) Euler to 2 but only
+    #: free of overshoot (a sign-flipping velocity) to 1.
+    MAX_FRICTION_SLOPE_STEP = {"rk4": 2.0, "semi_implicit_euler": 1.0}
+
+    def parameters_for_step(self, params, dt: float, method: str = "rk4"):
+        """``params`` with eps raised to r_s mu g dt / c (c = 2 for RK4, 1 for Euler).
+
+        The friction's slope at rest is r_s mu n / eps with n ~ g. Measured: with the default
+        MPC (RK4, dt 0.05 s) and mu 0.2, eps 0.02 left cubes 5-20 mm off the goal after 3 s
+        and tripled the solve times; eps 0.049 from this rule settles them. The price is a
+        model that creeps (v* = eps atanh(tan(theta)/mu)) where the real object sticks.
+        """
+        adjusted = np.array(params, dtype=float)
+        mu = adjusted[self.parameter_index("mu")]
+        ratio = adjusted[self.parameter_index("stiction_ratio")]
+        i = self.parameter_index("tanh_eps")
+        slope_step = self.MAX_FRICTION_SLOPE_STEP[method]
+        adjusted[i] = max(adjusted[i], ratio * mu * self._config.gravity * dt / slope_step)
+        return adjusted
 
     def _friction(self, v, n, p, axis: str):
         """Per-axis Stribeck friction per unit mass (without the viscous term)."""

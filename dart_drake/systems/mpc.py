@@ -8,21 +8,63 @@ with e = (p_TO - goal, v_TO) weighted Q = diag(Qp I2, Qv I2) (plus optional ligh
 the realised tilt and its rate), du_0 = u_0 - u_prev, Q_N = Q_N_scale Q, Q_R = diag(QR_u I2,
 QR_du I2). The e_0 term is a constant (X_0 is fixed) and is left out.
 
-What makes it fast (measured on a 2-core machine, pydrake 1.51.1; see ``TrayTiltMpcConfig``):
+The velocity bound is soft (exact L1 penalty on a slack) so that an object already faster
+than the servo can brake in time does not make the problem infeasible.
+
+How it is made fast (and why each choice; numbers measured on this project's 2-core machine,
+pydrake 1.51.1, OMP_NUM_THREADS=1, noisy +-30%):
 
 * The MathematicalProgram is transcribed once, with the model evaluated on
-  ``symbolic.Expression``. The measured state, goal, previous command and model parameters
-  are decision variables pinned by bounding boxes whose bounds are rewritten each solve
-  (Ipopt removes fixed variables), so nothing is rebuilt.
-* The transcription is *lifted*: every RK4 stage state, every stage acceleration and the
-  model's marked intermediates (``ObjectTrayModel.lift``: normal force, speed, friction
-  magnitude) are decision variables tied by equality constraints. Drake evaluates a symbolic
-  constraint's Jacobian by walking expression trees without common-subexpression
-  elimination, so one nested RK4 expression of the friction model costs ~10-50x more per
-  Jacobian than its lifted pieces.
-* Ipopt with tol 1e-4 / acceptable_tol 1e-3, ``spral_scaling=none``, a small
-  ``bound_push``/``bound_frac`` and ``mu_init`` so that the warm start (the previous plan
-  shifted by one period) is not pushed away from.
+  ``symbolic.Expression``. The measured state X_0, goal, u_prev and the model parameters are
+  decision variables pinned by bounding boxes whose bounds are rewritten before each solve
+  (Ipopt treats them as fixed and removes them), so nothing is rebuilt per solve.
+* The transcription is *lifted* (``TrayTiltMpcConfig.lift``): each RK4 stage state, each
+  stage acceleration and the model's marked intermediates (``ObjectTrayModel.lift``: normal
+  force, friction forces) are decision variables tied by equality constraints. Drake
+  evaluates a symbolic constraint's Jacobian by walking expression trees without common
+  subexpression elimination: one AutoDiff evaluation of the unlifted cube acceleration cost
+  ~270 us, the lifted pieces ~30 us; unlifted nested RK4 expressions took minutes just to
+  build. Nonlinear rows are scalar constraints; affine rows are one sparse linear constraint
+  per knot; the objective is one QuadraticCost (per-binding overhead matters at ~1000).
+* Ipopt (the wheel's only linear solver is SPRAL): tol 1e-3, acceptable_tol 1e-2,
+  acceptable_iter 1, mu_strategy adaptive, mu_init 1e-2, bound_push = bound_frac = 1e-4,
+  spral_scaling none, spral_nemin 4, constr_mult_init_max 0 (no least-squares multiplier
+  estimate: Drake passes no duals anyway). Drake forces the limited-memory Hessian, whose
+  end game is slow, hence the loose tolerances; tol 1e-4 / acceptable_tol 1e-3 never
+  terminated before the 0.5 s cap once a cube was sliding.
+* Warm start from the previous iterate shifted by one period (primal only); a cold start
+  (first update, or after a failure streak) first solves with the model's
+  ``smoothed_parameters`` (friction smoothed over 0.1 m/s: 8-14 instead of ~110 Ipopt
+  iterations at mu 0.2-0.3) and warm-starts the real problem from that.
+* The parameters go through ``model.parameters_for_step(params, dt, integrator)``: the
+  physics model raises its friction smoothing eps to what one step can integrate (at mu
+  0.2, eps 0.02 and dt 0.05 the RK4 step amplifies a velocity near rest 12x; the plans were
+  garbage, solves 3x slower and cubes stopped 5-20 mm off).
+
+Closed loop against the model itself (dt 0.05, N 16, RK4 unless noted; cube +x, cylinder -y,
+sphere at 135 deg, cube at 45 deg; 0.1 m goals, 1 kg, mu 0.1; 60 solves each; statistics of
+the 236 warm solves, the 4 cold first solves listed separately; failed = solves that did not
+succeed, of 240):
+
+    variant                                              median  p99 ms   cold ms   failed
+    Ipopt defaults (tol 1e-8, monotone, spral matching)    522     629   2700-4240    239
+    REFERENCE: tol 1e-4 / acc 1e-3, spral_scaling none     512     566   1010-2540    233
+      + mu_strategy adaptive                               522     621    630-2720    224
+      + tol 1e-3 / acc 1e-2 / acceptable_iter 1             94     336    420-1050      0
+      + nemin 4, no LSQ multipliers, bound_push 1e-4:
+        the DEFAULT                                         42     171    150-450       0
+    default + limited_memory_max_history 10                 50     203    290-540       0
+    default with mu_strategy monotone                       43     305    260-690       0
+    default, RK4 stage states not lifted                    79     270    280-620       0
+    default, N 12 (0.6 s; a cube ends 1.3 mm off)           32     202    120-310       0
+    default, dt 0.04 N 20                                   57     334    190-700       2
+    semi-implicit Euler, dt 0.025 N 32 (40 Hz)              24     257    100-270       0
+
+Every variant without failures settled to 1 mm in 0.6-1.25 s (the failing ones never did).
+With OMP_NUM_THREADS unset (SPRAL on 2 threads) the default measured 39 / 186 ms. At mu 0.2
+the default takes 49-54 ms and settles a cube in ~2 s (0.3 mm left over: see
+``PhysicsObjectTrayModel.parameters_for_step``). SNOPT (also in the wheel) converged to the
+object-at-rest plan from a cold start and was not pursued.
 """
 
 import dataclasses
@@ -49,8 +91,9 @@ STATUS_SAFE = 2
 class TrayTiltMpcConfig:
     """Configuration of :class:`TrayTiltMpc` (loadable with ``yaml_load_typed``).
 
-    The defaults are the measured choice for a ~1 s horizon (see the module docstring and
-    the report in ``TrayTiltMpc``); :meth:`paper` returns the paper's Table I values.
+    The defaults are the measured choice (module docstring): dt 0.05 s, N 16 (a 0.8 s
+    horizon), RK4, re-solved every step (20 Hz), about 40 ms a solve. :meth:`paper` returns
+    the paper's Table I values (Ts 2 ms, N 20: a 40 ms horizon).
 
     Attributes:
         time_step: MPC discretisation step dt, s.
@@ -150,7 +193,8 @@ class TrayTiltMpcConfig:
             raise ValueError("TrayTiltMpcConfig.max_consecutive_failures must be >= 1, got "
                              f"{self.max_consecutive_failures!r}")
         positive = ("time_step", "u_max", "du_max", "v_max", "ipopt_tol", "ipopt_acceptable_tol",
-                    "ipopt_max_cpu_time", "ipopt_max_cpu_time_cold", "ipopt_mu_init", "ipopt_bound_push")
+                    "ipopt_max_cpu_time", "ipopt_max_cpu_time_cold", "ipopt_mu_init",
+                    "ipopt_bound_push")
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_penalty")
         for name in positive + nonnegative:
@@ -262,8 +306,17 @@ class TrayTiltMpc(LeafSystem):
             model's bounds; a non-finite entry makes the update fail.
 
     State (discrete, updated every ``config.period`` s from t = 0):
-        tilt command (2), planned trajectory ((N+1)*8), status (5), and the last successful
-        decision vector (the warm start; also used to replay the shifted plan on failures).
+        tilt command (2), planned trajectory ((N+1)*8), status (5), [flag, decision vector]
+        of the last successful solve (replayed, shifted, on failures) and [flag, decision
+        vector] of the last usable iterate (the next warm start).
+
+    Failure handling: a solver failure (including the time cap) or a non-finite input (the
+    solver is then not called) gives status 1 and the command of the last successful plan
+    advanced by the time since it was computed (its last command once exhausted; a level
+    tray if there is no plan yet), with the planned_trajectory output shifted alike. From
+    the ``max_consecutive_failures``-th failure in a row on: status 2, u = 0, the plan
+    output left as it was, and the next solve starts cold. The first success resets the
+    consecutive count.
 
     Outputs (named ports, all held state):
         tilt_command (2): u = (roll_cmd, pitch_cmd), rad.
@@ -434,9 +487,10 @@ class TrayTiltMpc(LeafSystem):
         prog.AddBoundingBoxConstraint(0.0, math.inf, slack.reshape(-1))
         v = X[1:, 2:4].reshape(-1)
         s_flat = slack.reshape(-1)
+        inf = np.full(2 * N, math.inf)
         prog.AddLinearConstraint(np.concatenate([v - s_flat, v + s_flat]),
-                                 np.concatenate([np.full(2 * N, -math.inf), np.full(2 * N, -c.v_max)]),
-                                 np.concatenate([np.full(2 * N, c.v_max), np.full(2 * N, math.inf)]))
+                                 np.concatenate([-inf, np.full(2 * N, -c.v_max)]),
+                                 np.concatenate([np.full(2 * N, c.v_max), inf]))
         prog.AddLinearCost(c.v_max_penalty * np.ones(2 * N), 0.0, s_flat)
         zeros = np.zeros
         self._x0_bounds = prog.AddBoundingBoxConstraint(zeros(8), zeros(8), X[0])
@@ -520,7 +574,9 @@ class TrayTiltMpc(LeafSystem):
         Args:
             X0: Measured state (8).
             goal: Goal p_TO xy (2), m.
-            params: Model parameters; ``None`` means nominal. Clipped to the model's bounds.
+            params: Model parameters; ``None`` means nominal. Clipped to the model's bounds,
+                then passed through ``model.parameters_for_step(params, dt, integrator)``
+                (the friction smoothing the MPC step can integrate).
             u_prev: Command executed during the last step (for du_0); ``None`` means zero.
             initial_guess: Full decision vector (e.g. :meth:`shifted_guess` of a previous
                 ``MpcSolution.decision_variables``). ``None`` means a cold start: the model
@@ -538,6 +594,11 @@ class TrayTiltMpc(LeafSystem):
         params = model.nominal_parameters() if params is None else np.asarray(params, float)
         params = np.clip(params.reshape(-1), model.parameter_lower_bounds(),
                          model.parameter_upper_bounds())
+        if np.all(np.isfinite(params)):
+            params = np.clip(
+                model.parameters_for_step(params, self._config.time_step,
+                                          self._config.integrator),
+                model.parameter_lower_bounds(), model.parameter_upper_bounds())
         u_prev = np.zeros(2) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(2)
         if not all(np.all(np.isfinite(v)) for v in (X0, goal, params, u_prev)):
             nan = np.full(self._prog.num_vars(), math.nan)
