@@ -23,7 +23,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, Scenario, reachable_half_extents
+from dart_drake.scenario import DumpScenario, Scenario
 from dart_drake.station import MakeTrayStation
 from dart_drake.systems.object_state import ObjectStateEstimator
 
@@ -265,7 +265,7 @@ class _EpisodeMonitor:
         return EventStatus.Succeeded()
 
 
-def _logged(logger, context, n_cols=None):
+def _logged(logger, context):
     log = logger.FindLog(context)
     data = log.data().T.copy()
     return log.sample_times().copy(), data

@@ -16,6 +16,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from dart_drake.dynamics.learned import LearnedModelConfig
+from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
@@ -103,13 +104,13 @@ class NominalModelConfig:
 
     friction_scale: float = 1.0
     mass_scale: float = 1.0
-    servo_natural_frequency: float = 25.0
-    servo_damping_ratio: float = 0.9
-    stiction_ratio: float = 1.0
-    stribeck_velocity: float = 0.01
-    viscous_damping: float = 0.0
-    tanh_eps: float = 0.02
-    friction_direction: str = "isotropic"
+    servo_natural_frequency: float = PhysicsModelConfig.servo_natural_frequency
+    servo_damping_ratio: float = PhysicsModelConfig.servo_damping_ratio
+    stiction_ratio: float = PhysicsModelConfig.stiction_ratio
+    stribeck_velocity: float = PhysicsModelConfig.stribeck_velocity
+    viscous_damping: float = PhysicsModelConfig.viscous_damping
+    tanh_eps: float = PhysicsModelConfig.tanh_eps
+    friction_direction: str = PhysicsModelConfig.friction_direction
 
 
 @dc.dataclass

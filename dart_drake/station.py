@@ -37,7 +37,7 @@ from pydrake.multibody.tree import (FixedOffsetFrame, PdControllerGains, Revolut
 from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.solvers import Solve
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, BasicVector
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
 from dart_drake.objects import AddObject, ConfigError
@@ -331,8 +331,6 @@ class StationInfo:
 
 def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
     config = scenario.plant_config
-    if config.time_step <= 0:
-        raise ConfigError(f"plant_config.time_step must be > 0, got {config.time_step}")
     if config.discrete_contact_approximation not in ("sap", "similar", "lagged"):
         raise ConfigError(
             "plant_config.discrete_contact_approximation must be sap, similar or lagged "

@@ -196,7 +196,7 @@ def xarm7_urdf() -> str:
             f'effort="{EFFORT_LIMIT[i]:.10g}" velocity="{VELOCITY_LIMIT[i]:.10g}"/>\n'
             f'    <dynamics damping="{DAMPING[i]:.10g}"/>\n'
             f'  </joint>\n')
-    for i, name in enumerate(f"joint{i}" for i in range(1, 8)):
+    for name in (f"joint{i}" for i in range(1, 8)):
         out.append(f'  <transmission name="{name}_trans">\n'
                    '    <type>transmission_interface/SimpleTransmission</type>\n'
                    f'    <joint name="{name}"><hardwareInterface>EffortJointInterface'

@@ -71,7 +71,7 @@ def test_system_samples_and_delays():
     port = dut.GetOutputPort("object_state")
     assert port.Eval(context)[0] == pytest.approx(0.01)
     history = []
-    for k, x in enumerate([0.02, 0.03, 0.04, 0.05]):
+    for x in [0.02, 0.03, 0.04, 0.05]:
         dut.GetInputPort("object_pose").FixValue(context, RigidTransform([x, 0, 0.38]))
         context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
         history.append(port.Eval(context)[0])

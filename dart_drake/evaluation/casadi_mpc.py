@@ -163,7 +163,7 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 40) ->
     first = np.nonzero(np.r_[True, np.diff(counts) > 0] & (counts > 0))[0]
     picks = first[np.linspace(0, len(first) - 1, min(max_states, len(first))).astype(int)]
     casadi_program = None
-    drake_ms, casadi_ms, cost_gap = [], [], []
+    drake_ms, casadi_ms = [], []
     guess = None
     for i in picks:
         u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
@@ -173,7 +173,7 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 40) ->
             casadi_program = CasadiProgram(mpc.prog())
         prog = mpc.prog()
         x0 = prog.GetInitialGuess(prog.decision_variables())
-        x_ca, ok, ms = casadi_program.solve(np.nan_to_num(x0))
+        _, _, ms = casadi_program.solve(np.nan_to_num(x0))
         drake_ms.append(sol.solve_time_ms)
         casadi_ms.append(ms)
         guess = sol.decision_variables if sol.success else None

@@ -58,8 +58,9 @@ class ObjectStateEstimator(LeafSystem):
     roll_rate, pitch_rate [rad/s]); see `object_state_in_tray`.
     """
 
-    def __init__(self, config: ObjectStateEstimatorConfig = ObjectStateEstimatorConfig()):
+    def __init__(self, config: ObjectStateEstimatorConfig | None = None):
         super().__init__()
+        config = config or ObjectStateEstimatorConfig()
         if config.period <= 0:
             raise ValueError(f"period must be > 0, got {config.period!r}")
         if config.delay_steps < 0:
