@@ -12,6 +12,7 @@ estimator, the MPC and the method's parameter source:
 """
 
 import dataclasses as dc
+import itertools
 import json
 import math
 import time
@@ -25,9 +26,23 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from dart_drake.objects import ConfigError
 from dart_drake.scenario import DumpScenario, Scenario
 from dart_drake.station import MakeTrayStation
-from dart_drake.systems.object_state import ObjectStateEstimator
+from dart_drake.systems.goal_schedule import GoalSchedule
+from dart_drake.systems.object_push import ObjectPush
+from dart_drake.systems.object_state import ObjectStateEstimator, ObjectStateEstimatorConfig
+from dart_drake.systems.weld_gap import WeldGapSensor
 
 METHODS = ("pmpc", "rmpc", "lmpc")
+
+
+def noise_seed(scenario: Scenario) -> int:
+    """The estimator's noise seed for this episode: from (scenario.seed, estimator.seed)."""
+    state = np.random.SeedSequence([int(scenario.seed), int(scenario.estimator.seed)])
+    return int(state.generate_state(1)[0])
+
+
+def _estimate_is_inexact(scenario: Scenario) -> bool:
+    e = scenario.estimator
+    return e.position_noise > 0 or e.velocity_noise > 0 or e.delay_steps > 0
 
 
 def nominal_model_config(scenario: Scenario):
@@ -38,8 +53,9 @@ def nominal_model_config(scenario: Scenario):
     m = scenario.model
     fields = {f.name for f in dc.fields(PhysicsModelConfig)}
     base = {k: v for k, v in dc.asdict(m).items() if k in fields}
+    friction = obj.friction if m.friction is None else m.friction
     base.update(shape=obj.shape, mass=obj.mass * m.mass_scale,
-                friction=obj.friction * m.friction_scale)
+                friction=friction * m.friction_scale)
     if obj.shape == "cube":
         base["cube_edge"] = obj.size
     elif obj.shape == "sphere":
@@ -57,7 +73,13 @@ def MakeMpcModel(scenario: Scenario, method: str):
         return nominal
     if method == "rmpc":
         from dart_drake.dynamics.residual import ResidualObjectTrayModel
-        return ResidualObjectTrayModel(nominal, scenario.rls_model)
+        # The nominal part is fixed inside the residual model, so it gets the friction
+        # smoothing the MPC step can integrate here, once (the MPC applies
+        # parameters_for_step only to the parameter port, i.e. to z). The RLS then learns
+        # the residual of exactly the model the MPC predicts with.
+        theta = nominal.parameters_for_step(nominal.nominal_parameters(),
+                                            scenario.mpc.time_step, scenario.mpc.integrator)
+        return ResidualObjectTrayModel(nominal, scenario.rls_model, nominal_parameters=theta)
     if method == "lmpc":
         from dart_drake.dynamics.learned import LearnedObjectTrayModel
         return LearnedObjectTrayModel(nominal_model_config(scenario), scenario.learned_model)
@@ -98,21 +120,43 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
     scenario.validate()
-    from dart_drake.systems.mpc import TrayTiltMpc
+    policy_handle = None
+    if method == "lmpc" and not external_action:
+        # Before anything is built: a missing or corrupt file is reported at once.
+        from dart_drake.rl.policy import load_policy
+        policy_handle = load_policy(policy)
+    from dart_drake.evaluation.faults import MakeMpc
     builder = DiagramBuilder()
     station, info = MakeTrayStation(scenario, meshcat, return_info=True)
     builder.AddNamedSystem("station", station)
     estimator_config = dc.replace(scenario.estimator,
-                                  period=scenario.plant_config.time_step)
+                                  period=scenario.plant_config.time_step,
+                                  seed=noise_seed(scenario))
     estimator = builder.AddNamedSystem("object_state_estimator",
                                        ObjectStateEstimator(estimator_config))
-    for name in ("tray_pose", "tray_spatial_velocity", "object_pose",
-                 "object_spatial_velocity"):
-        builder.Connect(station.GetOutputPort(name), estimator.GetInputPort(name))
+    sensors = [estimator]
+    if _estimate_is_inexact(scenario):
+        # The true state beside the noisy, delayed estimate: metrics are taken on it.
+        truth = builder.AddNamedSystem("true_object_state", ObjectStateEstimator(
+            ObjectStateEstimatorConfig(period=scenario.plant_config.time_step)))
+        sensors.append(truth)
+    for sensor in sensors:
+        for name in ("tray_pose", "tray_spatial_velocity", "object_pose",
+                     "object_spatial_velocity"):
+            builder.Connect(station.GetOutputPort(name), sensor.GetInputPort(name))
     model = MakeMpcModel(scenario, method)
-    mpc = builder.AddNamedSystem("mpc", TrayTiltMpc(model, scenario.mpc))
+    mpc = builder.AddNamedSystem("mpc", MakeMpc(model, scenario.mpc, scenario.faults))
     builder.Connect(estimator.GetOutputPort("object_state"), mpc.GetInputPort("object_state"))
-    goal = builder.AddNamedSystem("goal", ConstantVectorSource(np.asarray(scenario.goal)))
+    if scenario.goals:
+        goal = builder.AddNamedSystem("goal", GoalSchedule(scenario.goal, scenario.goals))
+    else:
+        goal = builder.AddNamedSystem("goal", ConstantVectorSource(np.asarray(scenario.goal)))
+    if scenario.push.enabled():
+        push = builder.AddNamedSystem("object_push", ObjectPush(
+            scenario.push, info.object_body.index(), scenario.plant_config.time_step))
+        builder.Connect(station.GetOutputPort("tray_pose"), push.GetInputPort("tray_pose"))
+        builder.Connect(push.GetOutputPort("applied_spatial_force"),
+                        station.GetInputPort("applied_spatial_force"))
     builder.Connect(goal.get_output_port(0), mpc.GetInputPort("goal"))
     builder.Connect(mpc.GetOutputPort("tilt_command"), station.GetInputPort("tilt_command"))
 
@@ -122,18 +166,23 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         builder.Connect(source.get_output_port(0), mpc.GetInputPort("parameters"))
     elif method == "rmpc":
         from dart_drake.systems.rls import RlsEstimator
-        source = builder.AddNamedSystem("rls", RlsEstimator(model, scenario.rls))
+        # The RLS differences the estimator's samples at the plant rate. The estimator is
+        # itself a sampled system, so the state it publishes lags the command that drove it
+        # by one period more than a direct plant output would, plus its delay_steps.
+        rls_config = dc.replace(scenario.rls, period=scenario.plant_config.time_step,
+                                command_lag=2 + scenario.estimator.delay_steps)
+        source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config))
         builder.Connect(estimator.GetOutputPort("object_state"),
                         source.GetInputPort("object_state"))
         builder.Connect(mpc.GetOutputPort("tilt_command"), source.GetInputPort("tilt_command"))
         builder.Connect(source.GetOutputPort("parameters"), mpc.GetInputPort("parameters"))
     else:
-        from dart_drake.systems.ppo_adapter import PpoParameterAdapter, load_policy
+        from dart_drake.systems.ppo_adapter import PpoParameterAdapter
         adapter_config = dc.replace(scenario.ppo_adapter,
                                     period=scenario.plant_config.time_step,
                                     use_external_action=external_action)
         source = builder.AddNamedSystem("ppo_adapter", PpoParameterAdapter(
-            model, adapter_config, None if external_action else load_policy(policy)))
+            model, adapter_config, policy_handle))
         if external_action:
             builder.ExportInput(source.GetInputPort("action"), "action")
             builder.ExportOutput(source.GetOutputPort("observation"), "observation")
@@ -166,11 +215,22 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         "tilt_reference": LogVectorOutput(station.GetOutputPort("tilt_reference"), builder,
                                           dt),
         "parameters": LogVectorOutput(source.get_output_port(0), builder, dt),
+        "goal": LogVectorOutput(goal.get_output_port(0), builder, dt),
     }
+    if len(sensors) > 1:
+        loggers["true_object_state"] = LogVectorOutput(
+            sensors[1].GetOutputPort("object_state"), builder, dt)
     if scenario.station == "dual_arm":
         loggers["joint_torques"] = LogVectorOutput(station.GetOutputPort("joint_torques"),
                                                    builder, dt)
         loggers["qp_status"] = LogVectorOutput(station.GetOutputPort("qp_status"), builder, dt)
+        from dart_drake.station import X_TG
+        plant = info.plant
+        weld_gap = builder.AddNamedSystem("weld_gap", WeldGapSensor(
+            plant, plant.GetFrameByName("grasp", info.arm_instances[1]), info.tray_body,
+            X_TG(scenario, "right")))
+        builder.Connect(station.GetOutputPort("body_poses"), weld_gap.GetInputPort("body_poses"))
+        loggers["weld_gap"] = LogVectorOutput(weld_gap.GetOutputPort("weld_gap"), builder, dt)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
@@ -186,8 +246,8 @@ class EpisodeLog:
 
     Attributes:
         t: sample times (n,), s (simulation time).
-        object_state: the estimator's X (n, 8).
-        goal: goal p_TO (2,).
+        object_state: the estimator's X (n, 8) (noisy and delayed if so configured).
+        goal: goal p_TO (2,): the goal in force at the end of the episode.
         u: the MPC's tilt command (n, 2), rad.
         tilt: the tray's measured roll, pitch (n, 2), rad.
         tau: both arms' joint torques (n, 14) (gimbal: empty (n, 0)).
@@ -198,6 +258,14 @@ class EpisodeLog:
         method, station: what ran.
         wall_time_s: wall-clock time of the simulation.
         scenario_yaml: the scenario, as YAML.
+        goals: the goal in force at each sample (n, 2) (a goal sequence changes it).
+        true_object_state: the true X (n, 8) when the estimate is noisy or delayed, else
+            empty (n, 0): `p_TO_true` then is the estimate itself.
+        qp_status: dual_arm: the impedance QP's status port (n, 4); gimbal: (n, 0).
+        weld_gap: dual_arm: the right grasp weld's [distance m, angle rad] (n, 2);
+            gimbal: (n, 0).
+
+    Logs saved before the last four fields existed load with them empty.
     """
 
     t: np.ndarray
@@ -214,10 +282,53 @@ class EpisodeLog:
     station: str
     wall_time_s: float
     scenario_yaml: str
+    goals: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 2)))
+    true_object_state: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
+    qp_status: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
+    weld_gap: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def p_TO(self) -> np.ndarray:
         return self.object_state[:, :2]
+
+    @property
+    def p_TO_true(self) -> np.ndarray:
+        """The true p_TO (n, 2): the estimate when it is exact."""
+        if self.true_object_state.size:
+            return self.true_object_state[:, :2]
+        return self.p_TO
+
+    @property
+    def goal_per_sample(self) -> np.ndarray:
+        """The goal at each sample (n, 2) (from logs without `goals`: `goal` throughout)."""
+        if len(self.goals) == len(self.t):
+            return self.goals
+        return np.tile(self.goal, (len(self.t), 1))
+
+    def fault_counts(self) -> dict:
+        """How often each safety mechanism acted during the episode.
+
+        mpc_failures: failed MPC updates (solver failure, time limit, rejected input);
+        mpc_fallbacks: updates that replayed the shifted previous plan (status 1);
+        mpc_safe_holds: updates that commanded a level tray (status 2);
+        qp_failures: dual_arm QP steps that held gravity compensation (status 1);
+        qp_rejected_commands: dual_arm QP steps whose tilt command was non-finite (status 2).
+        """
+        counts = {"mpc_failures": 0, "mpc_fallbacks": 0, "mpc_safe_holds": 0}
+        status = self.mpc_status
+        if status.size:
+            # The status is held between updates: take each update (num_solves step) once.
+            updates = np.r_[True, np.diff(status[:, 4]) > 0] & (status[:, 4] > 0)
+            codes = status[updates, 0]
+            counts.update(mpc_failures=int(status[-1, 3]),
+                          mpc_fallbacks=int(np.sum(codes == 1)),
+                          mpc_safe_holds=int(np.sum(codes == 2)))
+        if self.qp_status.size:
+            steps = np.r_[True, np.diff(self.qp_status[:, 3]) > 0] & (self.qp_status[:, 3] > 0)
+            codes = self.qp_status[steps, 0]
+            counts.update(qp_failures=int(np.sum(codes == 1)),
+                          qp_rejected_commands=int(np.sum(codes == 2)))
+        return counts
 
     @property
     def sim_time_s(self) -> float:
@@ -228,7 +339,9 @@ class EpisodeLog:
         path = Path(path)
         tmp = path.with_name(path.name + ".tmp.npz")
         arrays = {k: getattr(self, k) for k in ("t", "object_state", "goal", "u", "tilt",
-                                                "tau", "mpc_status", "parameters")}
+                                                "tau", "mpc_status", "parameters", "goals",
+                                                "true_object_state", "qp_status",
+                                                "weld_gap")}
         meta = {k: getattr(self, k) for k in ("status", "reason", "method", "station",
                                               "wall_time_s", "scenario_yaml")}
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -243,25 +356,51 @@ class EpisodeLog:
 
 
 class _EpisodeMonitor:
-    """Ends the episode when the object leaves the tray or the state is non-finite."""
+    """Ends the episode when the state turns non-finite (status "failed") or the object
+    leaves the tray or loses contact with it (status "dropped").
+
+    The on-tray checks use the true poses from the station (``tray_pose``,
+    ``object_pose``), not the estimate, which may be noisy or delayed: the object has left
+    the tray when its centre of mass is past a tray edge, and has lost contact when its
+    height over the tray surface (along the tray normal) differs from its resting height
+    by more than ``scenario.monitor.lift_off_height``.
+    """
 
     def __init__(self, loop: ClosedLoop, root_context):
         self.loop = loop
         self.context = loop.estimator.GetMyContextFromRoot(root_context)
         self.port = loop.estimator.GetOutputPort("object_state")
-        hx, hy = loop.scenario.tray.size[0] / 2, loop.scenario.tray.size[1] / 2
+        self.station_context = loop.station.GetMyContextFromRoot(root_context)
+        self.tray_pose = loop.station.GetOutputPort("tray_pose")
+        self.object_pose = loop.station.GetOutputPort("object_pose")
+        s = loop.scenario
+        hx, hy = s.tray.size[0] / 2, s.tray.size[1] / 2
         self.limits = (hx, hy)
+        self.rest_height = s.tray.size[2] / 2 + s.object.half_height()
+        self.lift_off_height = s.monitor.lift_off_height
         self.status, self.reason = "ok", ""
+
+    def _end(self, status, reason):
+        self.status, self.reason = status, reason
+        return EventStatus.ReachedTermination(self.loop.estimator, reason)
 
     def __call__(self, root_context):
         x = self.port.Eval(self.context)
         if not np.all(np.isfinite(x)):
-            self.status, self.reason = "failed", f"non-finite object state {x.tolist()}"
-            return EventStatus.ReachedTermination(self.loop.estimator, self.reason)
-        if abs(x[0]) > self.limits[0] or abs(x[1]) > self.limits[1]:
-            self.status = "dropped"
-            self.reason = f"object left the tray at p_TO = ({x[0]:.3f}, {x[1]:.3f}) m"
-            return EventStatus.ReachedTermination(self.loop.estimator, self.reason)
+            return self._end("failed", f"non-finite object state {x.tolist()}")
+        X_WT = self.tray_pose.Eval(self.station_context)
+        p_WO = self.object_pose.Eval(self.station_context).translation()
+        p_TO = X_WT.rotation().inverse() @ (p_WO - X_WT.translation())
+        if not np.all(np.isfinite(p_TO)):
+            return self._end("failed", f"non-finite plant state: p_TO = {p_TO.tolist()}")
+        if abs(p_TO[0]) > self.limits[0] or abs(p_TO[1]) > self.limits[1]:
+            return self._end("dropped", f"object left the tray at p_TO = ({p_TO[0]:.3f}, "
+                                        f"{p_TO[1]:.3f}) m")
+        lift = p_TO[2] - self.rest_height
+        if abs(lift) > self.lift_off_height:
+            return self._end("dropped", f"object lost contact with the tray: its centre of "
+                                        f"mass is {1e3 * lift:+.1f} mm off its resting height "
+                                        f"at p_TO = ({p_TO[0]:.3f}, {p_TO[1]:.3f}) m")
         return EventStatus.Succeeded()
 
 
@@ -272,18 +411,25 @@ def _logged(logger, context):
 
 
 def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=None,
-                loop: ClosedLoop | None = None) -> EpisodeLog:
+                loop: ClosedLoop | None = None, realtime: bool | None = None) -> EpisodeLog:
     """Simulates one episode of ``scenario.duration`` seconds.
 
-    The episode ends early with status "dropped" when the object leaves the tray and
-    "failed" when the state turns non-finite (or the simulator throws).
+    ``realtime`` paces the simulation at real time (default: when ``meshcat`` is given, so
+    a live view runs at the speed of the real thing; a recording needs no pacing).
+
+    The episode ends early with status "dropped" when the object leaves the tray or loses
+    contact with it, and "failed" when the state turns non-finite (or the simulator
+    throws); see `_EpisodeMonitor`. With the same scenario (and seed) the returned log is
+    the same array for array, except the wall-clock entries (``wall_time_s``, the solve
+    times in ``mpc_status[:, 1]`` and ``qp_status[:, 1]``), as long as no MPC solve hits
+    its wall-clock limit ``mpc.ipopt_max_cpu_time``.
     """
     loop = loop or MakeClosedLoop(scenario, method, meshcat=meshcat, policy=policy)
     simulator = Simulator(loop.diagram)
     root = simulator.get_mutable_context()
     monitor = _EpisodeMonitor(loop, root)
     simulator.set_monitor(monitor)
-    if meshcat is not None:
+    if (meshcat is not None) if realtime is None else realtime:
         simulator.set_target_realtime_rate(1.0)
     start = time.perf_counter()
     try:
@@ -303,28 +449,40 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
 
     tilt = X[:, 4:6] if n else np.zeros((0, 2))
     tau = take("joint_torques", 14) if scenario.station == "dual_arm" else np.zeros((n, 0))
+    goals = take("goal", 2)
+    dual = scenario.station == "dual_arm"
     return EpisodeLog(
-        t=t, object_state=X, goal=np.asarray(scenario.goal, dtype=float),
+        t=t, object_state=X,
+        goal=goals[-1].copy() if n else np.asarray(scenario.goal, dtype=float),
         u=take("tilt_command", 2), tilt=tilt, tau=tau,
         mpc_status=take("mpc_status", 5), parameters=take("parameters",
                                                           loop.model.num_parameters()),
         status=monitor.status, reason=monitor.reason, method=method,
-        station=scenario.station, wall_time_s=wall, scenario_yaml=DumpScenario(scenario))
+        station=scenario.station, wall_time_s=wall, scenario_yaml=DumpScenario(scenario),
+        goals=goals, true_object_state=take("true_object_state", 0),
+        qp_status=take("qp_status", 4) if dual else np.zeros((n, 0)),
+        weld_gap=take("weld_gap", 2) if dual else np.zeros((n, 0)))
 
 
 def episode_summary(log: EpisodeLog) -> dict:
-    """The metrics and run figures `dart-drake run --json` writes."""
-    from dart_drake.evaluation.metrics import compute_metrics
+    """The metrics and run figures `dart-drake run --json` writes.
+
+    The metrics are taken on the true object position (`EpisodeLog.p_TO_true`) against the
+    final goal, over the samples since the goal last changed; with a goal sequence,
+    ``goal_segments`` lists each goal's metrics. The fault counts are
+    `EpisodeLog.fault_counts`; dual_arm adds ``weld_gap_max_m``.
+    """
     summary = {"status": log.status, "reason": log.reason, "method": log.method,
                "station": log.station, "sim_time_s": log.sim_time_s,
                "wall_time_s": log.wall_time_s,
                "realtime_factor": log.sim_time_s / log.wall_time_s if log.wall_time_s else 0.0,
                "goal": log.goal.tolist()}
-    finite = np.all(np.isfinite(log.p_TO), axis=1)
-    if finite.sum() >= 2:
-        tau = log.tau[finite] if log.tau.shape[1] else None
-        metrics = compute_metrics(log.t[finite], log.p_TO[finite], log.goal, tau)
-        summary.update(metrics.as_dict())
+    segments = goal_segment_metrics(log)
+    if segments:
+        last = segments[-1]
+        summary.update({k: v for k, v in last.items() if k not in ("goal", "t_start")})
+        if len(segments) > 1:
+            summary["goal_segments"] = segments
     solve_ms = log.mpc_status[:, 1] if log.mpc_status.size else np.array([])
     # The status port holds the last solve's time between solves: take each solve once.
     if log.mpc_status.size:
@@ -334,9 +492,46 @@ def episode_summary(log: EpisodeLog) -> dict:
     summary["mpc_solve_ms_median"] = float(np.median(solve_ms)) if len(solve_ms) else math.nan
     summary["mpc_solve_ms_p99"] = (float(np.percentile(solve_ms, 99)) if len(solve_ms)
                                    else math.nan)
-    summary["mpc_failures"] = int(log.mpc_status[-1, 3]) if log.mpc_status.size else 0
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in summary.items()}
+    summary.update(log.fault_counts())
+    if log.weld_gap.size:
+        summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
+    return _json_safe(summary)
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def goal_segment_metrics(log: EpisodeLog) -> list[dict]:
+    """Metrics (`compute_metrics`, on the true position) of each stretch of constant goal.
+
+    Each entry: the metrics, ``goal`` and ``t_start`` (s); settling times are measured from
+    ``t_start``. Samples with a non-finite position are left out; a stretch with fewer than
+    two finite samples is skipped.
+    """
+    from dart_drake.evaluation.metrics import compute_metrics
+    goals, p = log.goal_per_sample, log.p_TO_true
+    n = min(len(log.t), len(goals), len(p))
+    if n < 2:
+        return []
+    change = np.nonzero(np.any(np.diff(goals[:n], axis=0) != 0, axis=1))[0] + 1
+    bounds = np.r_[0, change, n]
+    segments = []
+    for a, b in itertools.pairwise(bounds):
+        finite = np.all(np.isfinite(p[a:b]), axis=1)
+        if finite.sum() < 2:
+            continue
+        tau = log.tau[a:b][finite] if log.tau.shape[1] else None
+        metrics = compute_metrics(log.t[a:b][finite], p[a:b][finite], goals[a], tau)
+        segments.append({"goal": goals[a].tolist(), "t_start": float(log.t[a]),
+                         **metrics.as_dict()})
+    return segments
 
 
 def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool = False,
@@ -357,7 +552,7 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
         mc = StartMeshcat()
         if record:
             mc.StartRecording()
-    log = run_episode(scenario, method, meshcat=mc, policy=policy)
+    log = run_episode(scenario, method, meshcat=mc, policy=policy, realtime=bool(meshcat))
     summary = episode_summary(log)
     summary.update(object=scenario.object.shape, mass=scenario.object.mass,
                    friction=scenario.object.friction, seed=scenario.seed,

@@ -7,6 +7,7 @@ given keeps its default; unknown keys are an error.
 
 
 import dataclasses as dc
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +19,12 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
+from dart_drake.evaluation.faults import MpcFaultConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
 from dart_drake.systems.mpc import TrayTiltMpcConfig
+from dart_drake.systems.object_push import ObjectPushConfig
 from dart_drake.systems.object_state import ObjectStateEstimatorConfig
 from dart_drake.systems.ppo_adapter import PpoAdapterConfig
 from dart_drake.systems.rls import RlsEstimatorConfig
@@ -96,6 +99,9 @@ class NominalModelConfig:
     Attributes:
         friction_scale: the model's friction = scale x the object's true friction.
         mass_scale: the model's mass = scale x the true mass.
+        friction: if set, the model's friction coefficient whatever the object's (times
+            friction_scale): an MPC that does not know the object, e.g. LMPC's nominal
+            model and the unadapted PMPC it is compared with.
         servo_natural_frequency: wn of the model's tilt servo (rad/s), fitted to the station.
         servo_damping_ratio: zeta of the model's tilt servo.
         stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction:
@@ -104,6 +110,7 @@ class NominalModelConfig:
 
     friction_scale: float = 1.0
     mass_scale: float = 1.0
+    friction: typing.Optional[float] = None
     servo_natural_frequency: float = PhysicsModelConfig.servo_natural_frequency
     servo_damping_ratio: float = PhysicsModelConfig.servo_damping_ratio
     stiction_ratio: float = PhysicsModelConfig.stiction_ratio
@@ -111,6 +118,22 @@ class NominalModelConfig:
     viscous_damping: float = PhysicsModelConfig.viscous_damping
     tanh_eps: float = PhysicsModelConfig.tanh_eps
     friction_direction: str = PhysicsModelConfig.friction_direction
+
+
+@dc.dataclass
+class EpisodeMonitorConfig:
+    """When `run_episode` ends an episode early (status "dropped").
+
+    The monitor reads the true poses (not the estimator's noisy, delayed estimate): the
+    object has left the tray when its centre of mass is past a tray edge, and has lost
+    contact when its centre of mass is more than ``lift_off_height`` above (or below) its
+    resting height over the tray surface, measured along the tray normal.
+
+    Attributes:
+        lift_off_height: m, > 0.
+    """
+
+    lift_off_height: float = 0.01
 
 
 @dc.dataclass
@@ -124,7 +147,10 @@ class Scenario:
         right_base: X_WR, pose of the right arm's base (at x = +0.7 m, facing -x).
         tray: the tray.
         object: the object on the tray.
-        goal: goal p_TO (x, y) in the tray frame (m).
+        goal: goal p_TO (x, y) in the tray frame (m); with ``goals``, the goal until the
+            first change.
+        goals: a goal sequence: rows (t, x, y), t (s) strictly increasing; goal (x, y) holds
+            from t until the next row. Empty (the default): ``goal`` throughout.
         impedance_qp: the dual-arm impedance QP.
         tilt_shaper: the reference filter between the tilt command and both stations.
         gimbal: the gimbal station's servo.
@@ -132,11 +158,18 @@ class Scenario:
         model: the MPC's nominal physics model settings.
         mpc: the tray-tilt MPC.
         rls_model: RMPC's residual model (features).
-        rls: RMPC's recursive-least-squares estimator.
+        rls: RMPC's recursive-least-squares estimator (in the closed loop its period is
+            the plant step and its command_lag 2 + estimator.delay_steps).
         learned_model: LMPC's learned-parameter model (bounds of psi).
         ppo_adapter: LMPC's PPO parameter adapter.
+        push: an impulse on the object (disturbance tests); none by default.
+        faults: injected MPC solver faults (reliability tests); none by default.
+        monitor: when an episode ends early.
         duration: episode length (s).
-        seed: random seed.
+        seed: the episode's random seed: the estimator's noise is drawn from
+            (seed, estimator.seed).
+        base: a preset name or scenario file (relative to this file) whose values this
+            file's keys override ("" = the dataclass defaults); see `LoadScenario`.
     """
 
     station: str = "dual_arm"
@@ -146,6 +179,7 @@ class Scenario:
     tray: TrayConfig = dc.field(default_factory=TrayConfig)
     object: ObjectConfig = dc.field(default_factory=ObjectConfig)
     goal: list[float] = dc.field(default_factory=lambda: [0.1, 0.0])
+    goals: list[list[float]] = dc.field(default_factory=list)
     impedance_qp: ImpedanceQpConfig = dc.field(default_factory=ImpedanceQpConfig)
     tilt_shaper: TiltShaperConfig = dc.field(default_factory=TiltShaperConfig)
     gimbal: GimbalConfig = dc.field(default_factory=GimbalConfig)
@@ -157,13 +191,18 @@ class Scenario:
     rls: RlsEstimatorConfig = dc.field(default_factory=RlsEstimatorConfig)
     learned_model: LearnedModelConfig = dc.field(default_factory=LearnedModelConfig)
     ppo_adapter: PpoAdapterConfig = dc.field(default_factory=PpoAdapterConfig)
+    push: ObjectPushConfig = dc.field(default_factory=ObjectPushConfig)
+    faults: MpcFaultConfig = dc.field(default_factory=MpcFaultConfig)
+    monitor: EpisodeMonitorConfig = dc.field(default_factory=EpisodeMonitorConfig)
     duration: float = 20.0
     seed: int = 0
+    base: str = ""
 
     def validate(self) -> None:
         """Raises ConfigError naming the first invalid field and its value."""
         if self.station not in STATIONS:
             raise ConfigError(f"station must be one of {STATIONS}, got {self.station!r}")
+        check_all_finite(self)
         self.object.validate()
         check_finite("tray.size", self.tray.size)
         if len(self.tray.size) != 3 or min(self.tray.size) <= 0:
@@ -173,8 +212,16 @@ class Scenario:
         if len(self.goal) != 2:
             raise ConfigError(f"goal must have 2 entries, got {self.goal!r}")
         check_finite("goal", self.goal)
-        for name, p in (("goal", self.goal), ("object.initial_position",
-                                               self.object.initial_position)):
+        for i, row in enumerate(self.goals):
+            if len(row) != 3:
+                raise ConfigError(f"goals[{i}] must be (t, x, y), got {row!r}")
+            if row[0] < 0 or (i > 0 and row[0] <= self.goals[i - 1][0]):
+                raise ConfigError(f"goals[{i}] time must be >= 0 and after the previous "
+                                  f"goal's, got {row!r}")
+        points = [("goal", self.goal), ("object.initial_position",
+                                        self.object.initial_position)]
+        points += [(f"goals[{i}]", row[1:]) for i, row in enumerate(self.goals)]
+        for name, p in points:
             lim = reachable_half_extents(self)
             if abs(p[0]) > lim[0] or abs(p[1]) > lim[1]:
                 raise ConfigError(
@@ -187,11 +234,76 @@ class Scenario:
             value = getattr(self.model, name)
             if not np.isfinite(value) or value <= 0:
                 raise ConfigError(f"model.{name} must be > 0, got {value!r}")
+        if self.model.friction is not None and not (
+                np.isfinite(self.model.friction) and self.model.friction >= 0):
+            raise ConfigError(f"model.friction must be >= 0 (or unset), "
+                              f"got {self.model.friction!r}")
         if not 0 < self.tilt_shaper.max_tilt < np.pi / 2:
             raise ConfigError(
                 f"tilt_shaper.max_tilt must be in (0, pi/2), got {self.tilt_shaper.max_tilt!r}")
+        for name in ("wn", "zeta", "rate_limit", "accel_limit"):
+            _check_positive(f"tilt_shaper.{name}", getattr(self.tilt_shaper, name))
+        if not 0 < abs(self.mpc.u_max) < np.pi / 2:
+            raise ConfigError(f"mpc.u_max must be in (0, pi/2), got {self.mpc.u_max!r}")
+        for name in ("kp", "kd", "roll_wn", "roll_zeta", "pitch_wn", "pitch_zeta"):
+            _check_positive(f"gimbal.{name}", getattr(self.gimbal, name))
+        e = self.estimator
+        if e.position_noise < 0 or e.velocity_noise < 0:
+            raise ConfigError("estimator noise must be >= 0, got position_noise "
+                              f"{e.position_noise!r}, velocity_noise {e.velocity_noise!r}")
+        if e.delay_steps < 0:
+            raise ConfigError(f"estimator.delay_steps must be >= 0, got {e.delay_steps!r}")
+        if len(self.push.impulse) != 3:
+            raise ConfigError(f"push.impulse must have 3 entries, got {self.push.impulse!r}")
+        _check_positive("push.duration", self.push.duration)
+        _check_positive("monitor.lift_off_height", self.monitor.lift_off_height)
+        for name in ("mpc", "rls_model", "rls", "learned_model", "ppo_adapter", "faults"):
+            try:
+                getattr(self, name).validate()
+            except ConfigError:
+                raise
+            except ValueError as error:
+                raise ConfigError(f"{name}: {error}") from error
         if self.duration <= 0 or not np.isfinite(self.duration):
             raise ConfigError(f"duration must be > 0, got {self.duration!r}")
+
+
+def _check_positive(name: str, value) -> None:
+    if not value > 0:
+        raise ConfigError(f"{name} must be > 0, got {value!r}")
+
+
+def check_all_finite(config, prefix: str = "") -> None:
+    """Raises ConfigError naming the first non-finite number anywhere in the dataclass
+    tree `config` (numbers, lists and nested lists of numbers; other fields are skipped).
+    Drake's own config types are checked where they hold numbers the scenario uses."""
+    if isinstance(config, MultibodyPlantConfig):
+        check_finite(f"{prefix}time_step", config.time_step)
+        return
+    if not dc.is_dataclass(config):
+        return
+    for field in dc.fields(config):
+        value = getattr(config, field.name)
+        name = f"{prefix}{field.name}"
+        if isinstance(value, bool) or value is None or isinstance(value, str):
+            continue
+        if isinstance(value, (int, float)):
+            check_finite(name, value)
+        elif isinstance(value, list):
+            flat = list(_flatten(value))
+            if flat and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                            for v in flat):
+                check_finite(name, flat)
+        else:
+            check_all_finite(value, f"{name}.")
+
+
+def _flatten(values):
+    for v in values:
+        if isinstance(v, list):
+            yield from _flatten(v)
+        else:
+            yield v
 
 
 def reachable_half_extents(scenario: Scenario) -> tuple[float, float]:
@@ -209,12 +321,19 @@ def scenarios_dir() -> Path:
     return assets_dir() / "scenarios"
 
 
-def LoadScenario(filename: str | Path | None = None, *, data: str | None = None) -> Scenario:
+def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
+                 _chain: tuple = ()) -> Scenario:
     """Loads a Scenario from a YAML file (a preset name like "paper" also works) or text.
 
+    A file with a ``base`` key is read on top of that scenario (loaded the same way; a
+    relative path is taken from the file's folder), so a preset can state only how it
+    differs, e.g. ``unknown_friction.yaml`` is ``base: default`` plus the model's friction.
+
     Raises:
-        ConfigError: the file is missing, unparsable, has unknown keys or invalid values.
+        ConfigError: the file is missing, unparsable, has unknown keys or invalid values,
+            or its bases form a cycle.
     """
+    folder = Path.cwd()
     if data is None:
         if filename is None:
             filename = "default"
@@ -225,14 +344,30 @@ def LoadScenario(filename: str | Path | None = None, *, data: str | None = None)
             raise ConfigError(f"scenario file not found: {str(filename)!r}")
         data = path.read_text()
         where = str(path)
+        folder = path.resolve().parent
     else:
         where = "<string>"
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=data, defaults=Scenario(),
+
+    def load(defaults):
+        try:
+            return yaml_load_typed(schema=Scenario, data=data, defaults=defaults,
                                    allow_schema_with_no_yaml=True,
                                    retain_map_defaults=True)
-    except Exception as e:  # Drake raises RuntimeError with the offending key in the text.
-        raise ConfigError(f"cannot load scenario {where}: {e}") from e
+        except Exception as e:  # Drake raises RuntimeError naming the offending key.
+            raise ConfigError(f"cannot load scenario {where}: {e}") from e
+
+    scenario = load(Scenario())
+    if scenario.base:
+        base = Path(scenario.base)
+        if base.suffix and not base.is_absolute():
+            base = folder / base
+        key = str(base.resolve()) if base.suffix else str(base)
+        if key in _chain or len(_chain) > 8:
+            raise ConfigError(f"scenario {where}: base {scenario.base!r} makes a cycle "
+                              f"({' -> '.join(_chain + (key,))})")
+        parent = LoadScenario(base, _chain=_chain + (key,))
+        scenario = load(parent)
+        scenario.base = ""  # Every value is now explicit; dumping it needs no base.
     scenario.validate()
     return scenario
 

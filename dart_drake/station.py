@@ -12,7 +12,8 @@ Two kinds share the tray, the objects and the contact model:
   tracking the same shaped tilt reference. Much cheaper; used for training and most tests.
 
 Exported ports (both kinds unless noted):
-  inputs:  ``tilt_command`` (2: roll, pitch rad) [``actuation`` (14) for a bare dual_arm]
+  inputs:  ``tilt_command`` (2: roll, pitch rad) [``actuation`` (14) for a bare dual_arm],
+  ``applied_spatial_force`` (the plant's; optional, e.g. an `ObjectPush`)
   outputs: ``plant_state``, ``body_poses``, ``body_spatial_velocities``, ``tray_pose``
   (RigidTransform X_WT), ``object_pose`` (X_WO), ``object_spatial_velocity`` (V_WO),
   ``tilt_reference`` (4: shaped roll, pitch, rates), ``contact_results``; dual_arm also
@@ -347,6 +348,9 @@ def _export_common(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
     builder.ExportOutput(plant.get_body_spatial_velocities_output_port(),
                          "body_spatial_velocities")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    # Left unconnected (no external forces) unless a disturbance, e.g. an ObjectPush, is
+    # wired in.
+    builder.ExportInput(plant.get_applied_spatial_force_input_port(), "applied_spatial_force")
     for body, prefix in ((tray_body, "tray"), (object_body, "object")):
         selector = builder.AddNamedSystem(f"{prefix}_selector", BodyPoseSelector(body.index()))
         builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port(0))

@@ -17,13 +17,13 @@ from dart_drake.closed_loop import episode_summary, run_episode  # noqa: E402
 from dart_drake.scenario import LoadScenario  # noqa: E402
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--station", default="gimbal", choices=("gimbal", "dual_arm"))
     parser.add_argument("--goal", type=float, nargs=2, default=[0.08, 0.06])
-    parser.add_argument("--duration", type=float, default=6.0)
+    parser.add_argument("--duration", type=float, default=6.0, help="simulated seconds")
     parser.add_argument("--out", default="results/three_shapes.png")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for shape, color in (("cube", "C2"), ("cylinder", "C4"), ("sphere", "C3")):
         scenario = LoadScenario("default")
@@ -34,8 +34,11 @@ def main():
         scenario.duration = args.duration
         log = run_episode(scenario, "pmpc")
         summary = episode_summary(log)
-        print(f"{shape:>8s}: settling {summary['settling_time_s']:.2f} s, steady-state "
-              f"error {1000 * summary['steady_state_error_m']:.1f} mm ({summary['status']})")
+        settling = summary["settling_time_s"]
+        error = summary["steady_state_error_m"]
+        print(f"{shape:>8s}: settling "
+              f"{'n/a' if settling is None else f'{settling:.2f} s'}, steady-state error "
+              f"{'n/a' if error is None else f'{1000 * error:.1f} mm'} ({summary['status']})")
         ax.plot(log.p_TO[:, 0], log.p_TO[:, 1], color=color, label=shape)
     ax.plot(*args.goal, "k*", ms=12, label="goal")
     ax.set_aspect("equal")

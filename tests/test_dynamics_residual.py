@@ -95,7 +95,11 @@ def test_parameter_names_bounds_and_sizes():
         "z_x_v", "z_x_tanh", "z_x_bias", "z_y_v", "z_y_tanh", "z_y_bias")
     np.testing.assert_array_equal(paper.nominal_parameters(), np.zeros(6))
     np.testing.assert_array_equal(paper.parameter_lower_bounds(), np.full(6, -7.5))
-    np.testing.assert_array_equal(paper.parameter_upper_bounds(), np.full(6, 7.5))
+    # damping_only (default): each axis's own velocity weight is <= 0.
+    np.testing.assert_array_equal(paper.parameter_upper_bounds(), [0, 7.5, 7.5, 0, 7.5, 7.5])
+    free = ResidualObjectTrayModel(_nominal(), ResidualModelConfig(z_bound=7.5,
+                                                                   damping_only=False))
+    np.testing.assert_array_equal(free.parameter_upper_bounds(), np.full(6, 7.5))
     assert paper.axis_slice("x") == slice(0, 3) and paper.axis_slice("y") == slice(3, 6)
 
     authors = _model("authors")
@@ -104,7 +108,9 @@ def test_parameter_names_bounds_and_sizes():
     assert authors.parameter_names() == tuple(
         f"z_{j}_{f}" for j in ("x", "y") for f in per_axis)
     np.testing.assert_array_equal(authors.parameter_lower_bounds(), np.full(14, -50.0))
-    np.testing.assert_array_equal(authors.parameter_upper_bounds(), np.full(14, 50.0))
+    upper = np.full(14, 50.0)
+    upper[[1, 7 + 3]] = 0.0  # z_x_vx and z_y_vy
+    np.testing.assert_array_equal(authors.parameter_upper_bounds(), upper)
     assert authors.parameter_index("z_y_tanh_vx") == 11
 
 

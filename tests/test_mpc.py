@@ -4,7 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.symbolic import Expression, Variable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
@@ -15,8 +17,10 @@ from dart_drake.systems.mpc import (
     STATUS_FIELDS,
     STATUS_OK,
     STATUS_SAFE,
+    TRANSITION_DESCRIPTION,
     TrayTiltMpc,
     TrayTiltMpcConfig,
+    _BatchedTransitions,
 )
 
 GOAL = np.array([0.1, 0.0])
@@ -66,7 +70,7 @@ class TestConfig:
     @pytest.mark.parametrize("field, value", [
         ("horizon", 0), ("time_step", 0.0), ("u_max", -0.1), ("Qp", -1.0), ("v_max", math.nan),
         ("integrator", "euler"), ("max_consecutive_failures", 0), ("period", -0.1),
-        ("ipopt_tol", 0.0),
+        ("ipopt_tol", 0.0), ("transcription", "lifted"),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -89,6 +93,11 @@ class TestConfig:
         assert yaml_load_typed(schema=TrayTiltMpcConfig, data=yaml_dump_typed(config)) == config
         assert config.resolved_period() == config.time_step
 
+    def test_scenario_presets(self):
+        from dart_drake.scenario import LoadScenario
+        assert LoadScenario("paper").mpc == TrayTiltMpcConfig.paper()
+        assert LoadScenario("default").mpc == TrayTiltMpcConfig()
+
 
 class TestSolve:
     def test_first_plan_from_rest(self, cube_mpc):
@@ -104,13 +113,14 @@ class TestSolve:
         assert np.all(np.abs(sol.U) <= c.u_max + 1e-6)
         du = np.diff(np.vstack([np.zeros(2), sol.U]), axis=0)
         assert np.all(np.abs(du) <= c.du_max + 1e-6)
-        # The plan obeys the model's own RK4 step to Ipopt's constraint tolerance, with the
-        # friction smoothing raised to what the step resolves.
+        # The plan obeys the model's own RK4 step, with the friction smoothing raised to what
+        # the step resolves, to Ipopt's acceptable-level constraint tolerance (1e-2; measured
+        # <= 1.3e-4).
         p = model.parameters_for_step(model.nominal_parameters(), c.time_step, "rk4")
         assert p[model.parameter_index("tanh_eps")] > model.nominal_parameters()[4]
         for k in range(c.horizon):
             np.testing.assert_allclose(
-                model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-4)
+                model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-3)
         # It gets to the goal within the 0.8 s horizon.
         assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
 
@@ -152,6 +162,118 @@ class TestSolve:
         np.testing.assert_array_equal(U_of(shifted)[-1], U_of(z)[-1])
         np.testing.assert_array_equal(X_of(shifted)[1:-1], X_of(z)[2:])
         np.testing.assert_array_equal(X_of(shifted)[0], X_of(z)[0])  # X0 is not a knot var
+
+
+def random_knots(model, N, seed=0):
+    """A decision vector [X, U, P] of the batched transitions at a random, moving state."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(N + 1, 8)) * [0.05, 0.05, 0.1, 0.1, 0.2, 0.2, 1.0, 1.0]
+    U = rng.uniform(-0.3, 0.3, size=(N, 2))
+    P = model.parameters_for_step(model.nominal_parameters(), 0.05)
+    return X, U, P, np.concatenate([X.ravel(), U.ravel(), P])
+
+
+class TestBatchedTransitions:
+    """The numpy-evaluated transition constraint against the model's own step and AutoDiff."""
+
+    @pytest.mark.parametrize("shape", ["cube", "cylinder", "sphere"])
+    @pytest.mark.parametrize("method, dt", [("rk4", 0.05), ("semi_implicit_euler", 0.02)])
+    def test_residuals_and_jacobian_are_the_models(self, shape, method, dt):
+        model = make_model(shape)
+        N = 4
+        dut = _BatchedTransitions(model, N, dt, method)
+        X, U, P, v = random_knots(model, N)
+        expected = np.concatenate([X[k + 1] - model.discrete_step(X[k], U[k], P, dt, method)
+                                   for k in range(N)])
+        np.testing.assert_allclose(dut(v), expected, rtol=0, atol=1e-14)
+
+        # The reference Jacobian: AutoDiff through the model's discrete_step.
+        va = InitializeAutoDiff(v).reshape(-1)
+        Xa, Ua, Pa = va[:8 * (N + 1)].reshape(N + 1, 8), va[8 * (N + 1):-6].reshape(N, 2), va[-6:]
+        reference = ExtractGradient(np.concatenate(
+            [Xa[k + 1] - model.discrete_step(Xa[k], Ua[k], Pa, dt, method) for k in range(N)]))
+        result = dut(va)
+        np.testing.assert_allclose(ExtractValue(result).reshape(-1), expected, atol=1e-14)
+        # Central differences: ~1e-9 here.
+        np.testing.assert_allclose(ExtractGradient(result), reference, rtol=0, atol=1e-7)
+        # The declared sparsity holds every nonzero and much less than the dense block.
+        declared = np.zeros(reference.shape, dtype=bool)
+        rows, cols = zip(*dut.sparsity_pattern())
+        declared[list(rows), list(cols)] = True
+        assert not np.any(reference[~declared])
+        assert declared.sum() < 0.25 * declared.size
+
+    def test_input_gradient_is_chained(self):
+        model = make_model("cube")
+        dut = _BatchedTransitions(model, 3, 0.05, "rk4")
+        *_, v = random_knots(model, 3)
+        G = np.random.default_rng(1).normal(size=(v.size, 2))
+        result = dut(InitializeAutoDiff(v, G).reshape(-1))
+        np.testing.assert_allclose(ExtractGradient(result), dut.jacobian(v) @ G, atol=1e-12)
+
+    def test_symbolic_evaluation(self):
+        model = make_model("sphere")
+        dut = _BatchedTransitions(model, 2, 0.05, "rk4")
+        *_, v = random_knots(model, 2)
+        variables = [Variable(f"v{i}") for i in range(v.size)]
+        residuals = dut(np.array(variables))
+        assert all(isinstance(r, Expression) for r in residuals)
+        env = dict(zip(variables, v))
+        np.testing.assert_allclose([r.Evaluate(env) for r in residuals], dut(v), atol=1e-12)
+
+    def test_program_uses_one_sparse_transition_constraint(self, cube_mpc):
+        prog = cube_mpc.prog()
+        generic = prog.generic_constraints()
+        assert len(generic) == 1
+        assert generic[0].evaluator().get_description() == TRANSITION_DESCRIPTION
+        N = cube_mpc.horizon
+        # X, U, P, goal, u_prev, velocity slacks.
+        assert prog.num_vars() == (N + 1) * 8 + N * 2 + 6 + 2 + 2 + N * 2
+
+    def test_symbolic_transcription_plans_alike(self, cube_mpc):
+        """Both transcriptions solve the same problem, to Ipopt's loose tolerances: the first
+        command agrees (measured within 0.006 rad) and the batched plan is at least as good
+        (measured 0-3% cheaper: the lifted problem stops earlier); later commands can differ
+        by ~0.06 rad along directions the cost hardly sees."""
+        symbolic = TrayTiltMpc(cube_mpc.model, config_for_tests(transcription="symbolic"))
+        for X0 in (np.zeros(8), np.array([0.02, -0.01, 0.03, 0.0, 0.0, 0.02, 0.0, 0.0])):
+            a, b = cube_mpc.solve(X0, GOAL), symbolic.solve(X0, GOAL)
+            assert a.success and b.success
+            assert a.cost <= 1.02 * b.cost, (a.cost, b.cost)
+            np.testing.assert_allclose(a.U[0], b.U[0], atol=0.01)
+            np.testing.assert_allclose(a.X[-1, :2], b.X[-1, :2], atol=1e-3)
+        assert symbolic.num_decision_variables() > 4 * cube_mpc.num_decision_variables()
+
+
+def test_casadi_translation_solves_the_same_problem(cube_mpc):
+    pytest.importorskip("casadi")
+    from dart_drake.evaluation import casadi_mpc
+    mpc, model = cube_mpc, cube_mpc.model
+    params = model.parameters_for_step(model.nominal_parameters(), mpc.config.time_step)
+    X0 = np.array([0.01, 0.0, 0.05, 0.0, 0.0, 0.05, 0.0, 0.0])
+    guess = mpc.rollout_guess(X0, params, np.zeros((mpc.horizon, 2)))
+    drake = mpc.solve(X0, GOAL, initial_guess=guess)
+    assert drake.success
+    program = casadi_mpc.CasadiProgram(mpc.prog(), casadi_mpc.casadi_ipopt_options(mpc),
+                                       casadi_mpc.transition_translator(mpc))
+    x, success, _ = program.solve(guess)
+    assert success
+    cost = casadi_mpc._cost(mpc.prog(), x)
+    assert abs(cost - drake.cost) <= 0.02 * drake.cost
+    U = x[mpc._U_indices].reshape(-1, 2)
+    np.testing.assert_allclose(U[:4], drake.U[:4], atol=0.01)
+
+
+def test_bench_mpc_reports_the_keys():
+    pytest.importorskip("casadi")
+    from dart_drake.evaluation.benchmarks import bench_mpc
+    from dart_drake.scenario import LoadScenario
+    scenario = LoadScenario("default")
+    scenario.station = "gimbal"
+    result = bench_mpc(scenario, seconds=0.3)
+    for key in ("drake_ms_median", "drake_ms_p99", "casadi_ms_median", "ratio",
+                "loop_realtime_factor"):
+        assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
 
 
 def closed_loop(mpc, plant_model, goal, T, substeps=10):

@@ -173,6 +173,36 @@ def test_constant_policy_gives_the_hand_computed_psi_sequence(model, smoothing, 
         assert got[6] == pytest.approx(0.02 * (1 - smoothing**6), rel=1e-2)
 
 
+def test_adapted_subset_moves_only_those_entries(model):
+    """``adapted``: act_dim is the subset's size, its entries follow the hand-computed
+    sequence, every other entry keeps its nominal value bit for bit (even B_x = 0 on the
+    boundary, which a full update would lift)."""
+    names = ["mu_x", "mu_y", "drive_scale_x"]
+    action = np.array([0.5, -1.0, 3.0])
+    config = PpoAdapterConfig(adapted=names, smoothing=0.0)
+    dut = PpoParameterAdapter(model, config, constant_policy(
+        action, parameter_names=["drive_scale_x", "mu_x", "mu_y"]))
+    assert dut.act_dim == 3 and dut.adapted_names == ("drive_scale_x", "mu_x", "mu_y")
+    assert dut.obs_dim == OBS_DIM  # The observation still holds all of psi.
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    idx = [model.parameter_index(n) for n in ("drive_scale_x", "mu_x", "mu_y")]
+    a32 = action.astype(np.float32).astype(float)
+    expected = expected_psi(model.nominal_parameters()[idx], a32, model.psi_max[idx], 4,
+                            smoothing=0.0)
+    nominal = model.nominal_parameters()
+    for psi in expected:
+        step(dut, context)
+        got = dut.GetOutputPort("parameters").Eval(context)
+        np.testing.assert_allclose(got[idx], psi, rtol=1e-14, atol=0)
+        others = np.setdiff1d(np.arange(N_PSI), idx)
+        np.testing.assert_array_equal(got[others], nominal[others])
+    with pytest.raises(PolicyError, match="act_dim 10 but the adapter moves 3"):
+        PpoParameterAdapter(model, config, constant_policy())
+    with pytest.raises(ValueError, match="adapted.*'mass'"):
+        PpoParameterAdapter(model, PpoAdapterConfig(adapted=["mass"]), constant_policy())
+
+
 def test_observation_layout_and_history(model):
     seen = []
 

@@ -80,6 +80,8 @@ def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     from dart_drake.rl.policy import load_policy
     assert main(["train", "--smoke", "--out", str(tmp_path)]) == 0
     policy = load_policy(tmp_path / "policy.pt")
-    assert policy.obs_dim == 50 and policy.act_dim == 10
+    # default.yaml's adapter moves 4 of the 10 psi entries; the observation holds all 10.
+    assert policy.obs_dim == 50 and policy.act_dim == 4
+    assert policy.parameter_names == ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y")
     assert (tmp_path / "progress.csv").exists()
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))

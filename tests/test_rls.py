@@ -286,7 +286,8 @@ def test_carried_eigenvalue_bound_is_a_lower_bound(seed, forgetting, excitation)
 # ---- the LeafSystem ------------------------------------------------------------------
 def _residual_model(features="paper"):
     return ResidualObjectTrayModel(PhysicsObjectTrayModel(PhysicsModelConfig(friction=0.1)),
-                                   ResidualModelConfig(features=features))
+                                   ResidualModelConfig(features=features,
+                                                       damping_only=False))
 
 
 def _trajectory(model, z_true, n, seed=0):
@@ -512,3 +513,78 @@ def test_command_lag_in_a_diagram_with_simultaneous_events(delayed, lag, exact):
     # 1500 samples, the first max(1, lag) only stored.
     np.testing.assert_array_equal(diagram.GetOutputPort("diagnostics").Eval(context)[4:],
                                   [1500.0 - max(1, lag), 0.0])
+
+
+@pytest.mark.parametrize("mode, exact", [("measured", True), ("command", False)])
+def test_measured_tilt_acceleration_needs_no_command(mode, exact):
+    """With ``tilt_acceleration="measured"`` the servo acceleration comes from the tilt
+    rates, so feeding a wrong command (zeros) still recovers z exactly; the "command" mode
+    evaluates a_bar with the wrong Euler/servo terms and is biased."""
+    model = _residual_model("paper")
+    f = _Fixture(model, RlsEstimatorConfig(tilt_acceleration=mode))
+    Xs, _ = _trajectory(model, Z_PAPER, 3002)
+    for k in range(3000):
+        f.feed(Xs[k], np.zeros(2))
+    error = _relative_error(f.z(), Z_PAPER)
+    if exact:
+        assert error < 1e-6
+    else:
+        assert error > 1e-2
+
+
+def test_min_speed_gates_each_axis():
+    """The object slides along x only: with min_speed 0.01 m/s the y estimate never moves
+    (and z_x does); with the gate off, the at-rest y samples are fitted too."""
+    model = _residual_model("paper")
+    rng = np.random.default_rng(3)
+
+    def run(min_speed):
+        f = _Fixture(model, RlsEstimatorConfig(min_speed=min_speed))
+        for k in range(50):
+            X = np.array([0.01 * k, 0.02, 0.05 + 0.01 * rng.standard_normal(), 0.0,
+                          0.05, 0.1, 0.0, 0.0])
+            f.feed(X, [0.05, 0.1])
+        return f.z()
+
+    gated, ungated = run(0.01), run(0.0)
+    np.testing.assert_array_equal(gated[3:], 0.0)
+    assert np.any(gated[:3] != 0.0)
+    assert np.any(ungated[3:] != 0.0)
+
+
+def test_new_config_fields_are_validated():
+    with pytest.raises(ValueError, match="tilt_acceleration.*'servo'"):
+        RlsEstimatorConfig(tilt_acceleration="servo")
+    with pytest.raises(ValueError, match="min_speed.*-0.1"):
+        RlsEstimatorConfig(min_speed=-0.1)
+
+
+def test_projection_uses_the_information_metric():
+    """With correlated entries, the bound on entry 0 moves entry 1 along the correlation
+    (the least-squares estimate with that bound active), unlike a plain clip."""
+    from dart_drake.systems.rls import project_onto_bounds
+    P = np.array([[2.0, 1.0], [1.0, 1.0]])
+    lower, upper = np.array([-10.0, -10.0]), np.array([0.0, 10.0])
+    z = project_onto_bounds(np.array([1.0, 3.0]), P, lower, upper)
+    # z - P e_0 (z_0 - 0) / P_00 = (1, 3) - (2, 1) * 0.5 = (0, 2.5).
+    np.testing.assert_allclose(z, [0.0, 2.5], rtol=0, atol=1e-15)
+    # Diagonal P: exactly the clip; inside the box: unchanged.
+    np.testing.assert_array_equal(
+        project_onto_bounds(np.array([1.0, 30.0]), np.eye(2), lower, upper), [0.0, 10.0])
+    np.testing.assert_array_equal(
+        project_onto_bounds(np.array([-1.0, 3.0]), P, lower, upper), [-1.0, 3.0])
+
+
+def test_bounded_estimate_stays_consistent_with_correlated_features():
+    """A small residual 0.1 (v - 0.17) m/s^2 that wants z_v > 0, seen through nearly
+    collinear features (v, tanh(v/eps), 1 while sliding one way at 0.1-0.25 m/s) with
+    z_v <= 0: the estimate stays small (measured: |z| < 0.07), where a plain clip drifted
+    to z = (-9.6, 5.0, -3.1)."""
+    est = RecursiveLeastSquares(3, RlsEstimatorConfig(), lower=np.array([-50.0, -50, -50]),
+                                upper=np.array([0.0, 50, 50]))
+    rng = np.random.default_rng(0)
+    for k in range(2000):
+        v = 0.1 + 0.15 * (0.5 + 0.5 * math.sin(0.01 * k))
+        est.update(np.array([v, math.tanh(v / 0.1), 1.0]),
+                   0.1 * (v - 0.17) + 0.001 * rng.standard_normal())
+    assert np.all(np.abs(est.z) < 0.2), est.z

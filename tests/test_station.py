@@ -52,7 +52,8 @@ def test_station_builds_with_named_ports(kind):
     assert {"plant_state", "tray_pose", "object_pose", "object_spatial_velocity",
             "tray_spatial_velocity", "body_poses", "contact_results"} <= outputs
     inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
-    assert inputs == ({"tilt_command"} if kind == "gimbal" else {"actuation"})
+    assert inputs == ({"tilt_command"} if kind == "gimbal" else {"actuation"}) | {
+        "applied_spatial_force"}
     if kind == "dual_arm":
         assert diagram.GetInputPort("actuation").size() == 14
         assert diagram.GetOutputPort("arms_state").size() == 28

@@ -16,3 +16,19 @@ impedance_qp:
   integral_gain: 10.0
 goal: [0.1, 0.0]
 duration: 20.0
+rls:
+  # Update only while the object slides (stiction at rest is not a friction feature) and
+  # take the tray's angular acceleration from the measurement, not the servo model: see
+  # RlsEstimatorConfig. Measured (gimbal cube, model friction 2x): 0.5 mm steady-state
+  # error instead of 180 mm.
+  min_speed: 0.01
+  tilt_acceleration: measured
+ppo_adapter:
+  # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
+  # steps: updates between two solves never reach the plan. The step bound is raised so
+  # that psi can still move ~2 logit units per second, and the policy moves only the
+  # entries the 18 configurations' model error lives in (see the policy's model card).
+  update_every: 25
+  step_bound: 0.1
+  smoothing: 0.0
+  adapted: [drive_scale_x, drive_scale_y, mu_x, mu_y]

@@ -20,3 +20,13 @@ object:
   friction: 0.1
 goal: [0.1, 0.0]
 duration: 20.0
+mpc:                               # Table I (TrayTiltMpcConfig.paper())
+  time_step: 0.002                 # Ts 2 ms, re-solved every step
+  horizon: 20                      # N 20: a 40 ms horizon
+  Qp: 250.0                        # Q = diag(Qp I2, Qv I2)
+  Qv: 2.0
+  QR_u: 0.2                        # Q_R = 0.2 I4 on [u; du]
+  QR_du: 0.2
+  u_max: 0.6                       # |u| <= 0.6 rad
+  du_max: 0.06                     # |du| <= 0.06 rad per step (RMPC code)
+  v_max: 0.2                       # |v| <= 0.2 m/s (RMPC code)

@@ -73,6 +73,7 @@ from dart_drake.dynamics.base import (
 from dart_drake.dynamics.physics import (
     SOLID_ROLLING_INERTIA,
     PhysicsModelConfig,
+    PhysicsObjectTrayModel,
 )
 
 #: psi names, in vector order (identical for every shape).
@@ -296,6 +297,29 @@ class LearnedObjectTrayModel(ObjectTrayModel):
         """:func:`bounded_logit_step` with this model's psi_max and r_min."""
         return bounded_logit_step(psi, d_eta, self._psi_max, step_bound, self._config.r_min)
 
+    # ---- numerical regularisation (as PhysicsObjectTrayModel) ---------------------------
+    def smoothed_parameters(self, params):
+        """``params`` with the friction smoothed over at least
+        ``PhysicsObjectTrayModel.SMOOTHED_TANH_EPS`` (below psi_max), for cold starts."""
+        smoothed = np.array(params, dtype=float)
+        i = PARAMETER_NAMES.index("tanh_eps")
+        target = min(PhysicsObjectTrayModel.SMOOTHED_TANH_EPS,
+                     (1.0 - self._config.r_min) * self._psi_max[i])
+        smoothed[i] = max(smoothed[i], target)
+        return smoothed
+
+    def parameters_for_step(self, params, dt: float, method: str = "rk4"):
+        """``params`` with eps raised to r_s max(mu_x, mu_y) g dt / c, the physics model's
+        rule (:meth:`PhysicsObjectTrayModel.parameters_for_step`) for the stiffer axis."""
+        adjusted = np.array(params, dtype=float)
+        mu = max(adjusted[PARAMETER_NAMES.index("mu_x")],
+                 adjusted[PARAMETER_NAMES.index("mu_y")])
+        ratio = adjusted[PARAMETER_NAMES.index("stiction_ratio")]
+        i = PARAMETER_NAMES.index("tanh_eps")
+        slope_step = PhysicsObjectTrayModel.MAX_FRICTION_SLOPE_STEP[method]
+        adjusted[i] = max(adjusted[i], ratio * mu * self._physics.gravity * dt / slope_step)
+        return adjusted
+
     # ---- dynamics ----------------------------------------------------------------------
     def object_acceleration(self, X, u, params):
         c = self._physics
@@ -317,23 +341,29 @@ class LearnedObjectTrayModel(ObjectTrayModel):
             # Coulomb level plus the decaying stiction excess, per unit mass.
             return F_c + (ratio - 1.0) * F_c * exp(-speed / v_s)
 
-        def sliding_friction(v, mu):
-            return tanh(v / eps) * stribeck(mu * n, sqrt(v * v + delta2))
+        def sliding_friction(v, mu, axis):
+            return self.lift(f"friction_{axis}",
+                             tanh(v / eps) * stribeck(mu * n, sqrt(v * v + delta2)))
 
         if c.shape == "sphere":
             ax = (drive_x - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B_x * vx
             ay = (drive_y + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B_y * vy
             return ax, ay
+        # The same lifts as the physics model (normal force, friction forces), which keep
+        # each transcribed constraint and its symbolic Jacobian small in the MPC.
+        n = c.gravity * self.lift("normal_over_g", n / c.gravity)
         if c.shape == "cylinder":
-            ax = drive_x - sliding_friction(vx, mu_x) - B_x * vx
+            ax = drive_x - sliding_friction(vx, mu_x, "x") - B_x * vx
             ay = (drive_y + k * rho * alpha[0]) / (1.0 + k) - B_y * vy
             return ax, ay
         if c.friction_direction == "per_axis":
-            ax = drive_x - sliding_friction(vx, mu_x) - B_x * vx
-            ay = drive_y - sliding_friction(vy, mu_y) - B_y * vy
+            ax = drive_x - sliding_friction(vx, mu_x, "x") - B_x * vx
+            ay = drive_y - sliding_friction(vy, mu_y, "y") - B_y * vy
             return ax, ay
         # Isotropic cube: the friction magnitude acts along the velocity direction v / s.
         speed = sqrt(vx * vx + vy * vy + delta2)
-        ax = drive_x - tanh(speed / eps) * stribeck(mu_x * n, speed) / speed * vx - B_x * vx
-        ay = drive_y - tanh(speed / eps) * stribeck(mu_y * n, speed) / speed * vy - B_y * vy
+        ax = drive_x - self.lift("friction_x", tanh(speed / eps) * stribeck(mu_x * n, speed)
+                                 / speed * vx) - B_x * vx
+        ay = drive_y - self.lift("friction_y", tanh(speed / eps) * stribeck(mu_y * n, speed)
+                                 / speed * vy) - B_y * vy
         return ax, ay

@@ -62,11 +62,18 @@ class ResidualModelConfig:
             (phi = [x, vx, y, vy, tanh(vx/eps), tanh(vy/eps), 1], 7 per axis).
         eps: tanh smoothing velocity, m/s (the authors' code used 0.1).
         z_bound: Symmetric bound of every residual parameter, |z_i| <= z_bound.
+        damping_only: The weight of an axis's own velocity feature (``v`` for "paper",
+            ``vx`` on x and ``vy`` on y for "authors") is bounded to [-z_bound, 0]: the
+            residual may add damping but never make the object's own motion self-
+            exciting. Measured without it (gimbal cube, model friction 2x): the estimate
+            of z_v reached +6 1/s during the first slide, and the MPC then planned on an
+            unstable model and lost the object.
     """
 
     features: str = "paper"
     eps: float = 0.1
     z_bound: float = 50.0
+    damping_only: bool = True
 
     def __post_init__(self):
         self.validate()
@@ -77,6 +84,9 @@ class ResidualModelConfig:
         Raises:
             ValueError: naming the offending field and its value.
         """
+        if not isinstance(self.damping_only, bool):
+            raise ValueError(f"ResidualModelConfig.damping_only must be a bool, "
+                             f"got {self.damping_only!r}")
         if self.features not in FEATURE_SETS:
             raise ValueError(
                 f"ResidualModelConfig.features must be one of {FEATURE_SETS}, "
@@ -165,10 +175,12 @@ class ResidualObjectTrayModel(ObjectTrayModel):
         c = self._config
         specs = []
         for j in AXES:
+            own_velocity = "v" if c.features == "paper" else f"v{j}"
             for f in FEATURE_NAMES[c.features][j]:
+                upper = 0.0 if c.damping_only and f == own_velocity else c.z_bound
                 specs.append(
                     ParameterSpec(
-                        f"z_{j}_{f}", 0.0, -c.z_bound, c.z_bound,
+                        f"z_{j}_{f}", 0.0, -c.z_bound, upper,
                         f"residual acceleration weight of feature {f!r} on axis {j}",
                     )
                 )

@@ -66,7 +66,14 @@ def bench_station(scenario: Scenario, seconds: float = 5.0) -> dict:
 
 def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc") -> dict:
     """MPC solve times inside a closed-loop episode, the loop's real-time factor, and the
-    same optimal-control problem in CasADi + Ipopt on the same states (if installed)."""
+    same optimal-control problem in CasADi + Ipopt on the same states (if installed).
+
+    Keys: ``drake_ms_median``, ``drake_ms_p99`` (the episode's own solves, wall ms),
+    ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop on
+    ``scenario.station``), and from `casadi_mpc.compare_on_log` ``casadi_ms_median``,
+    ``ratio`` (Drake / CasADi, same start points) and more. An episode shorter than a few
+    seconds measures mostly the expensive first solves.
+    """
     from dart_drake.closed_loop import episode_summary, run_episode
     from dart_drake.evaluation import casadi_mpc
     s = dc.replace(scenario, duration=seconds)

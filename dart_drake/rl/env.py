@@ -98,6 +98,9 @@ class TrainingEnvConfig:
         episode_seconds: simulated seconds per training episode.
         goal_radius: [min, max] radius of the sampled goals (m).
         shapes, masses, frictions: the randomisation grid (the paper's 18 configurations).
+        nominal_friction: the friction coefficient of the MPC's nominal model in every
+            episode (``model.friction``): the policy must adapt psi to objects whose true
+            friction is 0.5-2x this; a negative value gives the model the true friction.
         reward: the reward.
     """
 
@@ -107,6 +110,7 @@ class TrainingEnvConfig:
     shapes: list[str] = dc.field(default_factory=lambda: ["cube", "cylinder", "sphere"])
     masses: list[float] = dc.field(default_factory=lambda: list(MASSES))
     frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
+    nominal_friction: float = 0.1
     reward: RewardConfig = dc.field(default_factory=RewardConfig)
 
 
@@ -120,7 +124,10 @@ def sample_goal(rng: np.random.Generator, radius=(0.08, 0.12)) -> list:
 def randomized_scenario(base: Scenario, config: TrainingEnvConfig,
                         rng: np.random.Generator) -> Scenario:
     """`base` with a random configuration from the grid and a random goal."""
-    s = dc.replace(base, object=dc.replace(base.object), station=config.station)
+    s = dc.replace(base, object=dc.replace(base.object), station=config.station,
+                   model=dc.replace(base.model))
+    if config.nominal_friction >= 0:
+        s.model.friction = float(config.nominal_friction)
     shape = config.shapes[rng.integers(len(config.shapes))]
     s.object.shape = shape
     s.object.size, s.object.length = SHAPE_SIZES[shape]

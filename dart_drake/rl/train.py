@@ -19,7 +19,11 @@ from dart_drake.objects import ConfigError
 @dc.dataclass
 class TrainConfig:
     """PPO settings (the paper's lr 3e-4, value coefficient 0.5, entropy 0.01; the authors'
-    2x64 tanh MLPs, clip 0.2, gamma 0.99, GAE 0.95)."""
+    2x64 tanh MLPs, clip 0.2, gamma 0.99, GAE 0.95).
+
+    ``max_wall_minutes`` > 0 stops training at the first rollout boundary after that much
+    wall time (whatever ``timesteps`` says): a budget that holds on a loaded machine too.
+    """
 
     timesteps: int = 200_000
     workers: int = 2
@@ -39,6 +43,7 @@ class TrainConfig:
     eval_episodes: int = 3
     episode_seconds: float = 6.0
     progress_bar: bool = True
+    max_wall_minutes: float = 0.0
 
 
 def smoke_config() -> TrainConfig:
@@ -59,6 +64,21 @@ def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file):
         env.reset(seed=seed + 1000 * rank)
         return Monitor(env)
     return _init
+
+
+def _WallTimeLimit(seconds: float):
+    """An SB3 callback that ends training once ``seconds`` of wall time have passed (the
+    rollout being collected is dropped; every completed update is kept)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class WallTimeLimit(BaseCallback):
+        def _on_training_start(self) -> None:
+            self._start = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self._start < seconds
+
+    return WallTimeLimit()
 
 
 def plot_learning_curve(csv_path: Path, out: Path) -> Path | None:
@@ -135,6 +155,8 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
                      eval_freq=max(1, config.eval_every // config.workers),
                      log_path=str(out_dir / "eval"), deterministic=True, verbose=0),
     ]
+    if config.max_wall_minutes > 0:
+        callbacks.append(_WallTimeLimit(60.0 * config.max_wall_minutes))
     start = time.perf_counter()
     model.learn(total_timesteps=config.timesteps, callback=callbacks,
                 progress_bar=config.progress_bar, reset_num_timesteps=not latest)
@@ -153,8 +175,69 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     vec.close()
     eval_env.close()
     summary = {"timesteps": int(model.num_timesteps), "wall_time_s": wall,
-               "steps_per_second": config.timesteps / wall if wall else float("nan"),
+               "steps_per_second": model.num_timesteps / wall if wall else float("nan"),
                "policy": str(policy_path), "learning_curve": str(curve) if curve else None,
                "config": dc.asdict(config)}
     (out_dir / "train.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
+                policy=None) -> dict:
+    """`dart-drake bench train`: training throughput and the LMPC loop's speed.
+
+    Prints env steps per second through SB3's vector envs with 1 worker (in process,
+    ``DummyVecEnv``) and 2 workers (``SubprocVecEnv``, one process each, as `train` runs),
+    stepping random actions for ``steps`` steps per worker after one warm-up episode reset,
+    and the real-time factor of an LMPC episode of ``seconds`` on the gimbal station with
+    ``policy`` (default: the shipped policy; with none shipped, the adapter held at zero
+    action through the training loop's external action port).
+
+    Returns:
+        {"env_steps_per_s_1_worker", "env_steps_per_s_2_workers", "speedup_2_workers",
+         "env_step_sim_s", "lmpc_loop_realtime_factor", "lmpc_policy"}.
+    """
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from dart_drake.closed_loop import run_episode
+    from dart_drake.rl.policy import default_policy_path
+    from dart_drake.scenario import LoadScenario
+
+    def rate(workers: int) -> float:
+        fns = [_make_env_fn(i, 0, 1e3, scenario_file) for i in range(workers)]
+        vec = (SubprocVecEnv(fns, start_method="spawn") if workers > 1 else DummyVecEnv(fns))
+        try:
+            vec.reset()
+            rng = np.random.default_rng(0)
+            start = time.perf_counter()
+            for _ in range(steps):
+                vec.step(rng.uniform(-1, 1, (workers,) + vec.action_space.shape))
+            return workers * steps / (time.perf_counter() - start)
+        finally:
+            vec.close()
+
+    one, two = rate(1), rate(2)
+    base = LoadScenario(scenario_file)
+    scenario = dc.replace(base, station="gimbal", duration=float(seconds))
+    path = policy if policy is not None else default_policy_path()
+    if Path(path).exists():
+        log = run_episode(scenario, "lmpc", policy=path)
+        rtf, used = log.sim_time_s / log.wall_time_s, str(path)
+    else:
+        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
+        env = make_training_env(scenario, TrainingEnvConfig(episode_seconds=seconds))
+        env.reset(seed=0)
+        start = time.perf_counter()
+        n = 0
+        while True:
+            n += 1
+            _, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
+            if terminated or truncated:
+                break
+        dt = base.ppo_adapter.update_every * base.plant_config.time_step
+        rtf, used = n * dt / (time.perf_counter() - start), "none (zero action)"
+    return {"env_steps_per_s_1_worker": one, "env_steps_per_s_2_workers": two,
+            "speedup_2_workers": two / one if one else float("nan"),
+            "env_step_sim_s": base.ppo_adapter.update_every * base.plant_config.time_step,
+            "lmpc_loop_realtime_factor": rtf, "lmpc_policy": used}

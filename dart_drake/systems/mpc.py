@@ -12,26 +12,32 @@ The velocity bound is soft (exact L1 penalty on a slack) so that an object alrea
 than the servo can brake in time does not make the problem infeasible.
 
 How it is made fast (and why each choice; numbers measured on this project's 2-core machine,
-pydrake 1.51.1, OMP_NUM_THREADS=1, noisy +-30%):
+pydrake 1.51.1, OMP_NUM_THREADS=1, shared with other jobs: +-30-50%, so every comparison
+below was measured in one process, round robin):
 
-* The MathematicalProgram is transcribed once, with the model evaluated on
-  ``symbolic.Expression``. The measured state X_0, goal, u_prev and the model parameters are
-  decision variables pinned by bounding boxes whose bounds are rewritten before each solve
-  (Ipopt treats them as fixed and removes them), so nothing is rebuilt per solve.
-* The transcription is *lifted* (``TrayTiltMpcConfig.lift``): each RK4 stage state, each
-  stage acceleration and the model's marked intermediates (``ObjectTrayModel.lift``: normal
-  force, friction forces) are decision variables tied by equality constraints. Drake
-  evaluates a symbolic constraint's Jacobian by walking expression trees without common
-  subexpression elimination: one AutoDiff evaluation of the unlifted cube acceleration cost
-  ~270 us, the lifted pieces ~30 us; unlifted nested RK4 expressions took minutes just to
-  build. Nonlinear rows are scalar constraints; affine rows are one sparse linear constraint
-  per knot; the objective is one QuadraticCost (per-binding overhead matters at ~1000).
+* The MathematicalProgram is transcribed once. The measured state X_0, goal, u_prev and the
+  model parameters are decision variables pinned by bounding boxes whose bounds are
+  rewritten before each solve (Ipopt treats them as fixed and removes them), so nothing is
+  rebuilt per solve.
+* ``transcription="batched"`` (the default): the N transitions are *one* Drake constraint
+  evaluated in vectorised numpy (`_BatchedTransitions`): the model's continuous dynamics are
+  compiled once from their symbolic Expressions into a numpy function (`NumpyFunction`),
+  `integrate` composes the RK4 stages on (8, B) arrays, and the Jacobian comes from central
+  finite differences of all knots in one batch, with the exact structural sparsity declared
+  to Ipopt (Drake 1.51 honours ``SetGradientSparsityPattern``). A value costs ~0.3 ms, a
+  Jacobian ~0.6 ms plus ~0.3 ms of AutoDiff conversion in pydrake, for all 16 knots. The
+  program has 210 variables (128 transition rows) instead of 914.
+* ``transcription="symbolic"`` (the previous default, kept for models the compiler cannot
+  translate): lifted symbolic Expressions (``TrayTiltMpcConfig.lift``): each RK4 stage
+  state, stage acceleration and the model's marked intermediates (``ObjectTrayModel.lift``)
+  are decision variables tied by scalar ``ExpressionConstraint`` s, which Drake evaluates by
+  walking expression trees: ~30 us each, ~9 ms for the 320 of one evaluation.
 * Ipopt (the wheel's only linear solver is SPRAL): tol 1e-3, acceptable_tol 1e-2,
   acceptable_iter 1, mu_strategy adaptive, mu_init 1e-2, bound_push = bound_frac = 1e-4,
   spral_scaling none, spral_nemin 4, constr_mult_init_max 0 (no least-squares multiplier
   estimate: Drake passes no duals anyway). Drake forces the limited-memory Hessian, whose
-  end game is slow, hence the loose tolerances; tol 1e-4 / acceptable_tol 1e-3 never
-  terminated before the 0.5 s cap once a cube was sliding.
+  end game is slow, hence the loose tolerances (tol 1e-4 / acceptable_tol 1e-3 cost 3-10x
+  and fail often once a cube slides).
 * Warm start from the previous iterate shifted by one period (primal only); a cold start
   (first update, or after a failure streak) first solves with the model's
   ``smoothed_parameters`` (friction smoothed over 0.1 m/s: 8-14 instead of ~110 Ipopt
@@ -41,30 +47,42 @@ pydrake 1.51.1, OMP_NUM_THREADS=1, noisy +-30%):
   0.2, eps 0.02 and dt 0.05 the RK4 step amplifies a velocity near rest 12x; the plans were
   garbage, solves 3x slower and cubes stopped 5-20 mm off).
 
-Closed loop against the model itself (dt 0.05, N 16, RK4 unless noted; cube +x, cylinder -y,
-sphere at 135 deg, cube at 45 deg; 0.1 m goals, 1 kg, mu 0.1; 60 solves each; statistics of
-the 236 warm solves, the 4 cold first solves listed separately; failed = solves that did not
-succeed, of 240):
+Where the time of a warm solve goes (batched, N 16; a typical solve takes 2 Ipopt
+iterations, the median over a closed loop; mean 3.5): Ipopt + Drake's wrapper ~1 ms fixed
+(SPRAL's symbolic analysis is redone every solve: Drake builds a new Ipopt application per
+``Solve``) plus ~1.2-1.9 ms per iteration, and this floor is measured without any Python: an
+LQ program of the same size and structure with linear dynamics takes 4-7 ms for 2
+iterations, of which the soft velocity bound's 64 inequality rows cost ~40%. Our
+constraint adds ~0.9 ms for the initial point and ~0.8 ms per iteration. The same program
+in CasADi + Ipopt (`dart_drake.evaluation.casadi_mpc`: exact Hessian, same options and
+SPRAL) is *slower* (its SX Hessian of the nested RK4 stages costs ~2.7 ms per iteration);
+with CasADi's limited-memory Hessian it matches Drake. Ipopt's options barely matter
+here: limited_memory_max_history 1-3, mu_strategy monotone, mu_oracle probing / loqo,
+spral_pivot_method, spral_nemin 1-16, spral_small_subtree_threshold, mu_init 1e-3 / 1e-4,
+the least-squares multipliers, limited_memory_aug_solver extended and
+limited_memory_initialization were all within the noise or worse (loqo 3x, no NLP scaling
++20% and one failure).
 
-    variant                                              median  p99 ms   cold ms   failed
-    Ipopt defaults (tol 1e-8, monotone, spral matching)    522     629   2700-4240    239
-    REFERENCE: tol 1e-4 / acc 1e-3, spral_scaling none     512     566   1010-2540    233
-      + mu_strategy adaptive                               522     621    630-2720    224
-      + tol 1e-3 / acc 1e-2 / acceptable_iter 1             94     336    420-1050      0
-      + nemin 4, no LSQ multipliers, bound_push 1e-4:
-        the DEFAULT                                         42     171    150-450       0
-    default + limited_memory_max_history 10                 50     203    290-540       0
-    default with mu_strategy monotone                       43     305    260-690       0
-    default, RK4 stage states not lifted                    79     270    280-620       0
-    default, N 12 (0.6 s; a cube ends 1.3 mm off)           32     202    120-310       0
-    default, dt 0.04 N 20                                   57     334    190-700       2
-    semi-implicit Euler, dt 0.025 N 32 (40 Hz)              24     257    100-270       0
+Closed loop against the model itself (dt 0.05, RK4; cube +x, cylinder -y, sphere at 135
+deg, cube at 45 deg; 0.1 m goals, 1 kg, mu 0.1; 60 solves each, statistics of the 236 warm
+solves; CPU ms, one process; settle = last time |e| > 1 mm):
 
-Every variant without failures settled to 1 mm in 0.6-1.25 s (the failing ones never did).
-With OMP_NUM_THREADS unset (SPRAL on 2 threads) the default measured 39 / 186 ms. At mu 0.2
-the default takes 49-54 ms and settles a cube in ~2 s (0.3 mm left over: see
-``PhysicsObjectTrayModel.parameters_for_step``). SNOPT (also in the wheel) converged to the
-object-at-rest plan from a cold start and was not pursued.
+    variant                                  median  p99 ms  Ipopt iterations   settle s
+    symbolic (the previous default)            61     335    median 2, mean 3.2    <= 1.35
+    batched (the DEFAULT, N 16)                13     103    median 2, mean 3.5    <= 1.00
+    batched, N 12 (0.6 s horizon)              13      60    median 2, mean 3.2    <= 1.05
+    batched, N 8 (0.4 s horizon)                9      48    median 2, mean 3.0    <= 1.25
+
+(On the quieter machine of the first measurements the symbolic default took 42 / 171 ms
+wall.) In the gimbal station's closed loop (8 s, 1 kg, mu 0.1, 0.1 m goals; wall ms of the
+in-loop solves, same session) the symbolic transcription took median 27-64 / p99 383-515
+and left cube, cylinder and sphere 1.3 / 2.7 / 0.5 mm off; the batched one 8-12 / 78-129
+and 2.1 / 1.1 / 0.06 mm (dual-arm cube: 51 / 382 ms, 0.6 mm against 10 / 116 ms, 0.5 mm).
+Shorter horizons are cheaper but less robust on the gimbal station: N 10 and N 12
+left a 1 kg cube with mu 0.2 8-9 mm short of a goal at (-0.12, 0) m (N 16: 2.2 mm), N 8
+left one 9.8 mm off at (0.07, 0.07) m. Re-solving at 10 Hz while holding U[0] for two
+steps dropped the cylinder and the sphere off the tray. SNOPT (also in the wheel) converged
+to the object-at-rest plan from a cold start and was not pursued.
 """
 
 import dataclasses
@@ -73,11 +91,18 @@ import time
 import typing
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions
-from pydrake.symbolic import Expression, Polynomial
+from pydrake.symbolic import Expression, MakeVectorVariable, Polynomial, Variable
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from dart_drake.dynamics.base import INTEGRATORS, NUM_INPUTS, NUM_STATES, ObjectTrayModel
+from dart_drake.systems.numpy_expression import NumpyFunction
+
+#: Transcriptions of the dynamics (``TrayTiltMpcConfig.transcription``).
+TRANSCRIPTIONS = ("batched", "symbolic")
+#: Description of the batched transcription's transition constraint.
+TRANSITION_DESCRIPTION = "tray_tilt_mpc_transitions"
 
 #: Layout of the ``status`` output port.
 STATUS_FIELDS = ("status_code", "solve_time_ms", "consecutive_failures", "total_failures",
@@ -92,8 +117,9 @@ class TrayTiltMpcConfig:
     """Configuration of :class:`TrayTiltMpc` (loadable with ``yaml_load_typed``).
 
     The defaults are the measured choice (module docstring): dt 0.05 s, N 16 (a 0.8 s
-    horizon), RK4, re-solved every step (20 Hz), about 40 ms a solve. :meth:`paper` returns
-    the paper's Table I values (Ts 2 ms, N 20: a 40 ms horizon).
+    horizon), RK4, re-solved every step (20 Hz), the batched transcription, about 10 ms a
+    solve (median). :meth:`paper` returns the paper's Table I values (Ts 2 ms, N 20: a 40 ms
+    horizon).
 
     Attributes:
         time_step: MPC discretisation step dt, s.
@@ -108,16 +134,24 @@ class TrayTiltMpcConfig:
         QR_u: Weight on the command u_k.
         QR_du: Weight on du_k = u_k - u_{k-1} (du_0 = u_0 - u_prev).
         u_max: Bound on |roll_cmd| and |pitch_cmd|, rad.
-        du_max: Bound on each component of du_k, rad per MPC step.
+        du_max: Bound on each component of du_k, rad per MPC step. (The stations' tilt
+            shaper limits the reference to 1 rad/s, 0.05 rad per step: measured with 0.05,
+            the gimbal station's hard cases improved, a dual-arm cube sent 0.1 m along y
+            stopped 4.0 instead of 1.2 mm off, so the default stays 0.12.)
         v_max: Bound on |vx| and |vy| at knots 1..N, m/s (soft, see ``v_max_penalty``).
         v_max_penalty: Weight of the exact L1 penalty on the violation of ``v_max``, s/m. The
             bound holds exactly whenever it can; beyond that the problem stays feasible.
         max_consecutive_failures: After this many failed updates in a row, command a level
             tray (u = 0, status 2) until a solve succeeds again.
-        lift: Comma-separated quantities to transcribe as extra decision variables tied by
-            equality constraints: "model" (every ``ObjectTrayModel.lift`` of the model, or
-            name single ones such as "normal_over_g"), "accel" (each stage's object
-            acceleration), "stage" (each RK4 stage state). "" lifts nothing.
+        transcription: How the transitions reach Ipopt: "batched" (one constraint for all
+            knots, evaluated in vectorised numpy with finite-difference Jacobians) or
+            "symbolic" (lifted symbolic Expressions, see ``lift``; for models whose
+            Expressions `NumpyFunction` cannot translate).
+        lift: "symbolic" transcription only: comma-separated quantities to transcribe as
+            extra decision variables tied by equality constraints: "model" (every
+            ``ObjectTrayModel.lift`` of the model, or name single ones such as
+            "normal_over_g"), "accel" (each stage's object acceleration), "stage" (each RK4
+            stage state). "" lifts nothing.
         ipopt_max_iter: Ipopt ``max_iter``.
         ipopt_tol: Ipopt ``tol``.
         ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
@@ -153,6 +187,7 @@ class TrayTiltMpcConfig:
     v_max: float = 0.2
     v_max_penalty: float = 1000.0
     max_consecutive_failures: int = 5
+    transcription: str = "batched"
     lift: str = "model,accel,stage"
     ipopt_max_iter: int = 100
     ipopt_tol: float = 1e-3
@@ -206,6 +241,9 @@ class TrayTiltMpcConfig:
                                  f"{'> 0' if name in positive else '>= 0'}, got {value!r}")
         if self.period is not None and not (math.isfinite(self.period) and self.period > 0):
             raise ValueError(f"TrayTiltMpcConfig.period must be > 0 or None, got {self.period!r}")
+        if self.transcription not in TRANSCRIPTIONS:
+            raise ValueError(f"TrayTiltMpcConfig.transcription must be one of {TRANSCRIPTIONS}, "
+                             f"got {self.transcription!r}")
         if self.ipopt_max_iter < 1:
             raise ValueError(f"TrayTiltMpcConfig.ipopt_max_iter must be >= 1, got "
                              f"{self.ipopt_max_iter!r}")
@@ -294,6 +332,212 @@ class _NumericBackend:
         return float(value)
 
 
+def integrate(f, X, U, dt: float, method: str, stack):
+    """One step of length ``dt`` with ``U`` held: the formulas of
+    ``ObjectTrayModel.discrete_step`` for a stage function ``f(X, U) -> Xdot``.
+
+    Written on vectors so that numpy arrays of shape (8, B) (a batch of B points), CasADi
+    column vectors and numpy object arrays all work.
+
+    Args:
+        f: The continuous dynamics on the same vector type.
+        X: State vector (8 rows).
+        U: Command vector (2 rows).
+        dt: Step, s.
+        method: "rk4" or "semi_implicit_euler".
+        stack: Builds a vector from a list of 8 rows (``np.stack``, ``casadi.vertcat``...).
+
+    Raises:
+        ValueError: for an unknown ``method``.
+    """
+    if method == "rk4":
+        k1 = f(X, U)
+        k2 = f(X + (0.5 * dt) * k1, U)
+        k3 = f(X + (0.5 * dt) * k2, U)
+        k4 = f(X + dt * k3, U)
+        return X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if method == "semi_implicit_euler":
+        Xdot = f(X, U)
+        vx, vy = X[2] + dt * Xdot[2], X[3] + dt * Xdot[3]
+        wr, wp = X[6] + dt * Xdot[6], X[7] + dt * Xdot[7]
+        return stack([X[0] + dt * vx, X[1] + dt * vy, vx, vy,
+                      X[4] + dt * wr, X[5] + dt * wp, wr, wp])
+    raise ValueError(f"method must be one of {INTEGRATORS}, got {method!r}")
+
+
+class _Dependencies:
+    """The set of inputs a scalar depends on, propagated through + and * (used to find the
+    exact structural sparsity of one integrator step)."""
+
+    __slots__ = ("inputs",)
+
+    def __init__(self, inputs=frozenset()):
+        self.inputs = frozenset(inputs)
+
+    def _union(self, other):
+        if isinstance(other, _Dependencies):
+            return _Dependencies(self.inputs | other.inputs)
+        return self
+
+    __add__ = __radd__ = __mul__ = __rmul__ = __sub__ = __rsub__ = _union
+
+
+class _BatchedTransitions:
+    """The N transition constraints X_{k+1} - Phi(X_k, U_k, P) = 0 as one Drake constraint
+    over [X ((N+1) x 8, row-major), U (N x 2, row-major), P], evaluated in vectorised numpy.
+
+    Phi is `integrate` of the model's continuous dynamics, compiled once into a
+    `NumpyFunction`. At each new point one batch of N (1 + 2 dim z) points evaluates the N
+    knots and their central finite differences (step h = ``fd_step`` max(1, |z|) in each of
+    the 8 + 2 + num_parameters inputs z of a knot): truncation ~h^2 |Phi'''| / 6 and
+    round-off ~1e-16 |Phi| / h, both ~1e-9 here, far below Ipopt's tolerances. The values
+    come with the Jacobian even when only the values are asked for: Ipopt asks for the
+    Jacobian at every point it accepts, and the whole batch costs only ~1.5x the values
+    alone (numpy's per-operation overhead dominates); the last point's result is cached.
+    The declared gradient sparsity is exact (the dependencies of the model's expressions
+    propagated through `integrate`), so Ipopt's Jacobian holds only entries that can be
+    nonzero.
+
+    Called with Variables or Expressions it returns the residuals as Expressions (the model's
+    own ``discrete_step``, nested stages: large, for inspection only).
+
+    Args:
+        model: The object-tray model.
+        N: Number of transitions.
+        dt: Step, s.
+        method: The integrator (see `integrate`).
+        fd_step: Relative finite-difference step.
+    """
+
+    def __init__(self, model: ObjectTrayModel, N: int, dt: float, method: str,
+                 fd_step: float = 1e-6):
+        self._model, self._N, self._dt, self._method = model, N, float(dt), method
+        self._nx, self._nu, self._np = NUM_STATES, NUM_INPUTS, model.num_parameters()
+        nx, nu, n_p = self._nx, self._nu, self._np
+        self._nz = nz = nx + nu + n_p
+        self._fd_step = float(fd_step)
+        x, u, p = (MakeVectorVariable(nx, "x"), MakeVectorVariable(nu, "u"),
+                   MakeVectorVariable(n_p, "p"))
+        xdot = model.continuous_dynamics(x, u, p)
+        inputs = list(x) + list(u) + list(p)
+        self._f = NumpyFunction(list(xdot), inputs)
+        ids = {v.get_id(): j for j, v in enumerate(inputs)}
+        f_deps = [frozenset(ids[v.get_id()] for v in e.GetVariables())
+                  if isinstance(e, Expression) else frozenset() for e in xdot]
+        structure = self._step_structure(f_deps)
+        # Perturbations of one knot's points: [base, +h e_j, -h e_j].
+        self._signs = np.hstack([np.zeros((nz, 1)), np.eye(nz), -np.eye(nz)])
+        self._points = 1 + 2 * nz
+
+        # Sparsity pattern in the binding's variable order [X, U, P]: the entries of
+        # -dPhi/dz per knot, then the identity of d/dX_{k+1}.
+        def column(k, j):
+            if j < nx:
+                return k * nx + j
+            if j < nx + nu:
+                return (N + 1) * nx + k * nu + (j - nx)
+            return (N + 1) * nx + N * nu + (j - nx - nu)
+
+        entries = [(k, i, j) for k in range(N) for i in range(nx) for j in sorted(structure[i])]
+        k_of, i_of, j_of = (np.array(a, dtype=int) for a in zip(*entries))
+        rows = [k * nx + i for k, i, _ in entries] + list(range(N * nx))
+        cols = [column(k, j) for k, _, j in entries] + [nx + r for r in range(N * nx)]
+        self._num_phi_entries = len(entries)
+        self._rows, self._cols = np.array(rows), np.array(cols)
+        self._k_of, self._i_of, self._j_of = k_of, i_of, j_of
+        self.num_constraints = N * nx
+        self.num_vars = (N + 1) * nx + N * nu + n_p
+        self._identity = np.eye(self.num_vars)
+        self._cache_key = None
+        self._cache = None
+
+    def _step_structure(self, f_deps) -> list:
+        """For each row of Phi, the set of knot inputs z = (X_k, U_k, P) it depends on."""
+        nx, nu = self._nx, self._nu
+        params = [_Dependencies({nx + nu + j}) for j in range(self._np)]
+
+        def f(X, U):
+            z = list(X) + list(U) + params
+            return np.array([sum((z[j] for j in deps), _Dependencies()) for deps in f_deps],
+                            dtype=object)
+
+        X = np.array([_Dependencies({i}) for i in range(nx)], dtype=object)
+        U = np.array([_Dependencies({nx + i}) for i in range(nu)], dtype=object)
+        X_next = integrate(f, X, U, self._dt, self._method,
+                           lambda rows: np.array(rows, dtype=object))
+        return [set(d.inputs) for d in X_next]
+
+    def sparsity_pattern(self) -> list:
+        """The (row, variable index) pairs of the Jacobian that can be nonzero."""
+        return list(zip(self._rows.tolist(), self._cols.tolist()))
+
+    def _split(self, v):
+        nx, nu, N = self._nx, self._nu, self._N
+        X = v[:(N + 1) * nx].reshape(N + 1, nx)
+        U = v[(N + 1) * nx:(N + 1) * nx + N * nu].reshape(N, nu)
+        P = v[(N + 1) * nx + N * nu:]
+        return X, U, P
+
+    def _phi(self, Z: np.ndarray) -> np.ndarray:
+        """Phi at the columns of Z = [X; U; P] (shape (nz, B)); shape (nx, B)."""
+        nx, nu = self._nx, self._nu
+        stage_input = Z.copy()
+
+        def f(X, U):
+            stage_input[:nx] = X
+            return self._f(stage_input)
+
+        return integrate(f, Z[:nx], Z[nx:nx + nu], self._dt, self._method, np.stack)
+
+    def _evaluate(self, v: np.ndarray):
+        """(residuals, Jacobian entries in `sparsity_pattern` order) at ``v``, cached."""
+        key = v.tobytes()
+        if key == self._cache_key:
+            return self._cache
+        N, nx, nz = self._N, self._nx, self._nz
+        X, U, P = self._split(v)
+        Z = np.hstack([X[:-1], U, np.tile(P, (N, 1))])  # one row per knot
+        h = self._fd_step * np.maximum(1.0, np.abs(Z))
+        points = Z[:, :, None] + h[:, :, None] * self._signs[None]  # (N, nz, points)
+        Y = self._phi(points.transpose(1, 0, 2).reshape(nz, -1)).reshape(nx, N, self._points)
+        residual = (X[1:] - Y[:, :, 0].T).reshape(-1)
+        dphi = (Y[:, :, 1:1 + nz] - Y[:, :, 1 + nz:]) / (2.0 * h[None])  # (nx, N, nz)
+        values = np.empty(len(self._rows))
+        values[:self._num_phi_entries] = -dphi[self._i_of, self._k_of, self._j_of]
+        values[self._num_phi_entries:] = 1.0
+        self._cache_key, self._cache = key, (residual, values)
+        return self._cache
+
+    def jacobian(self, v) -> np.ndarray:
+        """The dense Jacobian of the residuals at ``v`` (floats)."""
+        _, values = self._evaluate(np.asarray(v, dtype=float).reshape(-1))
+        jacobian = np.zeros((self.num_constraints, self.num_vars))
+        jacobian[self._rows, self._cols] = values
+        return jacobian
+
+    def __call__(self, v):
+        v = np.asarray(v).reshape(-1)
+        if v.dtype != object:
+            return self._evaluate(v.astype(float))[0].copy()
+        if isinstance(v[0], AutoDiffXd):
+            x = ExtractValue(v).reshape(-1)
+            residual = self._evaluate(x)[0]
+            jacobian = self.jacobian(x)
+            dx = ExtractGradient(v)
+            # Drake's solvers pass the identity; anything else is chained.
+            if dx.shape != self._identity.shape or not np.array_equal(dx, self._identity):
+                jacobian = jacobian @ dx
+            return InitializeAutoDiff(residual, jacobian).reshape(-1)
+        if isinstance(v[0], (Variable, Expression)):
+            X, U, P = self._split(v)
+            # numpy flags spurious "invalid value" warnings on object arrays of Expressions.
+            with np.errstate(invalid="ignore"):
+                rows = [np.asarray(X[k + 1]) - self._model.discrete_step(
+                    X[k], U[k], P, self._dt, self._method) for k in range(self._N)]
+            return np.concatenate(rows)
+        raise TypeError(f"unsupported scalar type {type(v[0]).__name__}")
+
+
 class TrayTiltMpc(LeafSystem):
     """Receding-horizon tray-tilt controller (the paper's high-level MPC).
 
@@ -339,7 +583,9 @@ class TrayTiltMpc(LeafSystem):
         c = self._config
         self._N = c.horizon
         self._shift = max(0, int(round(c.resolved_period() / c.time_step)))
-        self._lifted = tuple(name.strip() for name in c.lift.split(",") if name.strip())
+        # The batched transcription lifts nothing (its transitions are one numpy constraint).
+        self._lifted = () if c.transcription == "batched" else tuple(
+            name.strip() for name in c.lift.split(",") if name.strip())
         if c.integrator == "semi_implicit_euler":
             # Semi-implicit Euler of the servo theta'' = -wn^2 theta - 2 zeta wn theta' is
             # stable only while (wn dt)^2 + 4 zeta wn dt < 4.
@@ -446,7 +692,24 @@ class TrayTiltMpc(LeafSystem):
         self._slack = prog.NewContinuousVariables(N, 2, "v_slack")
 
         knot_vars = []
-        for k in range(N):
+        self._transitions = None
+        if c.transcription == "batched":
+            # One constraint for all N transitions, evaluated in numpy (module docstring).
+            try:
+                self._transitions = _BatchedTransitions(model, N, c.time_step, c.integrator)
+            except NotImplementedError as e:
+                raise NotImplementedError(
+                    f"{e}; TrayTiltMpcConfig.transcription 'symbolic' evaluates any model "
+                    "Drake can differentiate") from e
+            zeros = np.zeros(self._transitions.num_constraints)
+            binding = prog.AddConstraint(
+                self._transitions, zeros, zeros,
+                np.concatenate([X.reshape(-1), U.reshape(-1), P]))
+            binding.evaluator().SetGradientSparsityPattern(
+                self._transitions.sparsity_pattern())
+            binding.evaluator().set_description(TRANSITION_DESCRIPTION)
+            knot_vars = [list(U[k]) + list(X[k + 1]) + list(self._slack[k]) for k in range(N)]
+        for k in range(N if c.transcription == "symbolic" else 0):
             backend = _SymbolicBackend(prog, self._lifted)
             Xk = [Expression(v) for v in X[k]]
             Uk = [Expression(v) for v in U[k]]
@@ -508,10 +771,12 @@ class TrayTiltMpc(LeafSystem):
         self._goal_indices = np.array(prog.FindDecisionVariableIndices(goal), dtype=int)
         self._u_prev_indices = np.array(prog.FindDecisionVariableIndices(u_prev), dtype=int)
 
-    def _make_solver_options(self, max_cpu_time: float) -> SolverOptions:
+    def ipopt_option_values(self, max_cpu_time: typing.Optional[float] = None) -> dict:
+        """The Ipopt options of a warm solve (``max_cpu_time`` overrides the config's).
+
+        Drake adds ``hessian_approximation limited-memory`` itself (it passes no Hessian).
+        """
         c = self._config
-        options = SolverOptions()
-        ipopt = IpoptSolver.id()
         values = {
             "print_level": 0,
             "sb": "yes",
@@ -519,7 +784,7 @@ class TrayTiltMpc(LeafSystem):
             "acceptable_tol": c.ipopt_acceptable_tol,
             "acceptable_iter": c.ipopt_acceptable_iter,
             "max_iter": c.ipopt_max_iter,
-            "max_cpu_time": max_cpu_time,
+            "max_cpu_time": c.ipopt_max_cpu_time if max_cpu_time is None else max_cpu_time,
             "mu_strategy": c.ipopt_mu_strategy,
             "mu_init": c.ipopt_mu_init,
             "bound_push": c.ipopt_bound_push,
@@ -530,8 +795,12 @@ class TrayTiltMpc(LeafSystem):
         }
         for key, text in c.ipopt_extra_options.items():
             values[key] = _parse_option(text)
-        for key, value in values.items():
-            options.SetOption(ipopt, key, value)
+        return values
+
+    def _make_solver_options(self, max_cpu_time: float) -> SolverOptions:
+        options = SolverOptions()
+        for key, value in self.ipopt_option_values(max_cpu_time).items():
+            options.SetOption(IpoptSolver.id(), key, value)
         return options
 
     # ---- solving ------------------------------------------------------------------------

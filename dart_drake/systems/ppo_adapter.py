@@ -15,7 +15,7 @@ with Ls = ``position_scale``, Vs = ``velocity_scale``, Ts = ``tilt_scale``, Rs =
 ``tilt_rate_scale``; every frame entry is clipped to +-``observation_clip``, the psi part
 lies in (-1, 1). Before the first update the history is the current frame repeated.
 
-Action and update (act_dim = n_psi)
+Action and update (act_dim = n_psi, or the number of ``adapted`` entries)
 -----------------------------------
 The policy (or, with ``use_external_action``, the ``action`` input) gives a in R^n_psi,
 nominally in [-1, 1]. Every update:
@@ -31,6 +31,7 @@ or action skips the update: psi and the history are held and ``num_skipped`` cou
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -67,6 +68,10 @@ class PpoAdapterConfig:
         tilt_scale: Ts, rad, divides the tilt and the tilt command.
         tilt_rate_scale: Rs, rad/s, divides the tilt rates.
         observation_clip: Bound on every normalised frame entry.
+        adapted: Names of the psi entries the policy moves (act_dim = their number), in
+            the model's order; empty (default) = all of them. The others keep their nominal
+            value. A small action space is far cheaper to explore for PPO, and entries a
+            configuration does not use (see ``dart_drake.dynamics.learned``) only add noise.
     """
 
     update_every: int = 8
@@ -80,6 +85,7 @@ class PpoAdapterConfig:
     tilt_scale: float = 0.6
     tilt_rate_scale: float = 5.0
     observation_clip: float = 10.0
+    adapted: typing.List[str] = dataclasses.field(default_factory=list)
 
     def __post_init__(self):
         self.validate()
@@ -168,6 +174,15 @@ class PpoParameterAdapter(LeafSystem):
         c = self._config
         self._model = model
         self._n = model.num_parameters()
+        names = model.parameter_names()
+        unknown = [a for a in c.adapted if a not in names]
+        if unknown or len(set(c.adapted)) != len(c.adapted):
+            raise ValueError(f"PpoAdapterConfig.adapted must name distinct psi entries of "
+                             f"{list(names)}, got {list(c.adapted)!r}")
+        self._act_idx = (np.array([i for i, n in enumerate(names) if n in c.adapted])
+                         if c.adapted else np.arange(self._n))
+        self._act_names = tuple(names[i] for i in self._act_idx)
+        self._n_act = len(self._act_idx)
         self._psi_max = model.psi_max
         self._obs_dim = FRAME_SIZE * c.history + self._n
         self._scales = np.array([c.position_scale] * 2 + [c.velocity_scale] * 2 +
@@ -192,7 +207,7 @@ class PpoParameterAdapter(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
         self._goal_port = self.DeclareVectorInputPort("goal", 2)
         self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
-        self._action_port = (self.DeclareVectorInputPort("action", self._n)
+        self._action_port = (self.DeclareVectorInputPort("action", self._n_act)
                              if c.use_external_action else None)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.update_period, offset_sec=0.0,
                                                 update=self._update)
@@ -219,7 +234,12 @@ class PpoParameterAdapter(LeafSystem):
 
     @property
     def act_dim(self) -> int:
-        return self._n
+        return self._n_act
+
+    @property
+    def adapted_names(self) -> tuple[str, ...]:
+        """Names of the psi entries the action moves, in action order."""
+        return self._act_names
 
     def observation_names(self) -> tuple[str, ...]:
         """Names of the observation entries (``ex[n-3]``, ..., ``r_mu_x``, ...)."""
@@ -232,8 +252,8 @@ class PpoParameterAdapter(LeafSystem):
         """Metadata to save with a policy trained on this adapter (``info`` goes under
         "info"); see :func:`dart_drake.rl.policy.save_policy`."""
         c = self._config
-        return {"obs_dim": self._obs_dim, "act_dim": self._n,
-                "parameter_names": list(self._model.parameter_names()),
+        return {"obs_dim": self._obs_dim, "act_dim": self._n_act,
+                "parameter_names": list(self._act_names),
                 "observation": c.observation_spec(),
                 "info": {"update_every": c.update_every, "period": c.period,
                          "step_bound": c.step_bound, "smoothing": c.smoothing,
@@ -259,12 +279,12 @@ class PpoParameterAdapter(LeafSystem):
                 f"{where}: obs_dim {policy.obs_dim} but the adapter's observation has "
                 f"{self._obs_dim} entries (history {self._config.history}, "
                 f"{self._n} parameters)")
-        if policy.act_dim != self._n:
-            raise PolicyError(f"{where}: act_dim {policy.act_dim} but the model has "
-                              f"{self._n} parameters")
-        if policy.parameter_names != self._model.parameter_names():
+        if policy.act_dim != self._n_act:
+            raise PolicyError(f"{where}: act_dim {policy.act_dim} but the adapter moves "
+                              f"{self._n_act} parameters {list(self._act_names)}")
+        if tuple(policy.parameter_names) != self._act_names:
             raise PolicyError(f"{where}: trained for parameters {list(policy.parameter_names)}, "
-                              f"the model has {list(self._model.parameter_names())}")
+                              f"the adapter moves {list(self._act_names)}")
         spec = policy.metadata.get("observation")
         if spec is not None and spec != self._config.observation_spec():
             raise PolicyError(f"{where}: trained with observation {spec}, the adapter builds "
@@ -306,9 +326,9 @@ class PpoParameterAdapter(LeafSystem):
         if self._action_port is not None:
             return np.asarray(self._action_port.Eval(context), dtype=float)
         action = np.asarray(self._policy(obs), dtype=float).reshape(-1)
-        if action.size != self._n:
-            raise ValueError(f"the policy returned {action.size} actions, the model has "
-                             f"{self._n} parameters")
+        if action.size != self._n_act:
+            raise ValueError(f"the policy returned {action.size} actions, the adapter moves "
+                             f"{self._n_act} parameters")
         return action
 
     def _update(self, context, discrete_state):
@@ -321,9 +341,12 @@ class PpoParameterAdapter(LeafSystem):
             discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
             return
         psi = np.array(context.get_discrete_state(self._psi_index).get_value())
-        d_eta = c.step_bound * np.clip(action, -1.0, 1.0)
+        d_eta = np.zeros(self._n)
+        d_eta[self._act_idx] = c.step_bound * np.clip(action, -1.0, 1.0)
         target = self._model.logit_step(psi, d_eta, c.step_bound)
-        psi_new = c.smoothing * psi + (1.0 - c.smoothing) * target
+        psi_new = psi.copy()  # Entries the policy does not move keep their value exactly.
+        i = self._act_idx
+        psi_new[i] = c.smoothing * psi[i] + (1.0 - c.smoothing) * target[i]
         counters[0] += 1.0
         discrete_state.get_mutable_vector(self._psi_index).SetFromVector(psi_new)
         discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)

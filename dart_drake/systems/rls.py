@@ -33,6 +33,7 @@ from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES
 from dart_drake.dynamics.residual import AXES, ResidualObjectTrayModel
 
 TRACE_BOUNDS = ("cap_eigenvalues", "rescale")
+TILT_ACCELERATIONS = ("command", "measured")
 #: Entries of the ``diagnostics`` output, in order.
 DIAGNOSTIC_NAMES = (
     "innovation_x", "innovation_y", "trace_P_x", "trace_P_y", "num_updates", "num_skipped",
@@ -71,6 +72,19 @@ class RlsEstimatorConfig:
             1 + (periods of delay on the state path) - (periods on the estimator's command
             path), all as seen by a system updating at the same instants.
         clip_to_bounds: Project z onto the model's parameter bounds after each update.
+        min_speed: Excitation gate, m/s: axis j is updated only while the object moves
+            along it, max(|v_j(X_{k-1})|, |v_j(X_k)|) >= min_speed (0 = always). At rest
+            the tray's stiction holds the object with whatever force it takes, which no
+            smooth friction feature can explain: such samples push the bias term toward
+            -g sin(tilt) and corrupt the friction estimate for the next motion.
+        tilt_acceleration: Which tray angular acceleration a_bar is evaluated with.
+            "command": the model's servo driven by the lagged command (``command_lag``).
+            "measured": the tilt rates' finite difference over the same interval, fed to
+            the model through the command that makes its servo produce exactly that
+            acceleration (u = theta + (theta_ddot + 2 zeta wn theta_dot) / wn^2). The
+            real tilt is shaped (rate and acceleration limits) before any servo acts, so
+            only the measurement gets the Euler term alpha x p_TO, about 3 m/s^2 at the
+            start of a 0.3 rad step, right; the command is then not used.
     """
 
     forgetting: float = 0.995
@@ -83,6 +97,8 @@ class RlsEstimatorConfig:
     trace_reset_fraction: float = 0.9
     command_lag: int = 1
     clip_to_bounds: bool = True
+    min_speed: float = 0.0
+    tilt_acceleration: str = "command"
 
     def __post_init__(self):
         self.validate()
@@ -112,7 +128,7 @@ class RlsEstimatorConfig:
         if not 0.0 < self.trace_reset_fraction <= 1.0:
             raise ValueError("RlsEstimatorConfig.trace_reset_fraction must be in (0, 1], "
                              f"got {self.trace_reset_fraction!r}")
-        for name in ("p_min_eigenvalue", "max_innovation"):
+        for name in ("p_min_eigenvalue", "max_innovation", "min_speed"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RlsEstimatorConfig.{name} must be >= 0, "
                                  f"got {getattr(self, name)!r}")
@@ -123,6 +139,9 @@ class RlsEstimatorConfig:
                 or self.command_lag < 0):
             raise ValueError("RlsEstimatorConfig.command_lag must be an int >= 0, "
                              f"got {self.command_lag!r}")
+        if self.tilt_acceleration not in TILT_ACCELERATIONS:
+            raise ValueError("RlsEstimatorConfig.tilt_acceleration must be one of "
+                             f"{TILT_ACCELERATIONS}, got {self.tilt_acceleration!r}")
         if not isinstance(self.clip_to_bounds, bool):
             raise ValueError(f"RlsEstimatorConfig.clip_to_bounds must be a bool, "
                              f"got {self.clip_to_bounds!r}")
@@ -216,6 +235,30 @@ def condition_covariance(P: np.ndarray, trace_max: float, p_min_eigenvalue: floa
     return _condition(P, trace_max, p_min_eigenvalue, trace_bound, trace_reset)[0]
 
 
+def project_onto_bounds(z: np.ndarray, P: np.ndarray, lower, upper) -> np.ndarray:
+    """Moves ``z`` into the box [lower, upper] in the metric of the information P^-1.
+
+    The least-squares estimate with one bound active is z - P e_i (z_i - b_i) / P_ii: the
+    other entries move along the estimate's correlation with entry i instead of staying
+    put. A plain clip (the Euclidean projection) keeps them, which for correlated features
+    (v and tanh(v / eps) while sliding one way) leaves an estimate the data contradict;
+    the next updates then push against the bound again and the free entries drift without
+    limit (measured: a rolling sphere's z_tanh reached -50 within 0.2 s with the plain
+    clip while every residual was below 0.01 m/s^2). Violated bounds are enforced one at a
+    time, the worst first, then a final clip removes what a later correction re-violated.
+    With a diagonal P this is exactly the clip.
+    """
+    z = np.array(z, dtype=float, copy=True)
+    for _ in range(z.size):
+        violation = np.maximum(z - upper, 0.0) + np.minimum(z - lower, 0.0)
+        i = int(np.argmax(np.abs(violation)))
+        if violation[i] == 0.0 or P[i, i] <= 0.0:
+            break
+        z -= P[:, i] * (violation[i] / P[i, i])
+        z[i] = upper[i] if violation[i] > 0.0 else lower[i]
+    return np.clip(z, lower, upper)
+
+
 class RlsStep(NamedTuple):
     """Result of :func:`rls_update`.
 
@@ -262,7 +305,8 @@ def rls_update(z: np.ndarray, P: np.ndarray, phi: np.ndarray, target: float, *,
         trace_max, p_min_eigenvalue, trace_bound, trace_reset: See
             :func:`condition_covariance`.
         max_innovation: Clip of |target - phi^T z| in the update (0 = off).
-        lower, upper: Optional elementwise bounds z is projected onto.
+        lower, upper: Optional elementwise bounds z is projected onto
+            (:func:`project_onto_bounds`, in the metric of the updated P).
         eig_lower_bound: A lower bound on P's smallest eigenvalue (from the previous step).
     """
     Pphi = P @ phi
@@ -272,10 +316,10 @@ def rls_update(z: np.ndarray, P: np.ndarray, phi: np.ndarray, target: float, *,
     if max_innovation > 0.0:
         e = max(-max_innovation, min(max_innovation, e))
     z_new = z + Pphi * (e / denom)
-    if lower is not None:
-        z_new = np.clip(z_new, lower, upper)
     inv_forgetting = 1.0 / forgetting
     P_new = (P - np.outer(Pphi, Pphi) * (1.0 / denom)) * inv_forgetting
+    if lower is not None:
+        z_new = project_onto_bounds(z_new, P_new, lower, upper)
     trace_old = float(P.trace())
     trace = (trace_old - float(Pphi @ Pphi) / denom) * inv_forgetting
     bound = -math.inf
@@ -468,7 +512,12 @@ class RlsEstimator(LeafSystem):
             return
         X_prev = samples[:NUM_STATES]
         lag = c.command_lag
-        u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
+        if c.tilt_acceleration == "measured":
+            tilt_accel = (X[6:8] - X_prev[6:8]) * (1.0 / c.period)
+            wn, zeta = self._model.servo_natural_frequency, self._model.servo_damping_ratio
+            u_used = X_prev[4:6] + (tilt_accel + 2.0 * zeta * wn * X_prev[6:8]) / wn**2
+        else:
+            u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
         measured = (X[2:4] - X_prev[2:4]) * (1.0 / c.period)
         target = measured - self._model.nominal_acceleration(X_prev, u_used)
         if not np.all(np.isfinite(target)):
@@ -479,6 +528,8 @@ class RlsEstimator(LeafSystem):
         covariance = np.array(context.get_discrete_state(self._P_index).get_value())
         m, m2 = self._m, self._m * self._m
         for j in range(2):
+            if max(abs(X_prev[2 + j]), abs(X[2 + j])) < c.min_speed:
+                continue  # Not excited along this axis (see RlsEstimatorConfig.min_speed).
             s = self._slices[j]
             step = rls_update(
                 z[s], covariance[j * m2:(j + 1) * m2].reshape(m, m), phis[j],

@@ -1,0 +1,450 @@
+"""The sweep's report (`dart-drake report DIR`), rebuilt from ``DIR/episodes/`` alone.
+
+* ``DIR/table.md`` and ``DIR/table.csv``: the analogue of the paper's Table II. One row per
+  configuration (object, mass, friction); per method the settling time, steady-state error
+  and control effort as mean +- std over the goals, beside the paper's own number
+  (`dart_drake.evaluation.paper_table`), and the success rate. Means and spreads are over
+  the episodes that ran to the end (status "ok") and whose metric is finite; the success
+  rate is over every finished episode (a dropped or failed episode is a failure); episodes
+  that raised (status "error") are no result and are only counted. Missing methods and
+  metrics (e.g. the control effort on the gimbal station, which has no arms) are "n/a".
+* ``DIR/figures/fig3_error_tilt.png``: the Fig. 3 analogue, mean +- std over the goals of the
+  position error and of the tilt command's magnitude vs time, cube and cylinder, per method.
+* ``DIR/figures/fig4_paths.png``: the Fig. 4 analogue, the object's path on the tray for each
+  shape and method at the configuration's shortest goal that the most methods ran.
+* ``DIR/figures/overview_<metric>.png``: one plot per metric over every configuration.
+
+Both figures use the paper's configuration, 1 kg and mu 0.2, when the sweep has it for that
+shape, otherwise the shape's configuration with the most episodes (named in the title).
+"""
+
+import csv
+import dataclasses as dc
+import math
+import warnings
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
+from dart_drake.objects import SHAPES, ConfigError  # noqa: E402
+
+METHODS = ("pmpc", "rmpc", "lmpc")
+METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2"}
+# (summary key, title, number format, PaperCell attribute)
+METRICS = (
+    ("settling_time_s", "Settling time (s)", "{:.2f}", "settling_time_s"),
+    ("steady_state_error_m", "Steady-state error (m)", "{:.4f}", "steady_state_error_m"),
+    ("control_effort", "Control effort", "{:.1f}", "control_effort"),
+)
+FIGURE_CONFIG = (1.0, 0.2)  # the paper's Fig. 4 configuration (mass kg, friction)
+FIG3_SHAPES = ("cube", "cylinder")
+TRAY_HALF = (0.20, 0.15)
+NA = "n/a"
+
+
+@dc.dataclass
+class CellStats:
+    """One (configuration, method) cell.
+
+    Attributes:
+        finished: episodes with a result (ok, dropped, failed).
+        errors: episodes that raised.
+        ok: episodes that ran to the end.
+        successes: finished episodes with final error <= 1 cm.
+        metrics: summary key -> (mean, std, n) over the ok episodes with a finite value.
+    """
+
+    finished: int = 0
+    errors: int = 0
+    ok: int = 0
+    successes: int = 0
+    metrics: dict = dc.field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.finished if self.finished else math.nan
+
+
+def load_summaries(out_dir) -> list[dict]:
+    """Every readable episode summary in ``out_dir/episodes`` (sorted by id)."""
+    from dart_drake.evaluation.sweep import read_summary
+    episodes = Path(out_dir) / "episodes"
+    if not episodes.is_dir():
+        raise ConfigError(f"no episode directory {str(episodes)!r}: not a sweep directory")
+    summaries = []
+    for path in sorted(episodes.glob("*.json")):
+        if path.name.startswith("."):
+            continue
+        summary = read_summary(path)
+        if summary is not None and "episode_id" in summary:
+            summaries.append(summary)
+    return summaries
+
+
+def config_key(summary: dict) -> tuple:
+    return (summary["object"], float(summary["mass"]), float(summary["friction"]))
+
+
+def _config_order(key) -> tuple:
+    shape, mass, friction = key
+    return (SHAPES.index(shape) if shape in SHAPES else len(SHAPES), shape, mass, friction)
+
+
+def configurations(summaries) -> list[tuple]:
+    """The configurations present, in Table II's order."""
+    return sorted({config_key(s) for s in summaries}, key=_config_order)
+
+
+def aggregate(summaries) -> dict:
+    """(shape, mass, friction) -> method -> CellStats."""
+    values = {}
+    cells = {}
+    for s in summaries:
+        key, method = config_key(s), s["method"]
+        cell = cells.setdefault(key, {}).setdefault(method, CellStats())
+        if s.get("status") == "error":
+            cell.errors += 1
+            continue
+        cell.finished += 1
+        cell.successes += bool(s.get("success"))
+        if s.get("status") != "ok":
+            continue
+        cell.ok += 1
+        for name, *_ in METRICS:
+            v = s.get(name)
+            if v is not None and math.isfinite(v):
+                values.setdefault((key, method, name), []).append(float(v))
+    for (key, method, name), vs in values.items():
+        cells[key][method].metrics[name] = (float(np.mean(vs)), float(np.std(vs)), len(vs))
+    return cells
+
+
+def _methods(cells) -> list[str]:
+    present = {m for per_method in cells.values() for m in per_method}
+    return list(METHODS) + sorted(present - set(METHODS))
+
+
+def _mean_std(cell: CellStats | None, name: str, fmt: str) -> str:
+    if cell is None or name not in cell.metrics:
+        return NA
+    mean, std, _ = cell.metrics[name]
+    return f"{fmt.format(mean)} ± {fmt.format(std)}"
+
+
+def _paper(key, method: str, attr: str) -> str:
+    cell = paper_cell(*key, method)
+    return f"{getattr(cell, attr):g}" if cell is not None else NA
+
+
+def _success(cell: CellStats | None) -> str:
+    if cell is None or (cell.finished == 0 and cell.errors == 0):
+        return NA
+    text = (f"{100 * cell.success_rate:.0f}% ({cell.successes}/{cell.finished})"
+            if cell.finished else NA)
+    return text + (f" +{cell.errors} error{'s' if cell.errors > 1 else ''}"
+                   if cell.errors else "")
+
+
+def _row_label(key) -> list[str]:
+    shape, mass, friction = key
+    return [shape, f"{mass:g}", f"{friction:g}"]
+
+
+def _provenance(summaries) -> str:
+    finished = [s for s in summaries if s.get("status") != "error"]
+    stations = sorted({s.get("station", "?") for s in finished}) or ["?"]
+    durations = sorted({s.get("duration") for s in finished if s.get("duration")})
+    by_status = {}
+    for s in summaries:
+        by_status[s.get("status", "?")] = by_status.get(s.get("status", "?"), 0) + 1
+    wall = sum(s.get("episode_wall_time_s") or 0.0 for s in summaries)
+    counts = ", ".join(f"{n} {k}" for k, n in sorted(by_status.items()))
+    return (f"{len(summaries)} episodes ({counts}); station {', '.join(stations)}; "
+            f"episode duration {', '.join(f'{d:g}' for d in durations) or '?'} s; "
+            f"summed episode wall time {wall / 3600:.2f} h.")
+
+
+def write_table(out_dir, summaries) -> list[Path]:
+    """Writes ``table.md`` and ``table.csv``; returns their paths."""
+    out_dir = Path(out_dir)
+    cells = aggregate(summaries)
+    keys = configurations(summaries)
+    methods = _methods(cells)
+    lines = ["# Table II analogue", "",
+             _provenance(summaries), "",
+             ("Ours: mean ± std over the goals (episodes that ran to the end, finite "
+              "values). Paper: Table II of the DART paper (MuJoCo, dual arm; means only; its "
+              "control effort weights are unpublished, ours are "
+              "`dart_drake.evaluation.metrics.EFFORT_WEIGHTS`)."), ""]
+    header = ["Object", "Mass (kg)", "Friction"]
+    for name, title, fmt, attr in METRICS:
+        lines += [f"## {title}", ""]
+        cols = header + [c for m in methods for c in (m.upper(), f"{m.upper()} (paper)")]
+        lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for key in keys:
+            row = _row_label(key)
+            for m in methods:
+                row += [_mean_std(cells[key].get(m), name, fmt), _paper(key, m, attr)]
+            lines.append("| " + " | ".join(row) + " |")
+        lines.append("")
+    lines += ["## Success rate (final error <= 1 cm)", "",
+              "| " + " | ".join(header + [m.upper() for m in methods]) + " |",
+              "|" + "---|" * (len(header) + len(methods))]
+    for key in keys:
+        lines.append("| " + " | ".join(_row_label(key) + [_success(cells[key].get(m))
+                                                          for m in methods]) + " |")
+    md = out_dir / "table.md"
+    md.write_text("\n".join(lines) + "\n")
+
+    csv_path = out_dir / "table.csv"
+    fields = ["object", "mass_kg", "friction"]
+    for m in methods:
+        for name, *_ in METRICS:
+            fields += [f"{m}_{name}_{s}" for s in ("mean", "std", "n", "paper")]
+        fields += [f"{m}_success_rate", f"{m}_episodes", f"{m}_errors"]
+    with open(csv_path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for key in keys:
+            row = dict(zip(fields[:3], key))
+            for m in methods:
+                cell = cells[key].get(m)
+                paper = paper_cell(*key, m)
+                for name, _, _, attr in METRICS:
+                    mean, std, n = (cell.metrics.get(name, ("", "", 0)) if cell
+                                    else ("", "", 0))
+                    row.update({f"{m}_{name}_mean": mean, f"{m}_{name}_std": std,
+                                f"{m}_{name}_n": n,
+                                f"{m}_{name}_paper": getattr(paper, attr) if paper else ""})
+                row[f"{m}_success_rate"] = (cell.success_rate if cell and cell.finished
+                                            else "")
+                row[f"{m}_episodes"] = cell.finished if cell else 0
+                row[f"{m}_errors"] = cell.errors if cell else 0
+            writer.writerow(row)
+    return [md, csv_path]
+
+
+# ------------------------------------------------------------------------------ figures
+def _finished(summaries):
+    return [s for s in summaries if s.get("status") != "error" and s.get("npz")]
+
+
+def figure_config(summaries, shape: str):
+    """(mass, friction) shown for `shape`: the paper's 1 kg, 0.2 if present, else the
+    configuration with the most finished episodes; None if the shape never ran."""
+    counts = {}
+    for s in _finished(summaries):
+        if s["object"] == shape:
+            key = config_key(s)[1:]
+            counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return None
+    for key in counts:
+        if all(abs(a - b) < 1e-9 for a, b in zip(key, FIGURE_CONFIG)):
+            return key
+    return max(sorted(counts), key=lambda k: counts[k])
+
+
+def _episodes_of(summaries, shape, config, method):
+    return [s for s in _finished(summaries) if s["object"] == shape
+            and s["method"] == method and config_key(s)[1:] == config]
+
+
+def _load_log(out_dir: Path, summary: dict):
+    from dart_drake.closed_loop import EpisodeLog
+    try:
+        return EpisodeLog.load(out_dir / "episodes" / summary["npz"])
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def _stacked(series: list[np.ndarray]) -> np.ndarray:
+    """Rows padded with NaN to the longest (dropped episodes end early)."""
+    n = max(len(x) for x in series)
+    out = np.full((len(series), n), np.nan)
+    for i, x in enumerate(series):
+        out[i, :len(x)] = x
+    return out
+
+
+def _mean_std_band(ax, t, rows, color, label):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns past a drop
+        mean, std = np.nanmean(rows, axis=0), np.nanstd(rows, axis=0)
+    ax.plot(t, mean, color=color, lw=1.3, label=label)
+    ax.fill_between(t, mean - std, mean + std, color=color, alpha=0.25, lw=0)
+
+
+def _na(ax, text=NA):
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center",
+            color="0.4", fontsize=11)
+
+
+def _config_title(shape, config) -> str:
+    if config is None:
+        return f"{shape}: n/a"
+    return f"{shape}, {config[0]:g} kg, mu {config[1]:g}"
+
+
+def plot_fig3(out_dir, summaries) -> Path:
+    """Mean +- std position error and tilt command magnitude vs time (cube, cylinder)."""
+    out_dir = Path(out_dir)
+    fig, axes = plt.subplots(2, len(FIG3_SHAPES), figsize=(11, 6.5), sharex="col",
+                             squeeze=False)
+    for col, shape in enumerate(FIG3_SHAPES):
+        config = figure_config(summaries, shape)
+        err_ax, tilt_ax = axes[0, col], axes[1, col]
+        err_ax.set_title(_config_title(shape, config))
+        drawn = False
+        for method in METHODS:
+            logs = [log for s in (_episodes_of(summaries, shape, config, method)
+                                  if config else [])
+                    if (log := _load_log(out_dir, s)) is not None and len(log.t)]
+            if not logs:
+                continue
+            drawn = True
+            longest = max(logs, key=lambda log: len(log.t))
+            err = _stacked([np.linalg.norm(log.p_TO - log.goal[None, :], axis=1) * 1e3
+                            for log in logs])
+            tilt = _stacked([np.linalg.norm(log.u, axis=1) for log in logs])
+            label = f"{method.upper()} (n={len(logs)})"
+            _mean_std_band(err_ax, longest.t, err, METHOD_COLORS[method], label)
+            _mean_std_band(tilt_ax, longest.t, tilt, METHOD_COLORS[method], label)
+        if not drawn:
+            _na(err_ax)
+            _na(tilt_ax)
+        else:
+            err_ax.legend(fontsize=8)
+        err_ax.set_ylabel("|p_ref - p| [mm]")
+        tilt_ax.set_ylabel("|u| (tilt command) [rad]")
+        tilt_ax.set_xlabel("time [s]")
+    fig.suptitle("Position error and tilt command, mean ± std over goals")
+    fig.tight_layout()
+    path = out_dir / "figures" / "fig3_error_tilt.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _short_goal(summaries, shape, config):
+    """The goal index the most methods finished; among those, the one closest to the
+    centre. Returns (index, goal) or None."""
+    by_index = {}
+    for method in METHODS:
+        for s in _episodes_of(summaries, shape, config, method):
+            by_index.setdefault(s["goal_index"], (s["goal"], set()))[1].add(method)
+    if not by_index:
+        return None
+    best = min(by_index.items(),
+               key=lambda kv: (-len(kv[1][1]), float(np.hypot(*kv[1][0])), kv[0]))
+    return best[0], best[1][0]
+
+
+def plot_fig4(out_dir, summaries) -> Path:
+    """The object's path on the tray per shape and method at a short goal."""
+    out_dir = Path(out_dir)
+    fig, axes = plt.subplots(1, len(SHAPES), figsize=(13, 4.2), squeeze=False)
+    for ax, shape in zip(axes[0], SHAPES):
+        ax.add_patch(Rectangle((-TRAY_HALF[0], -TRAY_HALF[1]), 2 * TRAY_HALF[0],
+                               2 * TRAY_HALF[1], fill=False, color="0.3"))
+        ax.set_aspect("equal")
+        ax.set_xlim(-0.22, 0.22)
+        ax.set_ylim(-0.17, 0.17)
+        ax.set_xlabel("x_T [m]")
+        ax.set_ylabel("y_T [m]")
+        config = figure_config(summaries, shape)
+        choice = _short_goal(summaries, shape, config) if config else None
+        ax.set_title(_config_title(shape, config))
+        if choice is None:
+            _na(ax)
+            continue
+        index, goal = choice
+        for method in METHODS:
+            match = [s for s in _episodes_of(summaries, shape, config, method)
+                     if s["goal_index"] == index]
+            log = _load_log(out_dir, match[0]) if match else None
+            if log is None or not len(log.t):
+                ax.plot([], [], color=METHOD_COLORS[method], label=f"{method.upper()}: n/a")
+                continue
+            ax.plot(log.p_TO[:, 0], log.p_TO[:, 1], color=METHOD_COLORS[method], lw=1.3,
+                    label=f"{method.upper()} ({match[0]['status']})")
+        ax.plot(0.0, 0.0, "o", color="0.2", ms=4)
+        ax.plot(goal[0], goal[1], "*", ms=13, color="C3", label=f"goal {index}")
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle("Object paths on the tray (start: centre)")
+    fig.tight_layout()
+    path = out_dir / "figures" / "fig4_paths.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_overviews(out_dir, summaries) -> list[Path]:
+    """One grouped bar plot per metric over every configuration, with the paper's values."""
+    out_dir = Path(out_dir)
+    cells = aggregate(summaries)
+    keys = configurations(summaries)
+    x = np.arange(len(keys))
+    width = 0.8 / len(METHODS)
+    labels = [f"{k[0]}\n{k[1]:g} kg\nmu {k[2]:g}" for k in keys]
+    paths = []
+    panels = [(name, title, attr) for name, title, _, attr in METRICS]
+    panels.append(("success_rate", "Success rate (final error <= 1 cm)", None))
+    for name, title, attr in panels:
+        fig, ax = plt.subplots(figsize=(max(6.0, 0.75 * len(keys) + 2), 4.2))
+        any_ours = False
+        for i, method in enumerate(METHODS):
+            offset = (i - (len(METHODS) - 1) / 2) * width
+            means, stds = np.full(len(keys), np.nan), np.zeros(len(keys))
+            for j, key in enumerate(keys):
+                cell = cells[key].get(method)
+                if cell is None:
+                    continue
+                if name == "success_rate":
+                    means[j] = cell.success_rate
+                elif name in cell.metrics:
+                    means[j], stds[j], _ = cell.metrics[name]
+            if np.any(np.isfinite(means)):
+                any_ours = True
+                ax.bar(x + offset, np.nan_to_num(means), width, yerr=stds,
+                       color=METHOD_COLORS[method], label=method.upper(), capsize=2)
+            if attr is not None:
+                paper = [getattr(c, attr) if (c := paper_cell(*key, method)) else np.nan
+                         for key in keys]
+                ax.plot(x + offset, paper, "D", ms=5, mfc=METHOD_COLORS[method], mec="k",
+                        ls="none", zorder=3, label=f"{method.upper()} (paper)")
+        if not any_ours:
+            _na(ax, f"{NA}: no episode has this metric")
+        ax.set_xticks(x, labels, fontsize=7)
+        ax.set_title(title)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=2)
+        fig.tight_layout()
+        paths.append(out_dir / "figures" / f"overview_{name}.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    return paths
+
+
+def build_report(out_dir) -> list[Path]:
+    """Rebuilds table.md, table.csv and figures/ from ``out_dir/episodes``.
+
+    Raises:
+        ConfigError: `out_dir` has no episode files.
+    """
+    out_dir = Path(out_dir)
+    summaries = load_summaries(out_dir)
+    if not summaries:
+        raise ConfigError(f"no episode results in {str(out_dir / 'episodes')!r}")
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    files = write_table(out_dir, summaries)
+    files.append(plot_fig3(out_dir, summaries))
+    files.append(plot_fig4(out_dir, summaries))
+    files += plot_overviews(out_dir, summaries)
+    return files

@@ -1,0 +1,181 @@
+"""The shipped LMPC policy's model card, written from a training run and an evaluation sweep.
+
+``python -m dart_drake.rl.model_card --train DIR --eval SWEEP_DIR --command "..."`` copies
+``DIR/policy.pt`` and ``DIR/learning_curve.png`` into ``assets/policies/`` and writes
+``assets/policies/MODEL_CARD.md``: the exact command, seed, timesteps, wall time, the
+learning curve and LMPC against PMPC with the same unadapted nominal model on every
+configuration of the evaluation sweep (`dart-drake sweep --methods pmpc,lmpc`).
+
+Episodes are compared as the paper does (steady-state error over the last 20 %, settling
+time with eps = 1.01 e_ss), with one change that matters here: an episode that lost the
+object counts as not settled (settling time = its full duration) and as failed, instead of
+being left out of the means, which would reward dropping the hard cases.
+"""
+
+import argparse
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from dart_drake.objects import ConfigError
+from dart_drake.parser import assets_dir
+
+
+def _episode_figures(summary: dict) -> tuple[float, float, bool]:
+    """(settling time, steady-state error, ok) with lost objects counted as failures."""
+    ok = summary.get("status") == "ok"
+    duration = float(summary.get("duration") or summary.get("sim_time_s") or math.nan)
+    ts = summary.get("settling_time_s") if ok else None
+    ess = summary.get("steady_state_error_m") if ok else None
+    return (duration if ts is None else float(ts),
+            math.inf if ess is None else float(ess), ok)
+
+
+def compare(summaries: list[dict], methods=("pmpc", "lmpc")) -> dict:
+    """Per configuration and overall: mean settling time, median and mean steady-state
+    error (ok episodes), ok rate, success rate (final error <= 1 cm), per method."""
+    cells: dict = {}
+    for s in summaries:
+        if s.get("method") not in methods or s.get("status") == "error":
+            continue
+        key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
+        ts, ess, ok = _episode_figures(s)
+        cell = cells.setdefault(key, {}).setdefault(s["method"], [])
+        cell.append((ts, ess, ok, bool(s.get("success"))))
+
+    def stats(rows):
+        ts = np.array([r[0] for r in rows])
+        ess = np.array([r[1] for r in rows])
+        finite = ess[np.isfinite(ess)]
+        return {"episodes": len(rows), "settling_time_s": float(np.mean(ts)),
+                "ess_mm_median": float(np.median(ess) * 1e3),
+                "ess_mm_mean_ok": float(np.mean(finite) * 1e3) if finite.size else math.nan,
+                "ok_rate": float(np.mean([r[2] for r in rows])),
+                "success_rate": float(np.mean([r[3] for r in rows]))}
+
+    table = {key: {m: stats(rows) for m, rows in per.items()} for key, per in cells.items()}
+    overall = {}
+    for m in methods:
+        rows = [r for per in cells.values() for r in per.get(m, [])]
+        if rows:
+            overall[m] = stats(rows)
+    return {"configurations": table, "overall": overall}
+
+
+def _fmt(value, digits=2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "inf" if value == math.inf else "n/a"
+    return f"{value:.{digits}f}"
+
+
+def render(train: dict, comparison: dict, command: str, eval_command: str,
+           eval_info: dict) -> str:
+    """The model card's Markdown text."""
+    cfg = train.get("config", {})
+    lines = [
+        "# LMPC policy `lmpc_policy.pt`: model card",
+        "",
+        "A PPO actor (stable-baselines3, torch; exported to dart_drake's safe format, loaded",
+        "with `torch.load(weights_only=True)`) that the `PpoParameterAdapter` runs every MPC",
+        "period to move the LMPC model's psi (the adapted entries are in the policy's",
+        "metadata, `parameter_names`).",
+        "",
+        "## Training",
+        "",
+        f"* Command: `{command}`",
+        f"* Seed: {cfg.get('seed')}; timesteps: {train.get('timesteps')}; workers: "
+        f"{cfg.get('workers')}; wall time: {train.get('wall_time_s', math.nan) / 60:.1f} min "
+        f"({train.get('steps_per_second', math.nan):.1f} env steps/s) on a 2-core CPU machine.",
+        f"* PPO: lr {cfg.get('learning_rate')}, value coef {cfg.get('vf_coef')}, entropy "
+        f"{cfg.get('ent_coef')}, n_steps {cfg.get('n_steps')}, batch {cfg.get('batch_size')}, "
+        f"epochs {cfg.get('n_epochs')}, gamma {cfg.get('gamma')}, GAE {cfg.get('gae_lambda')}, "
+        f"clip {cfg.get('clip_range')}, MLP {cfg.get('net_arch')} tanh.",
+        f"* Environment: gimbal station, {cfg.get('episode_seconds')} s episodes, domain-"
+        "randomised over the paper's 18 configurations (cube / cylinder / sphere, 1 or 2 kg,",
+        "  mu 0.05 / 0.1 / 0.2) and goals at 0.08-0.12 m; the MPC's nominal model assumes",
+        "  mu = 0.1 for every object (`TrainingEnvConfig.nominal_friction`).",
+        "",
+        "![learning curve](lmpc_learning_curve.png)",
+        "",
+        "## Evaluation: LMPC vs PMPC with the same unadapted nominal model",
+        "",
+        f"* Command: `{eval_command}`",
+        f"* {eval_info.get('text', '')}",
+        "* Lost objects count as failures: settling time = episode duration, e_ss = inf",
+        "  (the median then shows whether most episodes lost the object).",
+        "",
+        "| Configuration | Method | Episodes | Settling time (s) | e_ss median (mm) | "
+        "e_ss mean of ok (mm) | Kept on tray | Success (<= 1 cm) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key, per in comparison["configurations"].items():
+        for m, st in sorted(per.items()):
+            lines.append(
+                f"| {key} | {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
+                f"{_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
+                f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
+    lines += ["", "Overall:", "",
+              "| Method | Episodes | Settling time (s) | e_ss median (mm) | "
+              "e_ss mean of ok (mm) | Kept on tray | Success |",
+              "|---|---|---|---|---|---|---|"]
+    for m, st in comparison["overall"].items():
+        lines.append(f"| {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
+                     f"{_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
+                     f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
+    verdict = eval_info.get("verdict")
+    if verdict:
+        lines += ["", verdict]
+    return "\n".join(lines) + "\n"
+
+
+def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
+                     out_dir=None) -> Path:
+    """Copies the policy and learning curve and writes MODEL_CARD.md; returns its path."""
+    from dart_drake.evaluation.report import load_summaries
+    train_dir, eval_dir = Path(train_dir), Path(eval_dir)
+    out_dir = Path(out_dir) if out_dir else assets_dir() / "policies"
+    train_json = train_dir / "train.json"
+    if not train_json.exists():
+        raise ConfigError(f"no training summary {str(train_json)!r}")
+    train = json.loads(train_json.read_text())
+    summaries = load_summaries(eval_dir)
+    comparison = compare(summaries)
+    overall = comparison["overall"]
+    info = {"text": f"{len(summaries)} episode files in the sweep directory."}
+    if {"pmpc", "lmpc"} <= overall.keys():
+        p, lm = overall["pmpc"], overall["lmpc"]
+        better_ts = lm["settling_time_s"] < p["settling_time_s"]
+        better_ess = lm["ess_mm_median"] < p["ess_mm_median"]
+        info["verdict"] = (
+            f"**Target (LMPC beats unadapted PMPC on settling time and steady-state error): "
+            f"{'met' if better_ts and better_ess else 'not met'}** - settling time "
+            f"{lm['settling_time_s']:.2f} vs {p['settling_time_s']:.2f} s, median e_ss "
+            f"{_fmt(lm['ess_mm_median'])} vs {_fmt(p['ess_mm_median'])} mm, kept on tray "
+            f"{lm['ok_rate']:.0%} vs {p['ok_rate']:.0%}.")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
+    if (train_dir / "learning_curve.png").exists():
+        shutil.copyfile(train_dir / "learning_curve.png", out_dir / "lmpc_learning_curve.png")
+    (out_dir / "lmpc_evaluation.json").write_text(json.dumps(comparison, indent=2) + "\n")
+    card = out_dir / "MODEL_CARD.md"
+    card.write_text(render(train, comparison, command, eval_command, info))
+    return card
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--train", required=True, help="the `dart-drake train --out` dir")
+    parser.add_argument("--eval", required=True, help="the evaluation sweep's --out dir")
+    parser.add_argument("--command", required=True, help="the exact training command")
+    parser.add_argument("--eval-command", required=True, help="the exact sweep command")
+    parser.add_argument("--out", help="destination (default: the package's assets/policies)")
+    args = parser.parse_args(argv)
+    print(write_model_card(args.train, args.eval, args.command, args.eval_command, args.out))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

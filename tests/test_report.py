@@ -1,0 +1,175 @@
+"""The sweep report on hand-made episode files, and the paper's Table II transcription."""
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dart_drake.cli import main
+from dart_drake.closed_loop import EpisodeLog
+from dart_drake.evaluation.paper_table import TABLE_II, paper_cell
+from dart_drake.evaluation.report import build_report, figure_config, load_summaries
+from dart_drake.evaluation.sweep import EpisodeResult, episode_id, write_result
+from dart_drake.objects import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_TEX = ROOT.parent / "shared" / "spec" / "dart_paper.tex"
+
+
+def _log(goal, n, method, status="ok") -> EpisodeLog:
+    t = 0.002 * np.arange(n)
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    X = np.zeros((n, 8))
+    X[:, :2] = s * np.asarray(goal)[None, :]
+    return EpisodeLog(t=t, object_state=X, goal=np.asarray(goal, dtype=float),
+                      u=np.full((n, 2), 0.1), tilt=np.zeros((n, 2)), tau=np.zeros((n, 0)),
+                      mpc_status=np.zeros((n, 5)), parameters=np.zeros((n, 3)),
+                      status=status, reason="", method=method, station="gimbal",
+                      wall_time_s=1.0, scenario_yaml="")
+
+
+def _episode(episodes, method, shape, mass, friction, index, goal, status="ok",
+             n=51, **metrics):
+    name = episode_id(method, shape, mass, friction, index)
+    summary = {"episode_id": name, "method": method, "object": shape, "mass": mass,
+               "friction": friction, "goal_index": index, "goal": list(goal), "seed": 0,
+               "status": status, "station": "gimbal", "duration": 0.1,
+               "episode_wall_time_s": 2.0}
+    npz = None
+    if status == "error":
+        summary.update(error="RuntimeError: boom", traceback="Traceback ...")
+    else:
+        path = episodes / f".{name}.build.npz"
+        _log(goal, n, method, status).save(path)
+        npz = path.read_bytes()
+        path.unlink()
+        summary["npz"] = f"{name}.npz"
+        summary.update(metrics)
+    write_result(episodes, EpisodeResult(summary=summary, npz=npz))
+
+
+@pytest.fixture
+def sweep_dir(tmp_path):
+    episodes = tmp_path / "episodes"
+    episodes.mkdir()
+    cube = ("cube", 1.0, 0.2)
+    for i, (settle, e_ss, ok) in enumerate([(1.0, 0.001, True), (2.0, 0.002, True),
+                                            (3.0, 0.003, False)]):
+        _episode(episodes, "pmpc", *cube, i, (0.1 - 0.01 * i, 0.0), settling_time_s=settle,
+                 steady_state_error_m=e_ss, control_effort=None, success=ok)
+    # A drop counts against the success rate but not in the means; an error counts apart.
+    _episode(episodes, "pmpc", *cube, 3, (0.0, 0.09), status="dropped", n=30,
+             settling_time_s=0.1, steady_state_error_m=0.5, success=False)
+    _episode(episodes, "pmpc", *cube, 4, (0.0, -0.1), status="error")
+    _episode(episodes, "rmpc", *cube, 0, (0.1, 0.0), settling_time_s=None,
+             steady_state_error_m=0.02, success=False)
+    _episode(episodes, "pmpc", "cube", 1.5, 0.2, 0, (0.1, 0.0), settling_time_s=4.0,
+             steady_state_error_m=0.004, success=True)
+    _episode(episodes, "rmpc", "cylinder", 2.0, 0.05, 0, (-0.1, 0.0), settling_time_s=5.0,
+             steady_state_error_m=0.005, success=True)
+    return tmp_path
+
+
+def _csv_rows(path):
+    with open(path) as f:
+        return {(r["object"], float(r["mass_kg"]), float(r["friction"])): r
+                for r in csv.DictReader(f)}
+
+
+def test_table_has_means_spreads_success_and_the_paper_column(sweep_dir):
+    files = build_report(sweep_dir)
+    assert {f.name for f in files} >= {"table.md", "table.csv", "fig3_error_tilt.png",
+                                        "fig4_paths.png"}
+    rows = _csv_rows(sweep_dir / "table.csv")
+    assert list(rows) == [("cube", 1.0, 0.2), ("cube", 1.5, 0.2), ("cylinder", 2.0, 0.05)]
+    cube = rows[("cube", 1.0, 0.2)]
+    assert float(cube["pmpc_settling_time_s_mean"]) == pytest.approx(2.0)
+    assert float(cube["pmpc_settling_time_s_std"]) == pytest.approx(math.sqrt(2 / 3))
+    assert cube["pmpc_settling_time_s_n"] == "3"
+    assert float(cube["pmpc_steady_state_error_m_mean"]) == pytest.approx(0.002)
+    assert float(cube["pmpc_settling_time_s_paper"]) == 7.43
+    assert float(cube["pmpc_success_rate"]) == pytest.approx(0.5)  # 2 of 4 finished
+    assert (cube["pmpc_episodes"], cube["pmpc_errors"]) == ("4", "1")
+    assert cube["pmpc_control_effort_mean"] == "" and cube["pmpc_control_effort_n"] == "0"
+    assert cube["rmpc_settling_time_s_mean"] == ""  # never settled
+    assert float(cube["rmpc_steady_state_error_m_mean"]) == pytest.approx(0.02)
+    assert cube["lmpc_episodes"] == "0" and float(cube["lmpc_settling_time_s_paper"]) == 2.57
+    assert rows[("cube", 1.5, 0.2)]["pmpc_settling_time_s_paper"] == ""  # not in the paper
+
+    table = (sweep_dir / "table.md").read_text()
+    assert "| cube | 1 | 0.2 | 2.00 ± 0.82 | 7.43 | n/a | 17.02 | n/a | 2.57 |" in table
+    assert "| cube | 1 | 0.2 | 50% (2/4) +1 error | 0% (0/1) | n/a |" in table
+    assert "| cylinder | 2 | 0.05 | n/a | 4.66 | 5.00 ± 0.00 | 15.82 |" in table
+
+
+def test_figures_fall_back_to_present_configurations_and_show_missing_as_na(sweep_dir):
+    summaries = load_summaries(sweep_dir)
+    assert figure_config(summaries, "cube") == (1.0, 0.2)
+    assert figure_config(summaries, "cylinder") == (2.0, 0.05)
+    assert figure_config(summaries, "sphere") is None
+    files = build_report(sweep_dir)
+    names = {f.name for f in files}
+    for metric in ("settling_time_s", "steady_state_error_m", "control_effort",
+                   "success_rate"):
+        assert f"overview_{metric}.png" in names
+    assert all(f.stat().st_size > 1000 for f in files)
+
+
+def test_short_goal_is_the_closest_goal_most_methods_ran(sweep_dir):
+    from dart_drake.evaluation.report import _short_goal
+    summaries = load_summaries(sweep_dir)
+    # Goal 0 is the only one both methods finished; goal 2 (0.08 m) is closer but PMPC only.
+    assert _short_goal(summaries, "cube", (1.0, 0.2))[0] == 0
+
+
+def test_report_of_a_directory_without_episodes_is_a_config_error(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="episode"):
+        build_report(tmp_path)
+    assert main(["report", str(tmp_path / "nothing")]) == 2
+    assert "nothing" in capsys.readouterr().err
+
+
+# From REFERENCE.md ("Paper Table II, LMPC column"), friction 0.05, 0.1, 0.2 per triple.
+REFERENCE_LMPC = {
+    ("cube", 1.0): [(3.89, 0.0066), (3.47, 0.0075), (2.57, 0.016)],
+    ("cube", 2.0): [(4.85, 0.0059), (4.91, 0.0055), (3.86, 0.0117)],
+    ("cylinder", 1.0): [(4.02, 0.0030), (4.22, 0.0026), (4.74, 0.0044)],
+    ("cylinder", 2.0): [(3.22, 0.0044), (2.93, 0.0044), (4.12, 0.0041)],
+    ("sphere", 1.0): [(1.48, 0.0166), (1.21, 0.0207), (1.39, 0.0223)],
+    ("sphere", 2.0): [(1.34, 0.0304), (1.20, 0.0301), (0.82, 0.0262)],
+}
+
+
+def test_paper_table_matches_reference_lmpc_column():
+    assert len(TABLE_II) == 54
+    for (shape, mass), triple in REFERENCE_LMPC.items():
+        for friction, (settling, error) in zip((0.05, 0.1, 0.2), triple):
+            cell = paper_cell(shape, mass, friction, "lmpc")
+            assert (cell.settling_time_s, cell.steady_state_error_m) == (settling, error)
+    pmpc = [c.settling_time_s for (_, _, _, m), c in TABLE_II.items() if m == "pmpc"]
+    rmpc = [c.settling_time_s for (_, _, _, m), c in TABLE_II.items() if m == "rmpc"]
+    assert (min(pmpc), max(pmpc)) == (4.12, 7.43)  # REFERENCE.md: "4.1-7.4 s"
+    assert (min(rmpc), max(rmpc)) == (10.83, 21.70)  # "10.8-21.7 s"
+
+
+@pytest.mark.skipif(not PAPER_TEX.exists(), reason=f"paper source not at {PAPER_TEX}")
+def test_paper_table_matches_every_number_of_the_latex_source():
+    tex = PAPER_TEX.read_text()
+    block = tex[tex.index(r"\multirow{6}{*}{Cube}"):tex.index(r"\label{tab:performance_metrics}")]
+    block = re.sub(r"\\multirow\{\d+\}\{\*\}\{[^}]*\}", "", block)
+    block = block[:block.index(r"\end{tabular}")]
+    numbers = [float(x) for x in re.findall(r"\d+\.\d+", block)]
+    assert len(numbers) == 18 * 10  # friction + 9 values per row
+    rows = [numbers[i:i + 10] for i in range(0, len(numbers), 10)]
+    keys = [(shape, mass, friction) for shape in ("cube", "cylinder", "sphere")
+            for mass in (1.0, 2.0) for friction in (0.05, 0.1, 0.2)]
+    for (shape, mass, friction), row in zip(keys, rows):
+        assert row[0] == friction
+        for i, method in enumerate(("pmpc", "rmpc", "lmpc")):
+            cell = paper_cell(shape, mass, friction, method)
+            assert (cell.settling_time_s, cell.steady_state_error_m,
+                    cell.control_effort) == (row[1 + i], row[4 + i], row[7 + i]), (
+                shape, mass, friction, method)

@@ -1,0 +1,78 @@
+"""The robustness suite: conditions applied to the scenario, and `bench robustness --quick`."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dart_drake.cli import main
+from dart_drake.evaluation.robustness import (
+    CONDITIONS,
+    GOAL_SEQUENCE,
+    TABLE_COLUMNS,
+    RobustnessDurations,
+    condition_scenario,
+    default_conditions,
+    lmpc_available,
+)
+from dart_drake.objects import ConfigError
+from dart_drake.scenario import DumpScenario, LoadScenario
+
+
+def test_each_condition_changes_only_what_it_names():
+    base = LoadScenario("default")
+    base.station = "gimbal"
+    text = DumpScenario(base)
+    d = RobustnessDurations()
+    s = {c: condition_scenario(base, c, d) for c in CONDITIONS}
+    assert DumpScenario(base) == text  # The base is not touched.
+    assert s["noise_1mm"].estimator.position_noise == 0.001
+    assert s["delay_20ms"].estimator.delay_steps * s["delay_20ms"].plant_config.time_step \
+        == pytest.approx(0.02)
+    assert s["push"].push.time == 5.0 and s["push"].push.impulse == [0.0, 0.2, 0.0]
+    assert (s["mass_x0.5"].model.mass_scale, s["friction_x1.5"].model.friction_scale) == (
+        0.5, 1.5)
+    seq = s["goal_sequence"]
+    assert seq.duration == 60.0 and [g[1:] for g in seq.goals] == [list(g) for g in
+                                                                   GOAL_SEQUENCE]
+    assert np.allclose(np.diff([g[0] for g in seq.goals]), 12.0)
+    long = s["long_run"]
+    assert long.duration == 120.0
+    assert all(20.0 <= dt <= 30.0 for dt in np.diff([g[0] for g in long.goals]))
+    assert DumpScenario(s["nominal"]).replace("duration: 10.0", "duration: 20.0") == text
+    assert "long_run" not in default_conditions("gimbal")
+    assert "long_run" in default_conditions("dual_arm")
+    with pytest.raises(ConfigError, match="'wind'"):
+        condition_scenario(base, "wind", d)
+
+
+def test_quick_bench_prints_the_table_and_writes_json(tmp_path, capsys):
+    out = tmp_path / "robustness.json"
+    rc = main(["bench", "robustness", "--quick", "--conditions", "push,goal_sequence",
+               "--methods", "pmpc", "lmpc", "--duration", "1.0", "--sequence-duration", "2.5",
+               "--json", str(out)])
+    assert rc == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed[0].split() == [w for h in TABLE_COLUMNS for w in h.split()]
+    rows = [line.split() for line in printed[2:6]]
+    assert [(r[0], r[1]) for r in rows] == [("push", "pmpc"), ("push", "lmpc"),
+                                            ("goal_sequence", "pmpc"),
+                                            ("goal_sequence", "lmpc")]
+    data = json.loads(out.read_text())
+    assert data["quick"] is True and data["station"] == "gimbal"
+    assert data["durations"] == {"single": 1.0, "sequence": 2.5, "long_run": 10.0}
+    by_key = {(r["condition"], r["method"]): r for r in data["rows"]}
+    push = by_key[("push", "pmpc")]
+    assert push["status"] == "ok"
+    for key in ("steady_state_error_m", "settling_time_s", "final_error_m", "peak_error_m",
+                "mpc_fallbacks"):
+        assert key in push, key
+    assert push["peak_error_m"] >= push["final_error_m"]
+    sequence = by_key[("goal_sequence", "pmpc")]
+    assert sequence["goals"] == 5 and "goals_reached" in sequence
+    lmpc = by_key[("push", "lmpc")]
+    if lmpc_available():
+        assert lmpc["status"] in ("ok", "dropped", "failed")
+    else:
+        assert lmpc["status"] == "n/a" and "n/a" in printed[3]
+    assert data["table"].splitlines()[:6] == printed[:6]

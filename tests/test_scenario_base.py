@@ -1,0 +1,33 @@
+"""Scenario files layered on a base (``base:``) and the unknown_friction preset."""
+
+import pytest
+
+from dart_drake.objects import ConfigError
+from dart_drake.scenario import DumpScenario, LoadScenario
+
+
+def test_unknown_friction_is_default_with_the_models_friction_fixed():
+    a, b = LoadScenario("unknown_friction"), LoadScenario("default")
+    assert a.model.friction == 0.1 and b.model.friction is None
+    b.model.friction = 0.1
+    assert DumpScenario(a) == DumpScenario(b)
+
+
+def test_relative_base_overrides_and_round_trips(tmp_path):
+    (tmp_path / "parent.yaml").write_text("base: default\nduration: 3.0\nobject:\n  mass: 2.0\n")
+    (tmp_path / "child.yaml").write_text("base: parent.yaml\nobject:\n  friction: 0.2\n")
+    s = LoadScenario(tmp_path / "child.yaml")
+    assert (s.duration, s.object.mass, s.object.friction) == (3.0, 2.0, 0.2)
+    assert s.ppo_adapter.adapted == LoadScenario("default").ppo_adapter.adapted
+    assert s.base == ""
+    assert DumpScenario(LoadScenario(data=DumpScenario(s))) == DumpScenario(s)
+
+
+def test_base_cycles_and_missing_bases_are_errors(tmp_path):
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(ConfigError, match="cycle"):
+        LoadScenario(tmp_path / "a.yaml")
+    (tmp_path / "c.yaml").write_text("base: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match="nowhere.yaml"):
+        LoadScenario(tmp_path / "c.yaml")

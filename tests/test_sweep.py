@@ -1,0 +1,250 @@
+"""`dart-drake sweep`: goals, episode files, failures, resume after a kill, Ray = local."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dart_drake.cli import main
+from dart_drake.closed_loop import EpisodeLog
+from dart_drake.evaluation.sweep import (
+    TIMING_KEYS,
+    SweepConfig,
+    episode_id,
+    plan_episodes,
+    read_summary,
+    run_sweep,
+    run_sweep_episode,
+)
+from dart_drake.scenario import LoadScenario, reachable_half_extents
+
+FIGURES = ("fig3_error_tilt.png", "fig4_paths.png", "overview_settling_time_s.png",
+           "overview_steady_state_error_m.png", "overview_control_effort.png",
+           "overview_success_rate.png")
+
+
+def _tiny(out, **overrides) -> SweepConfig:
+    """A sweep of a few 0.3 s gimbal episodes."""
+    values = {"methods": ["pmpc"], "objects": ["cube"], "masses": [1.0], "frictions": [0.2],
+              "goals": 2, "duration": 0.3, "station": "gimbal", "workers": 1, "out": str(out)}
+    values.update(overrides)
+    return SweepConfig(**values)
+
+
+def _goals(tasks) -> dict:
+    return {(t.shape, t.mass, t.friction, t.goal_index): t.goal for t in tasks}
+
+
+# ------------------------------------------------------------------------------ goals
+def test_goals_are_reproducible_identical_across_methods_and_on_the_tray(tmp_path):
+    config = SweepConfig(methods=["pmpc", "rmpc"], masses=[1.0, 2.0],
+                         frictions=[0.05, 0.2], goals=12, station="gimbal",
+                         out=str(tmp_path))
+    tasks = plan_episodes(config)
+    assert len(tasks) == 2 * 3 * 2 * 2 * 12
+    assert len({t.episode_id for t in tasks}) == len(tasks)
+    by_cell = {}
+    for t in tasks:
+        by_cell.setdefault((t.shape, t.mass, t.friction, t.goal_index), set()).add(
+            (t.goal, t.seed))
+    assert all(len(v) == 1 for v in by_cell.values()), "methods must share goals"
+    assert _goals(plan_episodes(config)) == _goals(tasks)
+
+    goals = np.array([t.goal for t in tasks if t.method == "pmpc"])
+    radii = np.hypot(goals[:, 0], goals[:, 1])
+    assert radii.min() >= 0.08 and radii.max() <= 0.12
+    assert radii.max() - radii.min() > 0.03  # a range, not one radius
+    angles = np.arctan2(goals[:, 1], goals[:, 0])
+    quadrant_counts = np.histogram(angles, bins=4, range=(-math.pi, math.pi))[0]
+    assert quadrant_counts.min() >= 0.15 * len(goals), quadrant_counts
+    for t in tasks[::2]:  # one method: both share the scenario text
+        scenario = LoadScenario(data=t.scenario_yaml)
+        hx, hy = reachable_half_extents(scenario)
+        assert abs(t.goal[0]) <= hx and abs(t.goal[1]) <= hy
+        assert list(scenario.goal) == list(t.goal)
+        assert scenario.object.shape == t.shape and scenario.object.mass == t.mass
+        assert scenario.station == "gimbal"
+
+    # Another seed, other goals; more methods, configurations and goals change no goal.
+    other = _goals(plan_episodes(SweepConfig(**{**vars(config), "seed": 1})))
+    assert all(other[k] != v for k, v in _goals(tasks).items())
+    bigger = plan_episodes(SweepConfig(**{**vars(config), "methods": ["lmpc", "pmpc"],
+                                          "masses": [0.5, 1.0, 2.0], "goals": 14}))
+    shared = _goals(bigger)
+    assert all(shared[k] == v for k, v in _goals(tasks).items())
+
+
+def test_episode_ids_are_stable_file_names():
+    assert episode_id("pmpc", "cube", 1.0, 0.05, 7) == "pmpc-cube-m1-mu0.05-g07"
+    assert episode_id("lmpc", "sphere", 2.0, 0.1, 19) == "lmpc-sphere-m2-mu0.1-g19"
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--methods", "pmpc,nmpc"], "'nmpc'"),
+    (["--objects", "cube,pyramid"], "'pyramid'"),
+    (["--masses", "1,0"], "--masses"),
+    (["--masses", "1,heavy"], "'heavy'"),
+    (["--frictions", "-0.1"], "-0.1"),
+    (["--radius", "0.08", "0.2"], "0.2"),
+    (["--radius", "0.12", "0.08"], "--radius"),
+    (["--goals", "0"], "--goals"),
+    (["--duration", "-1"], "--duration"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_input_exits_2_with_one_line_naming_it(argv, needle, capsys, tmp_path):
+    assert main(["sweep", "--quick", "--out", str(tmp_path / "s")] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "s").exists()
+
+
+def test_unwritable_or_incompatible_directory_is_a_config_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["sweep", "--quick", "--out", str(blocker / "sub")]) == 2
+    assert "not writable" in capsys.readouterr().err
+    out = tmp_path / "s"
+    out.mkdir()
+    run_dir = _tiny(out)
+    from dart_drake.evaluation.sweep import _write_manifest, base_scenario
+    from dart_drake.scenario import DumpScenario
+    _write_manifest(out, run_dir, DumpScenario(base_scenario(run_dir)))
+    argv = ["sweep", "--station", "gimbal", "--methods", "pmpc", "--objects", "cube",
+            "--masses", "1", "--frictions", "0.2", "--goals", "2", "--out", str(out)]
+    assert main(argv + ["--duration", "0.5"]) == 2
+    assert "duration" in capsys.readouterr().err
+    assert main(argv + ["--duration", "0.3", "--seed", "4"]) == 2
+    assert "seed" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ sweeps
+def test_quick_sweep_writes_episodes_table_and_figures_and_records_failures(tmp_path):
+    out = tmp_path / "quick"
+    # LMPC with a missing policy fails in every episode; the PMPC episodes must complete.
+    assert main(["sweep", "--quick", "--methods", "pmpc,lmpc", "--duration", "0.3",
+                 "--workers", "2", "--policy", str(tmp_path / "missing.pt"),
+                 "--out", str(out)]) == 0
+    episodes = out / "episodes"
+    for shape in ("cube", "cylinder", "sphere"):
+        name = episode_id("pmpc", shape, 1.0, 0.2, 0)
+        summary = read_summary(episodes / f"{name}.json")
+        assert summary["status"] == "ok" and summary["object"] == shape
+        assert summary["station"] == "gimbal" and summary["duration"] == 0.3
+        log = EpisodeLog.load(episodes / f"{name}.npz")
+        assert len(log.t) == 151 and log.goal.tolist() == summary["goal"]
+        failed = read_summary(episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.json")
+        assert failed["status"] == "error" and "PolicyError" in failed["error"]
+        assert "missing.pt" in failed["error"] and "Traceback" in failed["traceback"]
+        assert not (episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.npz").exists()
+    assert not list(episodes.glob(".*")), "no temporary files left"
+    manifest = (out / "sweep.yaml").read_text()
+    assert "quick: true" in manifest and "station: gimbal" in manifest
+    for f in FIGURES:
+        assert (out / "figures" / f).stat().st_size > 1000, f
+    table = (out / "table.md").read_text()
+    assert "| cube | 1 | 0.2 |" in table and "n/a +1 error" in table
+    assert "| 7.43 |" in table  # the paper's PMPC settling time, cube 1 kg mu 0.2
+
+    # `dart-drake report` rebuilds the same table from the episode files alone.
+    (out / "table.md").unlink()
+    for f in FIGURES:
+        (out / "figures" / f).unlink()
+    assert main(["report", str(out)]) == 0
+    assert (out / "table.md").read_text() == table
+    assert all((out / "figures" / f).exists() for f in FIGURES)
+
+
+def test_killed_sweep_resumes_exactly_the_missing_episodes(tmp_path):
+    out = tmp_path / "killed"
+    config = _tiny(out, goals=4, duration=0.4)
+    argv = [sys.executable, "-m", "dart_drake.cli", "sweep", "--station", "gimbal",
+            "--methods", "pmpc", "--objects", "cube", "--masses", "1", "--frictions", "0.2",
+            "--goals", "4", "--duration", "0.4", "--workers", "1", "--out", str(out)]
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    episodes = out / "episodes"
+    deadline = time.monotonic() + 240
+    try:
+        while not list(episodes.glob("*.json")) and time.monotonic() < deadline:
+            assert process.poll() is None, "the sweep ended before it could be killed"
+            time.sleep(0.05)
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)  # the sweep and its worker process
+        process.wait()
+    finished = {p.stem: p.stat().st_mtime_ns for p in episodes.glob("*.json")}
+    planned = {t.episode_id for t in plan_episodes(config)}
+    assert finished and set(finished) < planned
+    missing = sorted(planned - set(finished))
+    # What a kill between writing an npz and its JSON, or mid-write, leaves behind.
+    (episodes / f"{missing[-1]}.npz").write_bytes(b"partial")
+    (episodes / f".{missing[0]}.json.123.tmp").write_text("{")
+
+    # In two pieces: `max_episodes` first, then the rest (episodes run in plan order).
+    first = run_sweep(SweepConfig(**{**vars(config), "max_episodes": 1}), report=False,
+                      progress=False)
+    assert first.ran == missing[:1] and sorted(first.skipped) == sorted(finished)
+    result = run_sweep(config, report=False, progress=False)
+    assert sorted(result.ran) == missing[1:]
+    assert sorted(result.skipped) == sorted(set(finished) | set(missing[:1]))
+    for name, mtime in finished.items():
+        assert (episodes / f"{name}.json").stat().st_mtime_ns == mtime
+    for name in planned:
+        assert read_summary(episodes / f"{name}.json")["status"] == "ok"
+        EpisodeLog.load(episodes / f"{name}.npz")
+    again = run_sweep(config, report=False, progress=False)
+    assert again.ran == [] and sorted(again.skipped) == sorted(planned)
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert [r["ran"] for r in runs[-3:]] == [1, len(missing) - 1, 0]
+
+
+def _crash_in_goal_0(task):
+    """A worker function whose process dies in goal 0 (a native crash)."""
+    if task.goal_index == 0:
+        os._exit(3)
+    return run_sweep_episode(task)
+
+
+def test_a_dying_worker_is_recorded_and_the_rest_complete(tmp_path):
+    config = _tiny(tmp_path / "crash", goals=2)
+    result = run_sweep(config, report=False, progress=False, episode_fn=_crash_in_goal_0)
+    crashed, fine = (episode_id("pmpc", "cube", 1.0, 0.2, i) for i in (0, 1))
+    assert result.errors == [crashed] and sorted(result.ran) == [crashed, fine]
+    episodes = tmp_path / "crash" / "episodes"
+    assert "worker process died" in read_summary(episodes / f"{crashed}.json")["error"]
+    assert read_summary(episodes / f"{fine}.json")["status"] == "ok"
+
+
+def _comparable(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}
+
+
+def test_ray_backend_gives_the_same_episodes_as_local(tmp_path):
+    pytest.importorskip("ray", reason="the Ray backend needs `pip install 'ray==2.61.*'`")
+    # Ipopt's CPU-time limit makes a solve's outcome depend on the machine's load; without
+    # it the episodes are deterministic, so both backends must agree exactly.
+    scenario = tmp_path / "deterministic.yaml"
+    scenario.write_text("mpc: {ipopt_max_cpu_time: 1000.0, ipopt_max_cpu_time_cold: 1000.0}\n")
+    results = {}
+    for backend in ("local", "ray"):
+        config = _tiny(tmp_path / backend, methods=["pmpc", "rmpc"], goals=1, workers=2,
+                       duration=0.15, backend=backend, scenario=str(scenario))
+        run = run_sweep(config, report=False, progress=False)
+        assert len(run.ran) == 2 and not run.errors
+        results[backend] = tmp_path / backend / "episodes"
+    names = sorted(p.stem for p in results["local"].glob("*.json"))
+    assert names == sorted(p.stem for p in results["ray"].glob("*.json"))
+    for name in names:
+        local, ray = (read_summary(results[b] / f"{name}.json") for b in ("local", "ray"))
+        assert _comparable(local) == _comparable(ray)
+        a, b = (EpisodeLog.load(results[k] / f"{name}.npz") for k in ("local", "ray"))
+        for field in ("t", "object_state", "goal", "u", "tilt", "tau", "parameters"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        solve_time_column = 1
+        np.testing.assert_array_equal(np.delete(a.mpc_status, solve_time_column, axis=1),
+                                      np.delete(b.mpc_status, solve_time_column, axis=1))
