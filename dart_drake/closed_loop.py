@@ -65,6 +65,16 @@ def nominal_model_config(scenario: Scenario):
     return PhysicsModelConfig(**base)
 
 
+def rls_config(scenario: Scenario):
+    """The RMPC estimator's configuration in the closed loop: ``scenario.rls`` at the plant
+    rate, with the command lag of the loop's timing. The RLS differences the estimator's
+    samples; the estimator is itself a sampled system, so the state it publishes lags the
+    command that drove it by one period more than a direct plant output would, plus its
+    ``delay_steps``."""
+    return dc.replace(scenario.rls, period=scenario.plant_config.time_step,
+                      command_lag=2 + scenario.estimator.delay_steps)
+
+
 def MakeMpcModel(scenario: Scenario, method: str):
     """The object model the MPC optimizes over, for `method`."""
     from dart_drake.dynamics.physics import PhysicsObjectTrayModel
@@ -166,12 +176,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         builder.Connect(source.get_output_port(0), mpc.GetInputPort("parameters"))
     elif method == "rmpc":
         from dart_drake.systems.rls import RlsEstimator
-        # The RLS differences the estimator's samples at the plant rate. The estimator is
-        # itself a sampled system, so the state it publishes lags the command that drove it
-        # by one period more than a direct plant output would, plus its delay_steps.
-        rls_config = dc.replace(scenario.rls, period=scenario.plant_config.time_step,
-                                command_lag=2 + scenario.estimator.delay_steps)
-        source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config))
+        source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config(scenario)))
         builder.Connect(estimator.GetOutputPort("object_state"),
                         source.GetInputPort("object_state"))
         builder.Connect(mpc.GetOutputPort("tilt_command"), source.GetInputPort("tilt_command"))

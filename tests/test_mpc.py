@@ -276,6 +276,20 @@ def test_bench_mpc_reports_the_keys():
         assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
 
 
+def test_bench_mpc_rmpc_reports_the_rls_step_and_pmpc_beside_it():
+    pytest.importorskip("casadi")
+    from dart_drake.evaluation.benchmarks import bench_mpc
+    from dart_drake.scenario import LoadScenario
+    scenario = LoadScenario("default")
+    scenario.station = "gimbal"
+    result = bench_mpc(scenario, seconds=0.3, method="rmpc")
+    assert result["method"] == "rmpc" and result["rls_updates_timed"] == 151
+    for key in ("rls_update_us_median", "rls_update_us_p99", "pmpc_loop_realtime_factor",
+                "loop_realtime_factor", "loop_realtime_factor_vs_pmpc"):
+        assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
+    assert result["rls_update_us_p99"] >= result["rls_update_us_median"]
+
+
 def closed_loop(mpc, plant_model, goal, T, substeps=10):
     """Runs solve() in a loop against the model integrated with RK4 substeps."""
     c = mpc.config

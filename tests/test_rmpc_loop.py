@@ -7,9 +7,6 @@ friction deficit during that first slide and stops the object at the goal (cube 
 cylinder ~1 mm, sphere ~1 mm). The sphere rolls without slipping, so friction does not enter
 its model at all: there the two methods plan on the same model and RMPC must only not be
 worse than PMPC by more than a millimetre.
-
-Ipopt's CPU-time cap is lifted in these tests (iterations still cap each solve) so that the
-outcome does not depend on how loaded the machine running them is.
 """
 
 import numpy as np
@@ -27,8 +24,6 @@ def _scenario(shape, friction_scale=2.0, duration=6.0):
     s.goal = [0.1, 0.0]
     s.duration = duration
     s.model.friction_scale = friction_scale
-    s.mpc.ipopt_max_cpu_time = 10.0
-    s.mpc.ipopt_max_cpu_time_cold = 20.0
     return s
 
 

@@ -89,4 +89,36 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc") ->
     }
     comparison = casadi_mpc.compare_on_log(s, log, method)
     result.update(comparison)
+    if method == "rmpc":
+        result.update(_bench_rls_updates(s, log))
+    if method != "pmpc":
+        # The same loop with the physics model, in the same process, for comparison.
+        pmpc = episode_summary(run_episode(s, "pmpc"))
+        result["pmpc_drake_ms_median"] = pmpc["mpc_solve_ms_median"]
+        result["pmpc_loop_realtime_factor"] = pmpc["realtime_factor"]
+        result["loop_realtime_factor_vs_pmpc"] = (
+            result["loop_realtime_factor"] / pmpc["realtime_factor"])
     return result
+
+
+def _bench_rls_updates(scenario: Scenario, log, samples: int = 2000) -> dict:
+    """RLS step time: the `RlsEstimator`'s discrete update replayed on the episode's
+    logged states (consecutive pairs, so every update differences real data and runs the
+    excitation gate and covariance guards as in the loop)."""
+    from dart_drake.closed_loop import MakeMpcModel, rls_config
+    from dart_drake.systems.rls import RlsEstimator
+    rls = RlsEstimator(MakeMpcModel(scenario, "rmpc"), rls_config(scenario))
+    context = rls.CreateDefaultContext()
+    X, u = log.object_state, log.u
+    n = min(samples, len(X))
+    times = np.empty(n)
+    for k in range(n):
+        rls.GetInputPort("object_state").FixValue(context, X[k])
+        rls.GetInputPort("tilt_command").FixValue(context, u[k])
+        start = time.perf_counter()
+        update = rls.EvalUniquePeriodicDiscreteUpdate(context)
+        times[k] = (time.perf_counter() - start) * 1e6
+        context.SetDiscreteState(update)
+    return {"rls_update_us_median": float(np.median(times)),
+            "rls_update_us_p99": float(np.percentile(times, 99)),
+            "rls_updates_timed": int(n)}

@@ -24,14 +24,17 @@ from dart_drake.objects import ConfigError
 from dart_drake.parser import assets_dir
 
 
-def _episode_figures(summary: dict) -> tuple[float, float, bool]:
-    """(settling time, steady-state error, ok) with lost objects counted as failures."""
+def _episode_figures(summary: dict) -> tuple[float, float, bool, float]:
+    """(settling time, steady-state error, ok, settling time into 5 mm) with lost objects
+    counted as failures (an unsettled episode counts its full duration)."""
     ok = summary.get("status") == "ok"
     duration = float(summary.get("duration") or summary.get("sim_time_s") or math.nan)
     ts = summary.get("settling_time_s") if ok else None
+    ts5 = summary.get("settling_time_5mm_s") if ok else None
     ess = summary.get("steady_state_error_m") if ok else None
     return (duration if ts is None else float(ts),
-            math.inf if ess is None else float(ess), ok)
+            math.inf if ess is None else float(ess), ok,
+            duration if ts5 is None else float(ts5))
 
 
 def compare(summaries: list[dict], methods=("pmpc", "lmpc")) -> dict:
@@ -42,15 +45,16 @@ def compare(summaries: list[dict], methods=("pmpc", "lmpc")) -> dict:
         if s.get("method") not in methods or s.get("status") == "error":
             continue
         key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
-        ts, ess, ok = _episode_figures(s)
+        ts, ess, ok, ts5 = _episode_figures(s)
         cell = cells.setdefault(key, {}).setdefault(s["method"], [])
-        cell.append((ts, ess, ok, bool(s.get("success"))))
+        cell.append((ts, ess, ok, bool(s.get("success")), ts5))
 
     def stats(rows):
         ts = np.array([r[0] for r in rows])
         ess = np.array([r[1] for r in rows])
         finite = ess[np.isfinite(ess)]
         return {"episodes": len(rows), "settling_time_s": float(np.mean(ts)),
+                "settling_time_5mm_s": float(np.mean([r[4] for r in rows])),
                 "ess_mm_median": float(np.median(ess) * 1e3),
                 "ess_mm_mean_ok": float(np.mean(finite) * 1e3) if finite.size else math.nan,
                 "ok_rate": float(np.mean([r[2] for r in rows])),
@@ -107,23 +111,23 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
         "* Lost objects count as failures: settling time = episode duration, e_ss = inf",
         "  (the median then shows whether most episodes lost the object).",
         "",
-        "| Configuration | Method | Episodes | Settling time (s) | e_ss median (mm) | "
-        "e_ss mean of ok (mm) | Kept on tray | Success (<= 1 cm) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| Configuration | Method | Episodes | Settling time (s) | Into 5 mm (s) | "
+        "e_ss median (mm) | e_ss mean of ok (mm) | Kept on tray | Success (<= 1 cm) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key, per in comparison["configurations"].items():
         for m, st in sorted(per.items()):
             lines.append(
                 f"| {key} | {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
-                f"{_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
+                f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
                 f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
     lines += ["", "Overall:", "",
-              "| Method | Episodes | Settling time (s) | e_ss median (mm) | "
+              "| Method | Episodes | Settling time (s) | Into 5 mm (s) | e_ss median (mm) | "
               "e_ss mean of ok (mm) | Kept on tray | Success |",
-              "|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|"]
     for m, st in comparison["overall"].items():
         lines.append(f"| {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
-                     f"{_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
+                     f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
                      f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
     verdict = eval_info.get("verdict")
     if verdict:
@@ -136,7 +140,13 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
     """Copies the policy and learning curve and writes MODEL_CARD.md; returns its path."""
     from dart_drake.evaluation.report import load_summaries
     train_dir, eval_dir = Path(train_dir), Path(eval_dir)
-    out_dir = Path(out_dir) if out_dir else assets_dir() / "policies"
+    if out_dir is None:
+        root = assets_dir()
+        if not isinstance(root, Path):  # e.g. an installed, multiplexed resource
+            raise ConfigError(f"the package's assets {root!r} are not one directory: "
+                              "give --out")
+        out_dir = root / "policies"
+    out_dir = Path(out_dir)
     train_json = train_dir / "train.json"
     if not train_json.exists():
         raise ConfigError(f"no training summary {str(train_json)!r}")

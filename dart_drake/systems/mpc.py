@@ -157,6 +157,11 @@ class TrayTiltMpcConfig:
         ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
         ipopt_acceptable_iter: Ipopt ``acceptable_iter``.
         ipopt_max_cpu_time: Ipopt ``max_cpu_time``, s (a solve hitting it counts as failed).
+            The default is only a hang guard: ``ipopt_max_iter`` caps each solve, so that an
+            episode is a function of its scenario and not of how loaded the machine is
+            (measured with 0.5 s: under a load of 3 on 2 cores, 0.5-1 s solves were cut off
+            and two identical runs diverged at t = 0.1 s). A controller on hardware would
+            set it to its period.
         ipopt_max_cpu_time_cold: ``max_cpu_time`` of each of the two solves of a cold start
             (no warm start: the first update of an episode, or after a run of failures).
         ipopt_mu_strategy: Ipopt ``mu_strategy`` ("monotone" or "adaptive").
@@ -193,8 +198,8 @@ class TrayTiltMpcConfig:
     ipopt_tol: float = 1e-3
     ipopt_acceptable_tol: float = 1e-2
     ipopt_acceptable_iter: int = 1
-    ipopt_max_cpu_time: float = 0.5
-    ipopt_max_cpu_time_cold: float = 2.0
+    ipopt_max_cpu_time: float = 10.0
+    ipopt_max_cpu_time_cold: float = 20.0
     ipopt_mu_strategy: str = "adaptive"
     ipopt_mu_init: float = 1e-2
     ipopt_bound_push: float = 1e-4

@@ -1,0 +1,68 @@
+"""LMPC with the shipped policy (assets/policies/lmpc_policy.pt) in the closed loop."""
+
+import dataclasses as dc
+
+import numpy as np
+
+from dart_drake.closed_loop import EpisodeLog, episode_summary, run_episode
+from dart_drake.rl.policy import default_policy_path, load_policy
+from dart_drake.scenario import LoadScenario
+
+# Solve times (ms) are the only wall-clock entries of a log.
+WALL_CLOCK_COLUMNS = {"mpc_status": 1, "qp_status": 1}
+
+
+def _scenario(station, duration, **changes):
+    s = LoadScenario("default")
+    s.station = station
+    s.duration = duration
+    s.goal = [0.1, 0.0]
+    for name, value in changes.items():
+        setattr(s, name, value)
+    return s
+
+
+def test_the_shipped_policy_loads_and_fits_the_default_adapter():
+    policy = load_policy()
+    assert default_policy_path().exists()
+    assert policy.parameter_names == tuple(LoadScenario("default").ppo_adapter.adapted)
+    card = default_policy_path().parent / "MODEL_CARD.md"
+    assert card.exists() and "dart-drake train" in card.read_text()
+
+
+def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
+    log = run_episode(_scenario("dual_arm", 6.0), "lmpc")
+    summary = episode_summary(log)
+    assert log.status == "ok", log.reason
+    assert summary["steady_state_error_m"] <= 5e-3, summary
+    # The adapter ran and psi stayed strictly inside its bounds.
+    psi = log.parameters
+    assert psi.shape[1] == 10 and np.all(np.isfinite(psi))
+    upper = np.array([2.0, 2.0, 1.0, 1.0, 3.0, 0.5, 20.0, 20.0, 0.5, 1.0])
+    assert np.all(psi >= 0.0) and np.all(psi < upper)
+
+
+def _arrays(log: EpisodeLog) -> dict:
+    out = {}
+    for f in dc.fields(EpisodeLog):
+        value = getattr(log, f.name)
+        if isinstance(value, np.ndarray):
+            value = value.copy()
+            if f.name in WALL_CLOCK_COLUMNS and value.size:
+                value[:, WALL_CLOCK_COLUMNS[f.name]] = 0.0
+            out[f.name] = value
+    return out
+
+
+def test_lmpc_is_deterministic_with_a_fixed_seed():
+    def noisy(seed):
+        s = _scenario("gimbal", 1.5, seed=seed)
+        s.estimator.position_noise = 0.001
+        return s
+
+    first, second, other = (_arrays(run_episode(noisy(seed), "lmpc")) for seed in (3, 3, 4))
+    for name in first:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+    assert not np.array_equal(first["object_state"], other["object_state"])
+    # psi moved, so the policy is part of what was reproduced.
+    assert not np.allclose(first["parameters"][0], first["parameters"][-1])

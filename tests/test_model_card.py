@@ -1,0 +1,50 @@
+"""The LMPC model card's comparison and rendering (dart_drake.rl.model_card)."""
+
+import json
+import math
+
+from dart_drake.rl.model_card import compare, render, write_model_card
+
+
+def _summary(method, status="ok", ts=1.0, ess=0.002, shape="cube", mu=0.05, success=True):
+    return {"method": method, "status": status, "object": shape, "mass": 1.0,
+            "friction": mu, "duration": 8.0, "settling_time_s": ts if status == "ok" else None,
+            "steady_state_error_m": ess if status == "ok" else None, "success": success,
+            "episode_id": f"{method}-{shape}-{ts}"}
+
+
+def test_dropped_episodes_count_as_unsettled_failures():
+    rows = [_summary("pmpc", "dropped", success=False), _summary("pmpc", ts=2.0, ess=0.004),
+            _summary("lmpc", ts=1.0, ess=0.001), _summary("lmpc", ts=3.0, ess=0.003),
+            _summary("rmpc"), {"method": "pmpc", "status": "error", "object": "cube",
+                               "mass": 1.0, "friction": 0.05}]
+    c = compare(rows)
+    p, lm = c["overall"]["pmpc"], c["overall"]["lmpc"]
+    assert p["episodes"] == 2 and lm["episodes"] == 2 and "rmpc" not in c["overall"]
+    assert p["settling_time_s"] == (8.0 + 2.0) / 2  # The drop counts its whole duration.
+    assert p["ess_mm_median"] == math.inf and p["ess_mm_mean_ok"] == 4.0
+    assert p["ok_rate"] == 0.5 and p["success_rate"] == 0.5
+    assert lm["settling_time_s"] == 2.0 and lm["ess_mm_median"] == 2.0
+    text = render({"config": {"seed": 0}, "timesteps": 10, "wall_time_s": 60.0,
+                   "steps_per_second": 1.0}, c, "dart-drake train X", "dart-drake sweep Y",
+                  {"text": "t", "verdict": "V"})
+    assert "`dart-drake train X`" in text and "| cube 1 kg mu 0.05 | PMPC | 2 | 5.00 | 8.00 | inf" in text
+    assert text.rstrip().endswith("V")
+
+
+def test_write_model_card_copies_the_policy_and_states_the_verdict(tmp_path):
+    train, sweep, out = tmp_path / "train", tmp_path / "sweep", tmp_path / "out"
+    (sweep / "episodes").mkdir(parents=True)
+    train.mkdir()
+    (train / "train.json").write_text(json.dumps(
+        {"timesteps": 100, "wall_time_s": 120.0, "steps_per_second": 0.8,
+         "config": {"seed": 0, "workers": 2}}))
+    (train / "policy.pt").write_bytes(b"weights")
+    for i, row in enumerate([_summary("pmpc", ts=2.0, ess=0.004),
+                             _summary("lmpc", ts=1.0, ess=0.001)]):
+        (sweep / "episodes" / f"e{i}.json").write_text(json.dumps(row))
+    card = write_model_card(train, sweep, "cmd", "eval", out)
+    assert (out / "lmpc_policy.pt").read_bytes() == b"weights"
+    assert "**Target (LMPC beats unadapted PMPC on settling time and steady-state error): met**" \
+        in card.read_text()
+    assert json.loads((out / "lmpc_evaluation.json").read_text())["overall"]["lmpc"]
