@@ -175,7 +175,7 @@ def cmd_sweep(args) -> int:
         radius=list(args.radius) if args.radius else None, seed=args.seed,
         duration=args.duration, station=args.station, workers=args.workers, out=args.out,
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
-        policy=args.policy, max_episodes=args.max_episodes)
+        policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
     result = run_sweep(config)
     print(f"{len(result.ran)} episodes run ({len(result.errors)} errors), "
           f"{len(result.skipped)} already done, of {len(result.planned)}; "
@@ -297,6 +297,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--policy", help="LMPC policy file (default: the shipped policy)")
     sw.add_argument("--max-episodes", type=int,
                     help="run at most this many of the missing episodes, then stop")
+    sw.add_argument("--log-rate", type=float, metavar="HZ",
+                    help="store each episode's log thinned to HZ (the signals the report "
+                         "reads, ~13 kB per 20 s episode at 10 Hz): an archivable sweep; "
+                         "default 0 = the full log")
     sw.set_defaults(func=cmd_sweep)
 
     rp = sub.add_parser("report", help="rebuild a sweep's table and figures from its "

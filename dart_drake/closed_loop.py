@@ -339,6 +339,40 @@ class EpisodeLog:
     def sim_time_s(self) -> float:
         return float(self.t[-1]) if len(self.t) else 0.0
 
+    # The signals `thinned` keeps: what the sweep report's figures and the metrics read.
+    THIN_SIGNALS = ("object_state", "u", "tilt", "goals", "true_object_state", "weld_gap")
+
+    def thinned(self, rate_hz: float) -> "EpisodeLog":
+        """A compact copy for archiving: samples at `rate_hz` (every k-th sample, k =
+        round(1 / (dt rate_hz)) >= 1, and always the last one), only `THIN_SIGNALS` (the
+        others become empty (n, 0) arrays: `tau`, `mpc_status`, `parameters`,
+        `qp_status`), in float32 (the times in float64).
+
+        A thinned sweep log is ~2 % of the full one; the episode's summary (metrics, fault
+        counts) must be computed from the full log first.
+
+        Raises:
+            ConfigError: `rate_hz` is not finite and > 0.
+        """
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError(f"log rate must be finite and > 0 Hz, got {rate_hz!r}")
+        n = len(self.t)
+        dt = float(np.median(np.diff(self.t))) if n > 1 else 1.0
+        every = max(1, round(1.0 / (dt * rate_hz)))
+        keep = np.arange(0, n, every)
+        if n and keep[-1] != n - 1:
+            keep = np.r_[keep, n - 1]
+
+        def rows(a):
+            return np.asarray(a, dtype=np.float32)[keep] if len(a) == n else \
+                np.asarray(a, dtype=np.float32)
+
+        arrays = {k: rows(getattr(self, k)) for k in self.THIN_SIGNALS}
+        arrays["t"] = np.asarray(self.t, dtype=float)[keep]
+        empty = {k: np.zeros((len(keep), 0), np.float32)
+                 for k in ("tau", "mpc_status", "parameters", "qp_status")}
+        return dc.replace(self, goal=np.asarray(self.goal, np.float32), **arrays, **empty)
+
     def save(self, path) -> None:
         """Writes the log as one .npz file (atomically: a temp file, then a rename)."""
         path = Path(path)

@@ -173,3 +173,15 @@ def test_paper_table_matches_every_number_of_the_latex_source():
             assert (cell.settling_time_s, cell.steady_state_error_m,
                     cell.control_effort) == (row[1 + i], row[4 + i], row[7 + i]), (
                 shape, mass, friction, method)
+
+
+def test_fig3_bands_put_full_and_thinned_logs_on_one_time_grid():
+    from dart_drake.evaluation.report import _common_grid, _on_grid
+    full = _log([0.1, 0.0], 501, "pmpc")                  # 1 s at 500 Hz
+    thin = _log([0.1, 0.0], 1001, "pmpc").thinned(10.0)   # 2 s at 10 Hz
+    grid = _common_grid([full, thin])
+    np.testing.assert_allclose(grid, 0.1 * np.arange(21), atol=1e-9)
+    rows = _on_grid(grid, [full, thin], lambda log: log.p_TO[:, 0])
+    np.testing.assert_allclose(rows[0, :11], 0.1 * grid[:11], atol=1e-6)
+    assert np.all(np.isnan(rows[0, 11:]))  # the first episode ended (dropped) at 1 s
+    np.testing.assert_allclose(rows[1], 0.05 * grid, atol=1e-6)

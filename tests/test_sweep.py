@@ -22,6 +22,7 @@ from dart_drake.evaluation.sweep import (
     run_sweep,
     run_sweep_episode,
 )
+from dart_drake.objects import ConfigError
 from dart_drake.scenario import LoadScenario, reachable_half_extents
 
 FIGURES = ("fig3_error_tilt.png", "fig4_paths.png", "overview_settling_time_s.png",
@@ -248,3 +249,31 @@ def test_ray_backend_gives_the_same_episodes_as_local(tmp_path):
         solve_time_column = 1
         np.testing.assert_array_equal(np.delete(a.mpc_status, solve_time_column, axis=1),
                                       np.delete(b.mpc_status, solve_time_column, axis=1))
+
+
+def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them(tmp_path):
+    scenario = tmp_path / "deterministic.yaml"
+    scenario.write_text("mpc: {ipopt_max_cpu_time: 1000.0, ipopt_max_cpu_time_cold: 1000.0}\n")
+    runs = {}
+    for rate in (0.0, 10.0):
+        out = tmp_path / f"rate{rate:g}"
+        config = _tiny(out, goals=1, duration=0.5, log_rate_hz=rate, scenario=str(scenario))
+        run = run_sweep(config, report=True, progress=False)
+        assert not run.errors and len(run.ran) == 1
+        runs[rate] = out / "episodes" / f"{run.ran[0]}"
+    full, thin = (read_summary(runs[r].parent / f"{runs[r].name}.json") for r in (0.0, 10.0))
+    assert full["log_rate_hz"] == 0.0 and thin["log_rate_hz"] == 10.0
+    # The summary's metrics come from the full log in both cases.
+    assert {k: v for k, v in _comparable(thin).items() if k != "log_rate_hz"} == \
+        {k: v for k, v in _comparable(full).items() if k != "log_rate_hz"}
+    full_log, thin_log = (EpisodeLog.load(runs[r].parent / f"{runs[r].name}.npz") for r in (0.0, 10.0))
+    assert len(full_log.t) == 251 and thin_log.t.tolist() == pytest.approx(
+        [0.1 * i for i in range(6)])
+    np.testing.assert_allclose(thin_log.p_TO, full_log.p_TO[::50], rtol=1e-6, atol=1e-9)
+    assert thin_log.tau.shape == (6, 0) and thin_log.object_state.dtype == np.float32
+    sizes = {r: (path.parent / f"{path.name}.npz").stat().st_size for r, path in runs.items()}
+    assert sizes[10.0] < sizes[0.0] / 5
+    for f in FIGURES:
+        assert (tmp_path / "rate10" / "figures" / f).stat().st_size > 1000, f
+    with pytest.raises(ConfigError, match="--log-rate"):
+        run_sweep(_tiny(tmp_path / "bad", log_rate_hz=-1.0), progress=False)

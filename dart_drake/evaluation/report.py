@@ -264,12 +264,23 @@ def _load_log(out_dir: Path, summary: dict):
         return None
 
 
-def _stacked(series: list[np.ndarray]) -> np.ndarray:
-    """Rows padded with NaN to the longest (dropped episodes end early)."""
-    n = max(len(x) for x in series)
-    out = np.full((len(series), n), np.nan)
-    for i, x in enumerate(series):
-        out[i, :len(x)] = x
+def _common_grid(logs) -> np.ndarray:
+    """Sample times shared by `logs`: from 0 to the longest episode's end, at the coarsest
+    log's sample period (a sweep may mix full and thinned logs)."""
+    period = max(float(np.median(np.diff(log.t))) if len(log.t) > 1 else 0.0
+                 for log in logs) or 1.0
+    end = max(float(log.t[-1]) for log in logs)
+    return np.arange(0.0, end + 0.5 * period, period)
+
+
+def _on_grid(t_grid: np.ndarray, logs, signal) -> np.ndarray:
+    """signal(log) of each log interpolated onto `t_grid` (rows), NaN past each log's end
+    (dropped episodes end early)."""
+    out = np.full((len(logs), len(t_grid)), np.nan)
+    for i, log in enumerate(logs):
+        t = np.asarray(log.t, float)
+        inside = t_grid <= t[-1] + 1e-9
+        out[i, inside] = np.interp(t_grid[inside], t, np.asarray(signal(log), float))
     return out
 
 
@@ -309,13 +320,13 @@ def plot_fig3(out_dir, summaries) -> Path:
             if not logs:
                 continue
             drawn = True
-            longest = max(logs, key=lambda log: len(log.t))
-            err = _stacked([np.linalg.norm(log.p_TO - log.goal[None, :], axis=1) * 1e3
-                            for log in logs])
-            tilt = _stacked([np.linalg.norm(log.u, axis=1) for log in logs])
+            t = _common_grid(logs)
+            err = _on_grid(t, logs, lambda log: 1e3 * np.linalg.norm(
+                log.p_TO - log.goal[None, :], axis=1))
+            tilt = _on_grid(t, logs, lambda log: np.linalg.norm(log.u, axis=1))
             label = f"{method.upper()} (n={len(logs)})"
-            _mean_std_band(err_ax, longest.t, err, METHOD_COLORS[method], label)
-            _mean_std_band(tilt_ax, longest.t, tilt, METHOD_COLORS[method], label)
+            _mean_std_band(err_ax, t, err, METHOD_COLORS[method], label)
+            _mean_std_band(tilt_ax, t, tilt, METHOD_COLORS[method], label)
         if not drawn:
             _na(err_ax)
             _na(tilt_ax)

@@ -100,6 +100,11 @@ class SweepConfig:
         policy: LMPC policy file ("" = the shipped ``assets/policies/lmpc_policy.pt``).
         max_episodes: run at most this many of the missing episodes, then stop (0 = all):
             a long sweep in pieces.
+        log_rate_hz: store each episode's log thinned to this rate
+            (`EpisodeLog.thinned`: the signals the report reads, float32, ~13 kB for a 20 s
+            episode at 10 Hz instead of ~2 MB) so a sweep directory can be archived (the
+            committed ``docs/results/``); 0 keeps the full log at the plant rate. The
+            summary's metrics always come from the full log.
     """
 
     methods: list[str] = dc.field(default_factory=lambda: list(METHODS))
@@ -119,6 +124,7 @@ class SweepConfig:
     scenario: str = "default"
     policy: str = ""
     max_episodes: int = 0
+    log_rate_hz: float = 0.0
 
     @classmethod
     def create(cls, quick: bool = False, **overrides) -> "SweepConfig":
@@ -159,6 +165,9 @@ class SweepConfig:
             raise ConfigError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.max_episodes < 0:
             raise ConfigError(f"--max-episodes must be >= 0, got {self.max_episodes!r}")
+        if not math.isfinite(self.log_rate_hz) or self.log_rate_hz < 0:
+            raise ConfigError(f"--log-rate must be >= 0 Hz (0 = the full log), got "
+                              f"{self.log_rate_hz!r}")
         if self.backend == "ray" and importlib.util.find_spec("ray") is None:
             raise ConfigError("--backend ray needs the 'ray' package: pip install "
                               "'dart_drake[ray]'")
@@ -217,6 +226,7 @@ class EpisodeTask:
     seed: int
     scenario_yaml: str
     policy: str = ""
+    log_rate_hz: float = 0.0
 
     def labels(self) -> dict:
         """The fields every summary of this episode carries."""
@@ -293,7 +303,8 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
                             episode_id=episode_id(method, shape, mass, friction, index),
                             method=method, shape=shape, mass=float(mass),
                             friction=float(friction), goal_index=index, goal=tuple(goal),
-                            seed=seed, scenario_yaml=text, policy=config.policy))
+                            seed=seed, scenario_yaml=text, policy=config.policy,
+                            log_rate_hz=float(config.log_rate_hz)))
     return tasks
 
 
@@ -327,6 +338,8 @@ def run_sweep_episode(task: EpisodeTask) -> EpisodeResult:
         build_time = time.perf_counter() - started
         log = run_episode(scenario, task.method, loop=loop)
         summary = episode_summary(log)
+        if task.log_rate_hz:
+            log = log.thinned(task.log_rate_hz)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "episode.npz"
             log.save(path)
@@ -336,7 +349,7 @@ def run_sweep_episode(task: EpisodeTask) -> EpisodeResult:
     summary.update(task.labels())
     summary.update(duration=scenario.duration, build_time_s=build_time,
                    episode_wall_time_s=time.perf_counter() - started,
-                   npz=f"{task.episode_id}.npz")
+                   npz=f"{task.episode_id}.npz", log_rate_hz=task.log_rate_hz)
     return EpisodeResult(summary=summary, npz=npz)
 
 

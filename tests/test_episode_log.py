@@ -1,0 +1,55 @@
+"""`EpisodeLog.thinned`: which samples and signals an archived log keeps."""
+
+import numpy as np
+import pytest
+
+from dart_drake.closed_loop import EpisodeLog
+from dart_drake.objects import ConfigError
+
+
+def _log(n: int, dt: float = 0.002) -> EpisodeLog:
+    t = dt * np.arange(n)
+    ramp = np.arange(n, dtype=float)[:, None]
+    return EpisodeLog(
+        t=t, object_state=ramp * np.arange(1, 9)[None, :], goal=np.array([0.1, -0.05]),
+        u=ramp * [1.0, -1.0], tilt=ramp * [2.0, 3.0], tau=np.ones((n, 14)),
+        mpc_status=np.ones((n, 5)), parameters=np.ones((n, 6)), status="dropped",
+        reason="left the tray", method="rmpc", station="dual_arm", wall_time_s=3.5,
+        scenario_yaml="seed: 4\n", goals=np.tile([0.1, -0.05], (n, 1)),
+        true_object_state=np.zeros((n, 0)), qp_status=np.ones((n, 4)),
+        weld_gap=ramp * [1e-6, 2e-6])
+
+
+def test_thinned_keeps_every_kth_sample_and_the_last_of_the_report_signals():
+    log = _log(1003)  # 2.004 s at 500 Hz: the last sample is not on the 10 Hz grid
+    thin = log.thinned(10.0)
+    keep = list(range(0, 1003, 50)) + [1002]
+    assert len(thin.t) == len(keep)
+    np.testing.assert_allclose(thin.t, log.t[keep], rtol=1e-6)
+    for name in EpisodeLog.THIN_SIGNALS:
+        full = getattr(log, name)
+        np.testing.assert_allclose(getattr(thin, name), full[keep] if len(full) else full,
+                                   rtol=1e-6, err_msg=name)
+        assert getattr(thin, name).dtype == np.float32
+    for name in ("tau", "mpc_status", "parameters", "qp_status"):
+        assert getattr(thin, name).shape == (len(keep), 0), name
+    assert (thin.status, thin.reason, thin.method, thin.station, thin.wall_time_s,
+            thin.scenario_yaml) == ("dropped", "left the tray", "rmpc", "dual_arm", 3.5,
+                                    "seed: 4\n")
+    np.testing.assert_allclose(thin.goal, [0.1, -0.05], rtol=1e-6)
+
+
+def test_thinned_log_round_trips_and_a_rate_above_the_plant_rate_keeps_everything(tmp_path):
+    log = _log(11)
+    same = log.thinned(1e4)
+    assert len(same.t) == 11
+    same.save(tmp_path / "thin.npz")
+    back = EpisodeLog.load(tmp_path / "thin.npz")
+    np.testing.assert_array_equal(back.object_state, same.object_state)
+    assert back.tau.shape == (11, 0) and back.fault_counts()["mpc_failures"] == 0
+
+
+@pytest.mark.parametrize("rate", [0.0, -5.0, float("nan"), float("inf")])
+def test_thinned_rejects_a_bad_rate(rate):
+    with pytest.raises(ConfigError, match="log rate"):
+        _log(5).thinned(rate)
