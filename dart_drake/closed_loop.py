@@ -75,6 +75,18 @@ def rls_config(scenario: Scenario):
                       command_lag=2 + scenario.estimator.delay_steps)
 
 
+def mpc_config(scenario: Scenario):
+    """The MPC's configuration in the closed loop: ``scenario.mpc`` with an empty
+    ``position_limit`` filled in from the area the object can occupy on the tray
+    (`reachable_half_extents`) less ``edge_margin``, never below 1 mm."""
+    from dart_drake.scenario import reachable_half_extents
+    config = scenario.mpc
+    if config.position_limit or config.position_limit_penalty <= 0:
+        return config
+    limit = [max(1e-3, h - config.edge_margin) for h in reachable_half_extents(scenario)]
+    return dc.replace(config, position_limit=limit)
+
+
 def MakeMpcModel(scenario: Scenario, method: str):
     """The object model the MPC optimizes over, for `method`."""
     from dart_drake.dynamics.physics import PhysicsObjectTrayModel
@@ -155,7 +167,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
                      "object_spatial_velocity"):
             builder.Connect(station.GetOutputPort(name), sensor.GetInputPort(name))
     model = MakeMpcModel(scenario, method)
-    mpc = builder.AddNamedSystem("mpc", MakeMpc(model, scenario.mpc, scenario.faults))
+    mpc = builder.AddNamedSystem("mpc", MakeMpc(model, mpc_config(scenario), scenario.faults))
     builder.Connect(estimator.GetOutputPort("object_state"), mpc.GetInputPort("object_state"))
     if scenario.goals:
         goal = builder.AddNamedSystem("goal", GoalSchedule(scenario.goal, scenario.goals))

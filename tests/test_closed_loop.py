@@ -114,3 +114,19 @@ def test_dual_arm_pmpc_brings_the_cube_to_the_goal():
     assert log.status == "ok", log.reason
     assert summary["steady_state_error_m"] <= 5e-3, summary
     assert np.all(np.abs(log.tau) <= np.tile([50, 50, 30, 30, 30, 20, 20], 2) + 1e-6)
+
+
+def test_mpc_config_bounds_the_plan_to_the_reachable_area_less_the_edge_margin():
+    from dart_drake.closed_loop import mpc_config
+    from dart_drake.scenario import LoadScenario, reachable_half_extents
+    s = LoadScenario("default")
+    assert s.mpc.position_limit == [] and s.mpc.edge_margin == 0.02
+    hx, hy = reachable_half_extents(s)  # the 5 cm cube: 0.175, 0.125
+    assert mpc_config(s).position_limit == pytest.approx([hx - 0.02, hy - 0.02])
+    assert mpc_config(s).position_limit == pytest.approx([0.155, 0.105])
+    s.mpc = dc.replace(s.mpc, position_limit=[0.05, 0.04])
+    assert mpc_config(s).position_limit == [0.05, 0.04]
+    s.mpc = dc.replace(s.mpc, position_limit=[], position_limit_penalty=0.0)
+    assert mpc_config(s).position_limit == [] and not mpc_config(s).position_bounded()
+    s.mpc = dc.replace(s.mpc, position_limit_penalty=1000.0, edge_margin=1.0)
+    assert mpc_config(s).position_limit == [1e-3, 1e-3]

@@ -70,7 +70,9 @@ class TestConfig:
     @pytest.mark.parametrize("field, value", [
         ("horizon", 0), ("time_step", 0.0), ("u_max", -0.1), ("Qp", -1.0), ("v_max", math.nan),
         ("integrator", "euler"), ("max_consecutive_failures", 0), ("period", -0.1),
-        ("ipopt_tol", 0.0), ("transcription", "lifted"),
+        ("ipopt_tol", 0.0), ("transcription", "lifted"), ("position_limit", [0.1]),
+        ("position_limit", [0.1, -0.1]), ("edge_margin", -0.01),
+        ("position_limit_penalty", math.inf),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -123,6 +125,28 @@ class TestSolve:
                 model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-3)
         # It gets to the goal within the 0.8 s horizon.
         assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
+
+    def test_position_limit_keeps_the_plan_off_the_edge_but_not_off_the_goal(self):
+        # Fast toward +x, 5 cm before a 0.1 m goal: the unbounded plan overshoots to 0.134 m.
+        X0 = np.array([0.05, -0.02, 0.35, -0.1, 0.0, 0.1, 0.0, 0.5])
+        free = TrayTiltMpc(make_model(), config_for_tests())
+        bounded = TrayTiltMpc(make_model(), config_for_tests(position_limit=[0.11, 0.1]))
+        assert bounded.num_decision_variables() == free.num_decision_variables() + 2 * 16
+        overshoot = {}
+        for name, mpc in (("free", free), ("bounded", bounded)):
+            sol = mpc.solve(X0, GOAL)
+            assert sol.success, sol.solver_status
+            overshoot[name] = sol.X[:, 0].max()
+            assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
+        assert overshoot["free"] > 0.13
+        # 0.11 m is out of reach from this state: the plan brakes as hard as it can instead.
+        assert overshoot["bounded"] < 0.117
+        # A goal beyond the limit widens it to the goal, which is then reached without
+        # overshoot (the free plan passes 0.1356 m).
+        sol = bounded.solve(X0, np.array([0.13, 0.0]))
+        assert sol.success and abs(sol.X[-1, 0] - 0.13) < 1e-3
+        assert sol.X[:, 0].max() < 0.1305
+        assert TrayTiltMpcConfig.paper().position_bounded() is False
 
     def test_semi_implicit_plan_obeys_the_model(self):
         model = make_model("sphere")

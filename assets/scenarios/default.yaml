@@ -23,6 +23,15 @@ rls:
   # error instead of 180 mm.
   min_speed: 0.01
   tilt_acceleration: measured
+rls_model:
+  # |z| <= 2: up to 2 m/s^2 of residual acceleration (a friction error of 0.2 g) and 2 1/s
+  # of damping. With the default 50, the break-away transient (the object leaving
+  # stiction) threw z far off in the first 50 ms of motion and the MPC commanded 0.4-0.6
+  # rad: on the dual-arm sweep's first two goals of 15 configurations RMPC dropped 8 of 15
+  # objects (1 with this bound; median steady-state error 27 -> 3.5 mm), and the 2x
+  # friction error of tests/test_rmpc_loop.py is still learned (a tighter memory or an
+  # innovation clip was not: both lose the cube or the cylinder there).
+  z_bound: 2.0
 ppo_adapter:
   # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
   # steps: updates between two solves never reach the plan. The step bound is raised so

@@ -231,10 +231,10 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 100) -
         _casadi()
     except ImportError:
         return {"casadi": "not installed"}
-    from dart_drake.closed_loop import MakeMpcModel
+    from dart_drake.closed_loop import MakeMpcModel, mpc_config
     from dart_drake.systems.mpc import TrayTiltMpc
     model = MakeMpcModel(scenario, method)
-    mpc = TrayTiltMpc(model, scenario.mpc)
+    mpc = TrayTiltMpc(model, mpc_config(scenario))  # the closed loop's very program
     c = mpc.config
     shift = max(1, int(round(c.resolved_period() / c.time_step)))
     counts = log.mpc_status[:, 4]

@@ -3,13 +3,14 @@
     min   sum_{k=0}^{N-1} ( e_k' Q e_k + [u_k; du_k]' Q_R [u_k; du_k] ) + e_N' Q_N e_N
     s.t.  X_{k+1} = Phi(X_k, u_k, params)           (RK4 or semi-implicit Euler of the model)
           |u_k| <= u_max,  |du_k| <= du_max,  |v_k| <= v_max (k >= 1),  X_0 = measured state
+          |p_k| <= position_limit (k >= 1, optional: keeps the plan away from the tray edges)
 
 with e = (p_TO - goal, v_TO) weighted Q = diag(Qp I2, Qv I2) (plus optional light weights on
 the realised tilt and its rate), du_0 = u_0 - u_prev, Q_N = Q_N_scale Q, Q_R = diag(QR_u I2,
 QR_du I2). The e_0 term is a constant (X_0 is fixed) and is left out.
 
-The velocity bound is soft (exact L1 penalty on a slack) so that an object already faster
-than the servo can brake in time does not make the problem infeasible.
+The velocity and position bounds are soft (exact L1 penalties on slacks) so that an object
+already faster than the servo can brake in time does not make the problem infeasible.
 
 How it is made fast (and why each choice; numbers measured on this project's 2-core machine,
 pydrake 1.51.1, OMP_NUM_THREADS=1, shared with other jobs: +-30-50%, so every comparison
@@ -139,6 +140,18 @@ class TrayTiltMpcConfig:
             the gimbal station's hard cases improved, a dual-arm cube sent 0.1 m along y
             stopped 4.0 instead of 1.2 mm off, so the default stays 0.12.)
         v_max: Bound on |vx| and |vy| at knots 1..N, m/s (soft, see ``v_max_penalty``).
+        position_limit: [lx, ly]: soft bound |x| <= lx, |y| <= ly on the planned object
+            position at knots 1..N, m (exact L1 penalty ``position_limit_penalty``); empty
+            (the default) = no bound. A goal outside it widens it to |goal| for that solve.
+            `MakeClosedLoop` fills an empty one with the area the
+            object can occupy on the tray (`reachable_half_extents`) less ``edge_margin``,
+            so that the plan never overshoots towards an edge (measured on the dual-arm
+            sweep's diagonal goals: without it PMPC dropped 1 and RMPC 4 of 9 cubes over a
+            tray edge; see docs/results).
+        edge_margin: What `MakeClosedLoop` keeps between ``position_limit`` and the edge
+            of the reachable area, m (>= 0).
+        position_limit_penalty: Weight of the L1 penalty on the violation of
+            ``position_limit``, 1/m; 0 disables the bound (no rows are added).
         v_max_penalty: Weight of the exact L1 penalty on the violation of ``v_max``, s/m. The
             bound holds exactly whenever it can; beyond that the problem stays feasible.
         max_consecutive_failures: After this many failed updates in a row, command a level
@@ -191,6 +204,9 @@ class TrayTiltMpcConfig:
     du_max: float = 0.12
     v_max: float = 0.2
     v_max_penalty: float = 1000.0
+    position_limit: typing.List[float] = dataclasses.field(default_factory=list)
+    edge_margin: float = 0.02
+    position_limit_penalty: float = 1000.0
     max_consecutive_failures: int = 5
     transcription: str = "batched"
     lift: str = "model,accel,stage"
@@ -212,7 +228,8 @@ class TrayTiltMpcConfig:
     def paper() -> "TrayTiltMpcConfig":
         """The paper's Table I: Ts 2 ms, N 20 (a 40 ms horizon), Qp 250, Qv 2, QR 0.2 I4."""
         return TrayTiltMpcConfig(time_step=0.002, horizon=20, Qp=250.0, Qv=2.0, QR_u=0.2,
-                                 QR_du=0.2, u_max=0.6, du_max=0.06, v_max=0.2)
+                                 QR_du=0.2, u_max=0.6, du_max=0.06, v_max=0.2,
+                                 position_limit_penalty=0.0)
 
     def resolved_period(self) -> float:
         """The re-solve period, s."""
@@ -236,7 +253,7 @@ class TrayTiltMpcConfig:
                     "ipopt_max_cpu_time", "ipopt_max_cpu_time_cold", "ipopt_mu_init",
                     "ipopt_bound_push")
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
-                       "v_max_penalty")
+                       "v_max_penalty", "edge_margin", "position_limit_penalty")
         for name in positive + nonnegative:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -252,6 +269,15 @@ class TrayTiltMpcConfig:
         if self.ipopt_max_iter < 1:
             raise ValueError(f"TrayTiltMpcConfig.ipopt_max_iter must be >= 1, got "
                              f"{self.ipopt_max_iter!r}")
+        limit = list(self.position_limit)
+        if limit and (len(limit) != 2 or not all(
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in limit)):
+            raise ValueError("TrayTiltMpcConfig.position_limit must be empty or two finite "
+                             f"numbers > 0 (m), got {limit!r}")
+
+    def position_bounded(self) -> bool:
+        """Whether the program has the soft position bound."""
+        return bool(self.position_limit) and self.position_limit_penalty > 0
 
 
 @dataclasses.dataclass
@@ -695,6 +721,8 @@ class TrayTiltMpc(LeafSystem):
         u_prev = prog.NewContinuousVariables(NUM_INPUTS, "u_prev")
         P_expr = [Expression(v) for v in P]
         self._slack = prog.NewContinuousVariables(N, 2, "v_slack")
+        self._p_slack = (prog.NewContinuousVariables(N, 2, "p_slack")
+                         if c.position_bounded() else np.zeros((N, 0), dtype=object))
 
         knot_vars = []
         self._transitions = None
@@ -713,7 +741,8 @@ class TrayTiltMpc(LeafSystem):
             binding.evaluator().SetGradientSparsityPattern(
                 self._transitions.sparsity_pattern())
             binding.evaluator().set_description(TRANSITION_DESCRIPTION)
-            knot_vars = [list(U[k]) + list(X[k + 1]) + list(self._slack[k]) for k in range(N)]
+            knot_vars = [list(U[k]) + list(X[k + 1]) + list(self._slack[k])
+                         + list(self._p_slack[k]) for k in range(N)]
         for k in range(N if c.transcription == "symbolic" else 0):
             backend = _SymbolicBackend(prog, self._lifted)
             Xk = [Expression(v) for v in X[k]]
@@ -723,7 +752,7 @@ class TrayTiltMpc(LeafSystem):
                 backend.add_equality(Expression(X[k + 1, i]) - X_next[i])
             backend.flush()
             knot_vars.append(list(U[k]) + backend.knot_vars + list(X[k + 1])
-                             + list(self._slack[k]))
+                             + list(self._slack[k]) + list(self._p_slack[k]))
         self._knot_indices = np.array(
             [prog.FindDecisionVariableIndices(vs) for vs in knot_vars], dtype=int)
 
@@ -760,6 +789,16 @@ class TrayTiltMpc(LeafSystem):
                                  np.concatenate([-inf, np.full(2 * N, -c.v_max)]),
                                  np.concatenate([np.full(2 * N, c.v_max), inf]))
         prog.AddLinearCost(c.v_max_penalty * np.ones(2 * N), 0.0, s_flat)
+        if c.position_bounded():
+            # The same for the position: |p_k| <= position_limit + slack_k (k >= 1).
+            prog.AddBoundingBoxConstraint(0.0, math.inf, self._p_slack.reshape(-1))
+            p = X[1:, 0:2].reshape(-1)
+            ps = self._p_slack.reshape(-1)
+            lim = np.tile(np.asarray(c.position_limit, float), N)
+            self._position_rows = prog.AddLinearConstraint(
+                np.concatenate([p - ps, p + ps]), np.concatenate([-inf, -lim]),
+                np.concatenate([lim, inf]))
+            prog.AddLinearCost(c.position_limit_penalty * np.ones(2 * N), 0.0, ps)
         zeros = np.zeros
         self._x0_bounds = prog.AddBoundingBoxConstraint(zeros(8), zeros(8), X[0])
         nominal = model.nominal_parameters()
@@ -825,7 +864,10 @@ class TrayTiltMpc(LeafSystem):
             u = [float(v) for v in U_guess[k]]
             x_next = self._step(backend, x, u, P)
             slack = np.maximum(0.0, np.abs(x_next[2:4]) - self._config.v_max)
-            guess[self._knot_indices[k]] = np.concatenate([u, backend.knot_values, x_next, slack])
+            p_slack = (np.maximum(0.0, np.abs(x_next[0:2]) - self._config.position_limit)
+                       if self._config.position_bounded() else [])
+            guess[self._knot_indices[k]] = np.concatenate(
+                [u, backend.knot_values, x_next, slack, p_slack])
             x = x_next
         guess[self._X0_indices] = X0
         guess[self._P_indices] = P
@@ -899,6 +941,14 @@ class TrayTiltMpc(LeafSystem):
 
         self._x0_bounds.evaluator().set_bounds(X0, X0)
         self._goal_bounds.evaluator().set_bounds(goal, goal)
+        if self._config.position_bounded():
+            # Never penalise the goal itself: a goal beyond the limit (closer than
+            # edge_margin to the edge) moves the limit out to it, so the plan approaches it
+            # without overshooting.
+            lim = np.tile(np.maximum(self._config.position_limit, np.abs(goal)), self._N)
+            inf = np.full(2 * self._N, math.inf)
+            self._position_rows.evaluator().set_bounds(np.concatenate([-inf, -lim]),
+                                                       np.concatenate([lim, inf]))
         self._u_prev_bounds.evaluator().set_bounds(u_prev, u_prev)
         self._param_bounds.evaluator().set_bounds(params, params)
         guess[self._X0_indices] = X0
