@@ -324,6 +324,9 @@ def main(argv=None) -> int:
         message = " | ".join(line.strip() for line in str(e).splitlines() if line.strip())
         print(f"dart-drake: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM during a sweep: finished work is kept.
+        print("dart-drake: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

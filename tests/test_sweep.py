@@ -277,3 +277,69 @@ def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them
         assert (tmp_path / "rate10" / "figures" / f).stat().st_size > 1000, f
     with pytest.raises(ConfigError, match="--log-rate"):
         run_sweep(_tiny(tmp_path / "bad", log_rate_hz=-1.0), progress=False)
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    """The multiprocessing workers whose parent is `pid` (Linux /proc)."""
+    workers = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmdline = f.read()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == pid and b"spawn_main" in cmdline:
+            workers.append(int(entry))
+    return workers
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["sigterm", "sigkill"])
+def test_a_stopped_sweep_leaves_no_worker_running(tmp_path, how):
+    out = tmp_path / how
+    argv = [sys.executable, "-m", "dart_drake.cli", "sweep", "--station", "gimbal",
+            "--methods", "pmpc", "--objects", "cube", "--masses", "1", "--frictions", "0.2",
+            "--goals", "6", "--duration", "3", "--workers", "2", "--out", str(out)]
+    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               start_new_session=True)
+    workers = []
+    try:
+        deadline = time.monotonic() + 240
+        while len(workers := _spawned_workers(process.pid)) < 2:
+            assert process.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        time.sleep(1.0)  # inside their first episodes
+        process.send_signal(signal.SIGTERM if how == "sigterm" else signal.SIGKILL)
+        code = process.wait(timeout=30)
+        deadline = time.monotonic() + 15
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)], "orphaned workers keep running"
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        for w in workers:  # even if the test failed: no orphan outlives it
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+    if how == "sigterm":
+        assert code == 130 and b"interrupted" in process.stderr.read()
+        record = json.loads((out / "runs.jsonl").read_text().splitlines()[-1])
+        assert record["interrupted"] is True and record["pending"] == 6
+    else:
+        assert code == -signal.SIGKILL
+    # Whatever finished is a complete result; the rest runs on the next invocation.
+    finished = [p.stem for p in (out / "episodes").glob("*.json")]
+    assert all(read_summary(out / "episodes" / f"{n}.json")["status"] == "ok" for n in finished)
+    assert len(finished) < 6

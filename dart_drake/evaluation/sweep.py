@@ -492,39 +492,89 @@ class SweepProgress:
 
 
 # ------------------------------------------------------------------------------ backends
+def _sigterm_as_interrupt():
+    """Makes SIGTERM raise KeyboardInterrupt (as Ctrl-C does) in the main thread, so a
+    terminated sweep stops its workers and records the run; returns the restorer."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    return lambda: signal.signal(signal.SIGTERM, previous)
+
+
+def _exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Worker initializer: a daemon thread that ends this worker once its parent (the
+    sweep) is gone, however it ended (even SIGKILL), so no orphan keeps computing."""
+    import threading
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """Stops the pool's processes now (the episodes in flight are lost, not recorded)."""
+    processes = list(getattr(pool, "_processes", {}).values())  # no public API in 3.11
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=5)
+
+
 def _run_local(tasks, workers: int, episode_fn, on_result) -> None:
     """Runs `tasks` on `workers` spawned processes, at most `workers` in flight.
 
     A worker process that dies (a crash in native code) breaks the pool: the episodes in
     flight are recorded as errors (retried by the next run) and a fresh pool takes the rest.
+    An interrupt (Ctrl-C, SIGTERM) stops the workers at once; a worker whose sweep dies
+    (SIGKILL) stops by itself (`_exit_with_parent`).
     """
     context = multiprocessing.get_context("spawn")
     queue = deque(tasks)
     while queue:
-        with ProcessPoolExecutor(max_workers=min(workers, len(queue)),
-                                 mp_context=context) as pool:
-            in_flight, broken = {}, False
-            while in_flight or (queue and not broken):
-                while queue and not broken and len(in_flight) < workers:
-                    task = queue.popleft()
-                    try:
-                        in_flight[pool.submit(episode_fn, task)] = (task, time.perf_counter())
-                    except BrokenProcessPool:
-                        queue.appendleft(task)
-                        broken = True
-                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                for future in done:
-                    task, started = in_flight.pop(future)
-                    try:
-                        result = future.result()
-                    except BrokenProcessPool as e:
-                        broken = True
-                        result = error_result(task, RuntimeError(
-                            f"the worker process died while this episode ran ({e})"),
-                            started=started)
-                    except Exception as e:  # noqa: BLE001 - e.g. an unpicklable result.
-                        result = error_result(task, e, started=started)
-                    on_result(result)
+        with ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=context,
+                                 initializer=_exit_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
+            try:
+                _drain(pool, queue, workers, episode_fn, on_result)
+            except BaseException:
+                _terminate_workers(pool)
+                raise
+
+
+def _drain(pool, queue, workers: int, episode_fn, on_result) -> None:
+    """Feeds `queue` to `pool` until it is empty or the pool breaks."""
+    in_flight, broken = {}, False
+    while in_flight or (queue and not broken):
+        while queue and not broken and len(in_flight) < workers:
+            task = queue.popleft()
+            try:
+                in_flight[pool.submit(episode_fn, task)] = (task, time.perf_counter())
+            except BrokenProcessPool:
+                queue.appendleft(task)
+                broken = True
+        done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+        for future in done:
+            task, started = in_flight.pop(future)
+            try:
+                result = future.result()
+            except BrokenProcessPool as e:
+                broken = True
+                result = error_result(task, RuntimeError(
+                    f"the worker process died while this episode ran ({e})"),
+                    started=started)
+            except Exception as e:  # noqa: BLE001 - e.g. an unpicklable result.
+                result = error_result(task, e, started=started)
+            on_result(result)
 
 
 def _run_ray(tasks, workers: int, address: str, episode_fn, on_result) -> None:
@@ -631,6 +681,7 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
         bar.update(result.summary)
 
     interrupted = True
+    restore = _sigterm_as_interrupt()
     try:
         if pending:
             if config.backend == "ray":
@@ -639,6 +690,7 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
                 _run_local(pending, config.workers, episode_fn, on_result)
         interrupted = False
     finally:
+        restore()
         bar.close()
         wall = time.perf_counter() - started
         record = {"started": started_at, "wall_time_s": wall, "ran": len(ran),
