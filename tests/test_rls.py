@@ -552,11 +552,42 @@ def test_min_speed_gates_each_axis():
     assert np.any(ungated[3:] != 0.0)
 
 
+def test_onset_delay_skips_the_first_moving_updates_of_each_axis():
+    """With onset_delay 10 ms (5 updates at 2 ms), an axis is fitted from its 6th
+    consecutive moving update on, and a stop (below min_speed) re-arms the delay; the
+    same samples with no delay are fitted at once."""
+    model = _residual_model("paper")
+
+    def run(onset_delay, speeds):
+        f = _Fixture(model, RlsEstimatorConfig(min_speed=0.01, onset_delay=onset_delay))
+        zs, moving = [], []
+        for k, v in enumerate(speeds):
+            f.feed(np.array([0.001 * k, 0.0, v, 0.0, 0.05, 0.1, 0.0, 0.0]), [0.05, 0.1])
+            zs.append(f.z().copy())
+            moving.append(f.context.get_discrete_state(
+                f.dut.moving_state_index()).get_value()[0])
+        return np.array(zs), moving
+
+    # Sample 0 is only stored; the speed gate takes the larger speed of both samples, so
+    # updates 1..9 pass it, 10 (two samples at rest) stops, and 11..18 pass it again.
+    speeds = [0.05] * 9 + [0.0, 0.0] + [0.05] * 8
+    delayed, moving = run(0.01, speeds)
+    np.testing.assert_array_equal(moving, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 0, 1, 2, 3, 4, 5,
+                                           6, 7, 8])
+    changed = [k for k in range(1, len(speeds)) if np.any(delayed[k] != delayed[k - 1])]
+    assert changed == [6, 7, 8, 9, 16, 17, 18]
+    undelayed, _ = run(0.0, speeds)
+    changed = [k for k in range(1, len(speeds)) if np.any(undelayed[k] != undelayed[k - 1])]
+    assert changed == [1, 2, 3, 4, 5, 6, 7, 8, 9, 11, 12, 13, 14, 15, 16, 17, 18]
+
+
 def test_new_config_fields_are_validated():
     with pytest.raises(ValueError, match="tilt_acceleration.*'servo'"):
         RlsEstimatorConfig(tilt_acceleration="servo")
     with pytest.raises(ValueError, match="min_speed.*-0.1"):
         RlsEstimatorConfig(min_speed=-0.1)
+    with pytest.raises(ValueError, match="onset_delay.*-0.01"):
+        RlsEstimatorConfig(onset_delay=-0.01)
 
 
 def test_projection_uses_the_information_metric():

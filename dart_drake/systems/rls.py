@@ -77,6 +77,16 @@ class RlsEstimatorConfig:
             the tray's stiction holds the object with whatever force it takes, which no
             smooth friction feature can explain: such samples push the bias term toward
             -g sin(tilt) and corrupt the friction estimate for the next motion.
+        onset_delay: Break-away gate, s: axis j is updated only once it has passed the
+            ``min_speed`` gate for this long without a break (0 = at once). Leaving
+            stiction, the object's first tens of milliseconds of motion follow the
+            Stribeck drop, which no smooth feature explains; fitted, they throw z far off
+            just when the MPC starts to brake. Measured on 16 dual-arm sweep episodes
+            chosen for their drops (correct nominal model): 0.1 s took RMPC from 6 to 3
+            drops (median steady-state error 14 -> 2.4 mm; 0.2 s: 2 drops, 9.8 mm; 0.03 s:
+            no gain), but with the nominal friction wrong by 2x (tests/test_rmpc_loop.py)
+            0.05 s or more is too late to learn the first slide and the cube and cylinder
+            leave the tray; so the default stays 0.
         tilt_acceleration: Which tray angular acceleration a_bar is evaluated with.
             "command": the model's servo driven by the lagged command (``command_lag``).
             "measured": the tilt rates' finite difference over the same interval, fed to
@@ -98,6 +108,7 @@ class RlsEstimatorConfig:
     command_lag: int = 1
     clip_to_bounds: bool = True
     min_speed: float = 0.0
+    onset_delay: float = 0.0
     tilt_acceleration: str = "command"
 
     def __post_init__(self):
@@ -128,7 +139,7 @@ class RlsEstimatorConfig:
         if not 0.0 < self.trace_reset_fraction <= 1.0:
             raise ValueError("RlsEstimatorConfig.trace_reset_fraction must be in (0, 1], "
                              f"got {self.trace_reset_fraction!r}")
-        for name in ("p_min_eigenvalue", "max_innovation", "min_speed"):
+        for name in ("p_min_eigenvalue", "max_innovation", "min_speed", "onset_delay"):
             if getattr(self, name) < 0:
                 raise ValueError(f"RlsEstimatorConfig.{name} must be >= 0, "
                                  f"got {getattr(self, name)!r}")
@@ -401,6 +412,8 @@ class RlsEstimator(LeafSystem):
         2 ``samples`` (8 + 2 H + 1): X_{k-1}, the commands u_{k-1}, ..., u_{k-H}, and the
           number of consecutive finite samples stored (0..H).
         3 ``diagnostics`` (6): see below.
+        4 ``moving`` (2): per axis, the consecutive updates it has passed the
+          ``min_speed`` gate (``onset_delay``).
 
     Output ports (held state):
         parameters (n): z, for the MPC's parameter input.
@@ -445,6 +458,8 @@ class RlsEstimator(LeafSystem):
             np.zeros(NUM_STATES + NUM_INPUTS * self._history + 1))
         self._diagnostics_index = self.DeclareDiscreteState(
             np.array([0.0, 0.0, trace0, trace0, 0.0, 0.0]))
+        self._moving_index = self.DeclareDiscreteState(2)
+        self._onset_updates = int(math.ceil(c.onset_delay / c.period - 1e-9))
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
         self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.period, offset_sec=0.0,
@@ -479,6 +494,10 @@ class RlsEstimator(LeafSystem):
     def diagnostics_state_index(self):
         """DiscreteStateIndex of the diagnostics vector."""
         return self._diagnostics_index
+
+    def moving_state_index(self):
+        """DiscreteStateIndex of the per-axis consecutive moving updates."""
+        return self._moving_index
 
     def get_covariances(self, context) -> tuple[np.ndarray, np.ndarray]:
         """(P_x, P_y) from ``context``."""
@@ -527,9 +546,14 @@ class RlsEstimator(LeafSystem):
         z = np.array(context.get_discrete_state(self._z_index).get_value())
         covariance = np.array(context.get_discrete_state(self._P_index).get_value())
         m, m2 = self._m, self._m * self._m
+        moving = np.array(context.get_discrete_state(self._moving_index).get_value())
         for j in range(2):
             if max(abs(X_prev[2 + j]), abs(X[2 + j])) < c.min_speed:
+                moving[j] = 0.0
                 continue  # Not excited along this axis (see RlsEstimatorConfig.min_speed).
+            moving[j] += 1.0
+            if moving[j] <= self._onset_updates:
+                continue  # Still breaking away (see RlsEstimatorConfig.onset_delay).
             s = self._slices[j]
             step = rls_update(
                 z[s], covariance[j * m2:(j + 1) * m2].reshape(m, m), phis[j],
@@ -542,6 +566,7 @@ class RlsEstimator(LeafSystem):
             diagnostics[j] = step.innovation
             diagnostics[2 + j] = float(step.P.trace())
         diagnostics[4] += 1.0
+        discrete_state.get_mutable_vector(self._moving_index).SetFromVector(moving)
         discrete_state.get_mutable_vector(self._z_index).SetFromVector(z)
         discrete_state.get_mutable_vector(self._P_index).SetFromVector(covariance)
         discrete_state.get_mutable_vector(self._samples_index).SetFromVector(new_samples)
