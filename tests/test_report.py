@@ -59,7 +59,8 @@ def sweep_dir(tmp_path):
     for i, (settle, e_ss, ok) in enumerate([(1.0, 0.001, True), (2.0, 0.002, True),
                                             (3.0, 0.003, False)]):
         _episode(episodes, "pmpc", *cube, i, (0.1 - 0.01 * i, 0.0), settling_time_s=settle,
-                 steady_state_error_m=e_ss, control_effort=None, success=ok)
+                 steady_state_error_m=e_ss, control_effort=None, success=ok,
+                 settling_time_5mm_s=[1.5, 2.5, None][i])
     # A drop counts against the success rate but not in the means; an error counts apart.
     _episode(episodes, "pmpc", *cube, 3, (0.0, 0.09), status="dropped", n=30,
              settling_time_s=0.1, steady_state_error_m=0.5, success=False)
@@ -103,6 +104,10 @@ def test_table_has_means_spreads_success_and_the_paper_column(sweep_dir):
     assert "| cube | 1 | 0.2 | 2.00 ± 0.82 | 7.43 | n/a | 17.02 | n/a | 2.57 |" in table
     assert "| cube | 1 | 0.2 | 50% (2/4) +1 error | 0% (0/1) | n/a |" in table
     assert "| cylinder | 2 | 0.05 | n/a | 4.66 | 5.00 ± 0.00 | 15.82 |" in table
+    # The 5 mm band has no paper column; a cell says how many episodes reached it.
+    assert "## Settling time into a 5 mm band (s)" in table
+    assert "| cube | 1 | 0.2 | 2.00 ± 0.50 (2 of 3) | - | n/a | - | n/a | - |" in table
+    assert cube["pmpc_settling_time_5mm_s_n"] == "2" and cube["pmpc_settling_time_5mm_s_paper"] == ""
 
 
 def test_figures_fall_back_to_present_configurations_and_show_missing_as_na(sweep_dir):
@@ -113,7 +118,7 @@ def test_figures_fall_back_to_present_configurations_and_show_missing_as_na(swee
     files = build_report(sweep_dir)
     names = {f.name for f in files}
     for metric in ("settling_time_s", "steady_state_error_m", "control_effort",
-                   "success_rate"):
+                   "settling_time_5mm_s", "success_rate"):
         assert f"overview_{metric}.png" in names
     assert all(f.stat().st_size > 1000 for f in files)
 

@@ -41,6 +41,9 @@ METRICS = (
     ("settling_time_s", "Settling time (s)", "{:.2f}", "settling_time_s"),
     ("steady_state_error_m", "Steady-state error (m)", "{:.4f}", "steady_state_error_m"),
     ("control_effort", "Control effort", "{:.1f}", "control_effort"),
+    # Not in the paper: its settling time's band is 1 % of the episode's own e_ss, so a
+    # sub-millimetre e_ss makes any creep count as unsettled; a fixed band reads plainly.
+    ("settling_time_5mm_s", "Settling time into a 5 mm band (s)", "{:.2f}", None),
 )
 FIGURE_CONFIG = (1.0, 0.2)  # the paper's Fig. 4 configuration (mass kg, friction)
 FIG3_SHAPES = ("cube", "cylinder")
@@ -133,11 +136,15 @@ def _methods(cells) -> list[str]:
 def _mean_std(cell: CellStats | None, name: str, fmt: str) -> str:
     if cell is None or name not in cell.metrics:
         return NA
-    mean, std, _ = cell.metrics[name]
-    return f"{fmt.format(mean)} ± {fmt.format(std)}"
+    mean, std, n = cell.metrics[name]
+    text = f"{fmt.format(mean)} ± {fmt.format(std)}"
+    # Some episodes ran to the end without a finite value (e.g. never inside the band).
+    return text + (f" ({n} of {cell.ok})" if n < cell.ok else "")
 
 
-def _paper(key, method: str, attr: str) -> str:
+def _paper(key, method: str, attr: str | None) -> str:
+    if attr is None:
+        return "-"
     cell = paper_cell(*key, method)
     return f"{getattr(cell, attr):g}" if cell is not None else NA
 
@@ -221,7 +228,8 @@ def write_table(out_dir, summaries) -> list[Path]:
                                     else ("", "", 0))
                     row.update({f"{m}_{name}_mean": mean, f"{m}_{name}_std": std,
                                 f"{m}_{name}_n": n,
-                                f"{m}_{name}_paper": getattr(paper, attr) if paper else ""})
+                                f"{m}_{name}_paper": getattr(paper, attr)
+                                if paper and attr else ""})
                 row[f"{m}_success_rate"] = (cell.success_rate if cell and cell.finished
                                             else "")
                 row[f"{m}_episodes"] = cell.finished if cell else 0
