@@ -23,12 +23,19 @@ rls:
   # error instead of 180 mm.
   min_speed: 0.01
   tilt_acceleration: measured
+  # A small initial covariance: the prior is the nominal model (z = 0). With the default
+  # 1e3 the first updates, from tiny regressors right at start-up and break-away, put z on
+  # its bounds (e.g. 2 1/s of damping on a rolling sphere) and the MPC over-drove: of 14
+  # dual-arm sweep episodes, 11 of them drops, 0.1 left 2 drops (1 of 15 on goals 0-1 of
+  # every configuration), and the 2x friction error of tests/test_rmpc_loop.py is still
+  # learned (p0 1 and 3 were not: 5.3 and 67 mm there).
+  p0: 0.1
 rls_model:
   # |z| <= 2: up to 2 m/s^2 of residual acceleration (a friction error of 0.2 g) and 2 1/s
   # of damping. With the default 50, the break-away transient (the object leaving
   # stiction) threw z far off in the first 50 ms of motion and the MPC commanded 0.4-0.6
   # rad: on the dual-arm sweep's first two goals of 15 configurations RMPC dropped 8 of 15
-  # objects (1 with this bound; median steady-state error 27 -> 3.5 mm), and the 2x
+  # objects (1 with this bound, before rls.p0; median e_ss 27 -> 3.5 mm), and the 2x
   # friction error of tests/test_rmpc_loop.py is still learned (a tighter memory or an
   # innovation clip was not: both lose the cube or the cylinder there).
   z_bound: 2.0
