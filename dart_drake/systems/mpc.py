@@ -146,8 +146,9 @@ class TrayTiltMpcConfig:
             `MakeClosedLoop` fills an empty one with the area the
             object can occupy on the tray (`reachable_half_extents`) less ``edge_margin``,
             so that the plan never overshoots towards an edge (measured on the dual-arm
-            sweep's diagonal goals: without it PMPC dropped 1 and RMPC 4 of 9 cubes over a
-            tray edge; see docs/results).
+            sweep: without it PMPC planned a 3.7 cm overshoot towards the short side on a
+            diagonal goal and lost a 2 kg mu 0.05 cube over the edge; with it none of 108
+            PMPC sweep episodes lost its object, see docs/results).
         edge_margin: What `MakeClosedLoop` keeps between ``position_limit`` and the edge
             of the reachable area, m (>= 0).
         position_limit_penalty: Weight of the L1 penalty on the violation of
