@@ -17,6 +17,7 @@ import json
 import math
 import time
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -28,7 +29,10 @@ from dart_drake.scenario import DumpScenario, Scenario
 from dart_drake.station import MakeTrayStation
 from dart_drake.systems.goal_schedule import GoalSchedule
 from dart_drake.systems.object_push import ObjectPush
-from dart_drake.systems.object_state import ObjectStateEstimator, ObjectStateEstimatorConfig
+from dart_drake.systems.object_state import (
+    ObjectStateEstimator,
+    ObjectStateEstimatorConfig,
+)
 from dart_drake.systems.weld_gap import WeldGapSensor
 
 METHODS = ("pmpc", "rmpc", "lmpc")
@@ -257,6 +261,11 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
                       loggers=loggers, method=method, scenario=scenario)
 
 
+# The EpisodeLog columns that hold wall-clock figures (solve times, ms): the only entries
+# two runs of the same scenario and seed may differ in (see `run_episode`).
+WALL_CLOCK_COLUMNS = MappingProxyType({"mpc_status": 1, "qp_status": 1})
+
+
 @dc.dataclass
 class EpisodeLog:
     """Everything one episode produced, sampled at the plant rate (500 Hz by default).
@@ -307,6 +316,22 @@ class EpisodeLog:
     @property
     def p_TO(self) -> np.ndarray:
         return self.object_state[:, :2]
+
+    def reproducible_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the log's arrays, by field name, with the wall-clock columns zeroed.
+
+        Two runs of the same scenario and seed give equal dicts (see `run_episode`).
+        """
+        out = {}
+        for field in dc.fields(self):
+            value = getattr(self, field.name)
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+                column = WALL_CLOCK_COLUMNS.get(field.name)
+                if column is not None and value.size:
+                    value[:, column] = 0.0
+                out[field.name] = value
+        return out
 
     @property
     def p_TO_true(self) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""`EpisodeLog.thinned`: which samples and signals an archived log keeps."""
+"""`EpisodeLog.thinned` and `reproducible_arrays`: what archived and compared logs keep."""
 
 import numpy as np
 import pytest
@@ -53,3 +53,20 @@ def test_thinned_log_round_trips_and_a_rate_above_the_plant_rate_keeps_everythin
 def test_thinned_rejects_a_bad_rate(rate):
     with pytest.raises(ConfigError, match="log rate"):
         _log(5).thinned(rate)
+
+
+def test_reproducible_arrays_zero_only_the_solve_times_and_copy():
+    log = _log(4)
+    log.mpc_status[:, 1] = [3.0, 4.0, 5.0, 6.0]  # solve times (ms)
+    log.qp_status[:, 1] = 0.2
+    arrays = log.reproducible_arrays()
+    assert set(arrays) == {"t", "object_state", "goal", "u", "tilt", "tau", "mpc_status",
+                           "parameters", "goals", "true_object_state", "qp_status",
+                           "weld_gap"}
+    np.testing.assert_array_equal(arrays["mpc_status"][:, 1], 0.0)
+    np.testing.assert_array_equal(arrays["qp_status"][:, 1], 0.0)
+    np.testing.assert_array_equal(np.delete(arrays["mpc_status"], 1, axis=1), 1.0)
+    np.testing.assert_array_equal(arrays["object_state"], log.object_state)
+    assert log.mpc_status[0, 1] == 3.0  # The log itself is untouched.
+    arrays["u"][0] = 99.0
+    assert log.u[0, 0] == 0.0

@@ -1,15 +1,11 @@
 """LMPC with the shipped policy (assets/policies/lmpc_policy.pt) in the closed loop."""
 
-import dataclasses as dc
 
 import numpy as np
 
-from dart_drake.closed_loop import EpisodeLog, episode_summary, run_episode
+from dart_drake.closed_loop import episode_summary, run_episode
 from dart_drake.rl.policy import default_policy_path, load_policy
 from dart_drake.scenario import LoadScenario
-
-# Solve times (ms) are the only wall-clock entries of a log.
-WALL_CLOCK_COLUMNS = {"mpc_status": 1, "qp_status": 1}
 
 
 def _scenario(station, duration, **changes):
@@ -42,25 +38,14 @@ def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
     assert np.all(psi >= 0.0) and np.all(psi < upper)
 
 
-def _arrays(log: EpisodeLog) -> dict:
-    out = {}
-    for f in dc.fields(EpisodeLog):
-        value = getattr(log, f.name)
-        if isinstance(value, np.ndarray):
-            value = value.copy()
-            if f.name in WALL_CLOCK_COLUMNS and value.size:
-                value[:, WALL_CLOCK_COLUMNS[f.name]] = 0.0
-            out[f.name] = value
-    return out
-
-
 def test_lmpc_is_deterministic_with_a_fixed_seed():
     def noisy(seed):
         s = _scenario("gimbal", 1.5, seed=seed)
         s.estimator.position_noise = 0.001
         return s
 
-    first, second, other = (_arrays(run_episode(noisy(seed), "lmpc")) for seed in (3, 3, 4))
+    first, second, other = (run_episode(noisy(seed), "lmpc").reproducible_arrays()
+                            for seed in (3, 3, 4))
     for name in first:
         np.testing.assert_array_equal(first[name], second[name], err_msg=name)
     assert not np.array_equal(first["object_state"], other["object_state"])

@@ -22,8 +22,6 @@ from dart_drake.systems.goal_schedule import GoalSchedule, goal_at
 from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_OK, STATUS_SAFE
 from dart_drake.systems.object_push import ObjectPush, ObjectPushConfig
 
-WALL_CLOCK_COLUMNS = {"mpc_status": 1, "qp_status": 1}  # solve times (ms)
-
 
 def _scenario(station="gimbal", duration=4.0, **changes):
     s = LoadScenario("default")
@@ -275,21 +273,9 @@ def _noisy(seed):
     return s
 
 
-def _arrays(log):
-    out = {}
-    for f in dc.fields(EpisodeLog):
-        value = getattr(log, f.name)
-        if isinstance(value, np.ndarray):
-            value = value.copy()
-            if f.name in WALL_CLOCK_COLUMNS and value.size:
-                value[:, WALL_CLOCK_COLUMNS[f.name]] = 0.0
-            out[f.name] = value
-    return out
-
-
 def test_same_scenario_and_seed_give_the_same_episode_log():
     first, second, other = (run_episode(_noisy(seed)) for seed in (7, 7, 8))
-    a, b, c = _arrays(first), _arrays(second), _arrays(other)
+    a, b, c = (log.reproducible_arrays() for log in (first, second, other))
     assert a["true_object_state"].shape == a["object_state"].shape  # Noise is on.
     for name in a:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
@@ -321,7 +307,7 @@ def test_gimbal_120_s_with_changing_goals_stays_bounded_and_reaches_each_goal():
     log = run_episode(s)
     assert log.status == "ok", log.reason
     assert log.sim_time_s == pytest.approx(120.0)
-    for name, value in _arrays(log).items():
+    for name, value in log.reproducible_arrays().items():
         assert np.all(np.isfinite(value)), name
     assert np.all(np.abs(log.u) <= s.mpc.u_max + 1e-12)
     assert np.all(np.abs(log.tilt) <= s.tilt_shaper.max_tilt + 0.05)
