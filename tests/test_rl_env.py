@@ -85,3 +85,16 @@ def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     assert policy.parameter_names == ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y")
     assert (tmp_path / "progress.csv").exists()
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
+
+
+def test_learning_curve_plots_the_rows_with_a_return_and_skips_an_empty_log(tmp_path):
+    pytest.importorskip("matplotlib")
+    from dart_drake.rl.train import plot_learning_curve
+    csv_path = tmp_path / "progress.csv"
+    assert plot_learning_curve(csv_path, tmp_path / "missing.png") is None  # No file yet.
+    csv_path.write_text("time/total_timesteps,rollout/ep_rew_mean\n64,\n")
+    assert plot_learning_curve(csv_path, tmp_path / "empty.png") is None  # No return yet.
+    assert not (tmp_path / "empty.png").exists()
+    csv_path.write_text("time/total_timesteps,rollout/ep_rew_mean\n64,\n128,1.5\n192,2.5\n")
+    png = plot_learning_curve(csv_path, tmp_path / "curve.png")
+    assert png == tmp_path / "curve.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

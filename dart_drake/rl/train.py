@@ -88,7 +88,10 @@ def plot_learning_curve(csv_path: Path, out: Path) -> Path | None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    rows = list(csv.DictReader(open(csv_path))) if csv_path.exists() else []
+    rows = []
+    if csv_path.exists():
+        with open(csv_path, newline="") as f:
+            rows = list(csv.DictReader(f))
     pts = [(float(r["time/total_timesteps"]), float(r["rollout/ep_rew_mean"]))
            for r in rows if r.get("rollout/ep_rew_mean") not in (None, "")]
     if not pts:
