@@ -64,6 +64,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
 from dart_drake.systems.tilt_reference import TiltShaper, TiltShaperConfig
+from dart_drake.systems.vector3 import cross3
 
 ARM_NAMES = ("left_arm", "right_arm")
 NUM_ARM_JOINTS = 7
@@ -142,12 +143,6 @@ def TiltAngularKinematics(theta, rate, accel):
     w = np.array([roll_dot * cp, pitch_dot, -roll_dot * sp])
     alpha = np.array([roll_ddot * cp - rp * sp, pitch_ddot, -roll_ddot * sp - rp * cp])
     return w, alpha
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.cross costs ~40 us a call in its generality; this is ~1 us.
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
 
 
 def _cross_rows(a: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -583,7 +578,7 @@ class DualArmImpedanceQp(LeafSystem):
         G[:, :n], G[:, n:] = PJ
         g = _batch_mv(P, Jdot_v).sum(axis=0)
         w = 0.5 * (V_WG[0, :3] + V_WG[1, :3])
-        g[3:] -= _cross(w, _cross(w, d))
+        g[3:] -= cross3(w, cross3(w, d))
         return G, g
 
     def _kinematic_box(self, q, v, M2, M_inv, h):

@@ -8,6 +8,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import LeafSystem
 
+from dart_drake.systems.vector3 import cross3
+
 STATE_NAMES = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate")
 
 
@@ -39,7 +41,7 @@ def object_state_in_tray(X_WT: RigidTransform, V_WT: SpatialVelocity,
     R_WT = X_WT.rotation()
     p_TO_W = X_WO.translation() - X_WT.translation()
     w_WT = V_WT.rotational()
-    v_rel_W = V_WO.translational() - V_WT.translational() - np.cross(w_WT, p_TO_W)
+    v_rel_W = V_WO.translational() - V_WT.translational() - cross3(w_WT, p_TO_W)
     p_TO = R_WT.inverse() @ p_TO_W
     v_TO = R_WT.inverse() @ v_rel_W
     rpy = RollPitchYaw(R_WT)
