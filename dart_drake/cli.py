@@ -97,8 +97,12 @@ def cmd_bench(args) -> int:
 
 
 def cmd_bench_robustness(args) -> int:
-    from dart_drake.evaluation.robustness import (CONDITIONS, RobustnessDurations,
-                                                  format_table, run_robustness)
+    from dart_drake.evaluation.robustness import (
+        CONDITIONS,
+        RobustnessDurations,
+        format_table,
+        run_robustness,
+    )
     scenario = _load(args)
     if not args.station:
         scenario.station = "gimbal"  # The cheap station unless asked (the suite is long).

@@ -19,8 +19,7 @@ import dataclasses as dc
 import math
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder, ProximityProperties, Sphere
-from pydrake.geometry import AddContactMaterial
+from pydrake.geometry import AddContactMaterial, Box, Cylinder, ProximityProperties, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, RigidBody, SpatialInertia, UnitInertia

@@ -7,7 +7,6 @@ given keeps its default; unknown keys are an error.
 
 
 import dataclasses as dc
-import typing
 from pathlib import Path
 
 import numpy as np
@@ -110,7 +109,7 @@ class NominalModelConfig:
 
     friction_scale: float = 1.0
     mass_scale: float = 1.0
-    friction: typing.Optional[float] = None
+    friction: float | None = None
     servo_natural_frequency: float = PhysicsModelConfig.servo_natural_frequency
     servo_damping_ratio: float = PhysicsModelConfig.servo_damping_ratio
     stiction_ratio: float = PhysicsModelConfig.stiction_ratio

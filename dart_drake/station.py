@@ -27,16 +27,24 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.common.value import Value
+from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (AddMultibodyPlant, MultibodyPlant,
-                                     MultibodyPlantConfig)
-from pydrake.multibody.tree import (FixedOffsetFrame, PdControllerGains, RevoluteJoint,
-                                    SpatialInertia, UnitInertia)
-from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
-from pydrake.multibody.plant import CoulombFriction
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    PdControllerGains,
+    RevoluteJoint,
+    SpatialInertia,
+    UnitInertia,
+)
 from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer

@@ -14,10 +14,19 @@ from pydrake.systems.primitives import TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
 
 from dart_drake.scenario import Scenario
-from dart_drake.station import (MakeControllerPlant, MakeTrayStation,
-                                SolveInitialArmPositions, X_TG, X_WT_nominal)
-from dart_drake.systems.impedance_qp import (DualArmImpedanceQp, RotationVector,
-                                             TiltAngularKinematics, TiltRotation)
+from dart_drake.station import (
+    X_TG,
+    MakeControllerPlant,
+    MakeTrayStation,
+    SolveInitialArmPositions,
+    X_WT_nominal,
+)
+from dart_drake.systems.impedance_qp import (
+    DualArmImpedanceQp,
+    RotationVector,
+    TiltAngularKinematics,
+    TiltRotation,
+)
 from dart_drake.systems.tilt_reference import TiltShaper
 
 EFFORT = np.tile([50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0], 2)

@@ -5,8 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from dart_drake.evaluation.metrics import (EFFORT_WEIGHTS, compute_metrics, control_effort,
-                                           overshoot, settling_time, steady_state_error)
+from dart_drake.evaluation.metrics import (
+    EFFORT_WEIGHTS,
+    compute_metrics,
+    control_effort,
+    overshoot,
+    settling_time,
+    steady_state_error,
+)
 
 
 def test_steady_state_error_is_the_mean_of_the_last_fifth():

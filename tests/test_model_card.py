@@ -28,7 +28,8 @@ def test_dropped_episodes_count_as_unsettled_failures():
     text = render({"config": {"seed": 0}, "timesteps": 10, "wall_time_s": 60.0,
                    "steps_per_second": 1.0}, c, "dart-drake train X", "dart-drake sweep Y",
                   {"text": "t", "verdict": "V"})
-    assert "`dart-drake train X`" in text and "| cube 1 kg mu 0.05 | PMPC | 2 | 5.00 | 8.00 | inf" in text
+    assert "`dart-drake train X`" in text
+    assert "| cube 1 kg mu 0.05 | PMPC | 2 | 5.00 | 8.00 | inf" in text
     assert text.rstrip().endswith("V")
 
 

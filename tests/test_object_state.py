@@ -5,9 +5,11 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 
-from dart_drake.systems.object_state import (ObjectStateEstimator,
-                                             ObjectStateEstimatorConfig,
-                                             object_state_in_tray)
+from dart_drake.systems.object_state import (
+    ObjectStateEstimator,
+    ObjectStateEstimatorConfig,
+    object_state_in_tray,
+)
 
 
 def _fix(dut, context, X_WT, V_WT, X_WO, V_WO):

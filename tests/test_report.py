@@ -107,7 +107,8 @@ def test_table_has_means_spreads_success_and_the_paper_column(sweep_dir):
     # The 5 mm band has no paper column; a cell says how many episodes reached it.
     assert "## Settling time into a 5 mm band (s)" in table
     assert "| cube | 1 | 0.2 | 2.00 ± 0.50 (2 of 3) | - | n/a | - | n/a | - |" in table
-    assert cube["pmpc_settling_time_5mm_s_n"] == "2" and cube["pmpc_settling_time_5mm_s_paper"] == ""
+    assert cube["pmpc_settling_time_5mm_s_n"] == "2"
+    assert cube["pmpc_settling_time_5mm_s_paper"] == ""
 
 
 def test_figures_fall_back_to_present_configurations_and_show_missing_as_na(sweep_dir):

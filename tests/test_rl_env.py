@@ -5,8 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from dart_drake.rl.env import (FRICTIONS, MASSES, RewardConfig, TrainingEnvConfig, TrayReward,
-                               randomized_scenario, sample_goal)
+from dart_drake.rl.env import (
+    FRICTIONS,
+    MASSES,
+    RewardConfig,
+    TrainingEnvConfig,
+    TrayReward,
+    randomized_scenario,
+    sample_goal,
+)
 from dart_drake.scenario import Scenario, reachable_half_extents
 
 

@@ -5,9 +5,9 @@ PMPC plans a 0.35 rad tilt for an object it believes sticks twice as hard, the o
 overshoots and leaves the tray after ~0.8 s (cube and cylinder); RMPC's residual learns the
 friction deficit during that first slide and stops the object at the goal (with default.yaml's
 rls.p0 0.1: cube 3.9 mm, cylinder 1.7 mm, sphere 0.06 mm; with the former p0 1e3: 0.5-1, ~1,
-~1 mm, but that p0 lost 15 of 51 objects on the dual-arm sweep). The sphere rolls without slipping, so friction does not enter
-its model at all: there the two methods plan on the same model and RMPC must only not be
-worse than PMPC by more than a millimetre.
+~1 mm, but that p0 lost 15 of 51 objects on the dual-arm sweep). The sphere rolls without
+slipping, so friction does not enter its model at all: there the two methods plan on the same
+model and RMPC must only not be worse than PMPC by more than a millimetre.
 """
 
 import numpy as np

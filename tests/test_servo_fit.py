@@ -5,8 +5,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from dart_drake.evaluation.servo_fit import (fit_second_order, measure_tilt_step,
-                                             second_order_step)
+from dart_drake.evaluation.servo_fit import fit_second_order, measure_tilt_step, second_order_step
 from dart_drake.scenario import LoadScenario
 
 

@@ -6,8 +6,13 @@ from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
 from dart_drake.scenario import Scenario
-from dart_drake.station import (MakeControllerPlant, MakeTrayStation,
-                                SolveInitialArmPositions, X_TG, X_WT_nominal)
+from dart_drake.station import (
+    X_TG,
+    MakeControllerPlant,
+    MakeTrayStation,
+    SolveInitialArmPositions,
+    X_WT_nominal,
+)
 
 
 def _gimbal_scenario(**object_fields):

@@ -266,7 +266,8 @@ def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them
     # The summary's metrics come from the full log in both cases.
     assert {k: v for k, v in _comparable(thin).items() if k != "log_rate_hz"} == \
         {k: v for k, v in _comparable(full).items() if k != "log_rate_hz"}
-    full_log, thin_log = (EpisodeLog.load(runs[r].parent / f"{runs[r].name}.npz") for r in (0.0, 10.0))
+    full_log, thin_log = (EpisodeLog.load(runs[r].parent / f"{runs[r].name}.npz")
+                          for r in (0.0, 10.0))
     assert len(full_log.t) == 251 and thin_log.t.tolist() == pytest.approx(
         [0.1 * i for i in range(6)])
     np.testing.assert_allclose(thin_log.p_TO, full_log.p_TO[::50], rtol=1e-6, atol=1e-9)

@@ -119,16 +119,17 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
         for m, st in sorted(per.items()):
             lines.append(
                 f"| {key} | {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
-                f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
-                f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
+                f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | "
+                f"{_fmt(st['ess_mm_mean_ok'])} | {st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
     lines += ["", "Overall:", "",
               "| Method | Episodes | Settling time (s) | Into 5 mm (s) | e_ss median (mm) | "
               "e_ss mean of ok (mm) | Kept on tray | Success |",
               "|---|---|---|---|---|---|---|---|"]
     for m, st in comparison["overall"].items():
         lines.append(f"| {m.upper()} | {st['episodes']} | {_fmt(st['settling_time_s'])} | "
-                     f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | {_fmt(st['ess_mm_mean_ok'])} | "
-                     f"{st['ok_rate']:.0%} | {st['success_rate']:.0%} |")
+                     f"{_fmt(st['settling_time_5mm_s'])} | {_fmt(st['ess_mm_median'])} | "
+                     f"{_fmt(st['ess_mm_mean_ok'])} | {st['ok_rate']:.0%} | "
+                     f"{st['success_rate']:.0%} |")
     verdict = eval_info.get("verdict")
     if verdict:
         lines += ["", verdict]

@@ -12,7 +12,6 @@ import json
 import time
 from pathlib import Path
 
-
 from dart_drake.objects import ConfigError
 
 

@@ -58,8 +58,13 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import (ClarabelSolver, MathematicalProgram, MathematicalProgramResult,
-                             OsqpSolver, SolverOptions)
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    MathematicalProgramResult,
+    OsqpSolver,
+    SolverOptions,
+)
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig

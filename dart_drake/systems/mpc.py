@@ -89,7 +89,6 @@ to the object-at-rest plan from a cold start and was not pursued.
 import dataclasses
 import math
 import time
-import typing
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -192,7 +191,7 @@ class TrayTiltMpcConfig:
 
     time_step: float = 0.05
     horizon: int = 16
-    period: typing.Optional[float] = None
+    period: float | None = None
     integrator: str = "rk4"
     Qp: float = 250.0
     Qv: float = 2.0
@@ -205,7 +204,7 @@ class TrayTiltMpcConfig:
     du_max: float = 0.12
     v_max: float = 0.2
     v_max_penalty: float = 1000.0
-    position_limit: typing.List[float] = dataclasses.field(default_factory=list)
+    position_limit: list[float] = dataclasses.field(default_factory=list)
     edge_margin: float = 0.02
     position_limit_penalty: float = 1000.0
     max_consecutive_failures: int = 5
@@ -223,7 +222,7 @@ class TrayTiltMpcConfig:
     ipopt_spral_scaling: str = "none"
     ipopt_spral_nemin: int = 4
     ipopt_constr_mult_init_max: float = 0.0
-    ipopt_extra_options: typing.Dict[str, str] = dataclasses.field(default_factory=dict)
+    ipopt_extra_options: dict[str, str] = dataclasses.field(default_factory=dict)
 
     @staticmethod
     def paper() -> "TrayTiltMpcConfig":
@@ -607,7 +606,7 @@ class TrayTiltMpc(LeafSystem):
         config: MPC settings; defaults to ``TrayTiltMpcConfig()``.
     """
 
-    def __init__(self, model: ObjectTrayModel, config: typing.Optional[TrayTiltMpcConfig] = None):
+    def __init__(self, model: ObjectTrayModel, config: TrayTiltMpcConfig | None = None):
         super().__init__()
         self._config = dataclasses.replace(config) if config is not None else TrayTiltMpcConfig()
         self._config.validate()
@@ -816,7 +815,7 @@ class TrayTiltMpc(LeafSystem):
         self._goal_indices = np.array(prog.FindDecisionVariableIndices(goal), dtype=int)
         self._u_prev_indices = np.array(prog.FindDecisionVariableIndices(u_prev), dtype=int)
 
-    def ipopt_option_values(self, max_cpu_time: typing.Optional[float] = None) -> dict:
+    def ipopt_option_values(self, max_cpu_time: float | None = None) -> dict:
         """The Ipopt options of a warm solve (``max_cpu_time`` overrides the config's).
 
         Drake adds ``hessian_approximation limited-memory`` itself (it passes no Hessian).

@@ -31,7 +31,6 @@ or action skips the update: psi and the history are held and ``num_skipped`` cou
 
 import dataclasses
 import math
-import typing
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -85,7 +84,7 @@ class PpoAdapterConfig:
     tilt_scale: float = 0.6
     tilt_rate_scale: float = 5.0
     observation_clip: float = 10.0
-    adapted: typing.List[str] = dataclasses.field(default_factory=list)
+    adapted: list[str] = dataclasses.field(default_factory=list)
 
     def __post_init__(self):
         self.validate()
