@@ -77,6 +77,13 @@ class RlsEstimatorConfig:
             the tray's stiction holds the object with whatever force it takes, which no
             smooth friction feature can explain: such samples push the bias term toward
             -g sin(tilt) and corrupt the friction estimate for the next motion.
+            default.yaml sets 0.01. Measured on the 10 RMPC drops of the dual-arm sweep's
+            goals 0-6 (all at mu 0.2: 7 cylinders, 3 cubes; 6 s replays): 0.03 keeps 9 of
+            the 10 objects on the tray and 0.02 keeps 7, but with the nominal friction
+            wrong by 2x (tests/test_rmpc_loop.py) the cylinder then stops 43 mm short
+            (0.03) and the cube 8.9 mm (0.02) instead of 1.7 and 3.9 mm: the slow creep
+            that learns the friction deficit is gated out. (Forgetting 0.999 keeps 3 of
+            the 10; |z| <= 1 fewer still; with the RLS frozen the 3 tried all stay.)
         onset_delay: Break-away gate, s: axis j is updated only once it has passed the
             ``min_speed`` gate for this long without a break (0 = at once). Leaving
             stiction, the object's first tens of milliseconds of motion follow the
