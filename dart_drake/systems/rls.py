@@ -83,7 +83,7 @@ class RlsEstimatorConfig:
             wrong by 2x (tests/test_rmpc_loop.py) the cylinder then stops 43 mm short
             (0.03) and the cube 8.9 mm (0.02) instead of 1.7 and 3.9 mm: the slow creep
             that learns the friction deficit is gated out. (Forgetting 0.999 keeps 3 of
-            the 10; |z| <= 1 fewer still; with the RLS frozen the 3 tried all stay.)
+            the 10; |z| <= 1 none; with the RLS frozen the 3 tried all stay.)
         onset_delay: Break-away gate, s: axis j is updated only once it has passed the
             ``min_speed`` gate for this long without a break (0 = at once). Leaving
             stiction, the object's first tens of milliseconds of motion follow the
