@@ -14,5 +14,5 @@ ray_address: ''
 quick: false
 scenario: default
 policy: ''
-max_episodes: 50
+max_episodes: 0
 log_rate_hz: 10.0
