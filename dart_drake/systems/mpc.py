@@ -146,7 +146,7 @@ class TrayTiltMpcConfig:
             object can occupy on the tray (`reachable_half_extents`) less ``edge_margin``,
             so that the plan never overshoots towards an edge (measured on the dual-arm
             sweep: without it PMPC planned a 3.7 cm overshoot towards the short side on a
-            diagonal goal and lost a 2 kg mu 0.05 cube over the edge; with it none of 108
+            diagonal goal and lost a 2 kg mu 0.05 cube over the edge; with it none of 360
             PMPC sweep episodes lost its object, see docs/results).
         edge_margin: What `MakeClosedLoop` keeps between ``position_limit`` and the edge
             of the reachable area, m (>= 0).
