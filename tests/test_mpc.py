@@ -169,6 +169,32 @@ class TestSolve:
         # More friction needs more tilt.
         assert b.U[:4, 1].sum() > a.U[:4, 1].sum() + 0.05
 
+    def test_solution_reports_the_time_inside_the_transition_constraint(self, cube_mpc):
+        """Every call Ipopt makes is counted: a solve evaluates the transitions at least
+        at its start point, the time is part of the solve's, and the counters restart
+        with each solve."""
+        transitions = cube_mpc._transitions
+        calls = []
+        original = transitions._evaluate
+
+        def spy(v):
+            calls.append(1)
+            return original(v)
+
+        transitions._evaluate = spy
+        try:
+            sol = cube_mpc.solve([0.05, 0, 0, 0, 0, 0, 0, 0], [0.1, 0.0])
+        finally:
+            del transitions._evaluate
+        assert sol.success
+        assert sol.transition_evaluations >= 2 and sol.transition_evaluations >= len(calls) / 2
+        assert sol.transition_evaluations <= len(calls)
+        assert 0.0 < sol.transitions_ms < sol.solve_time_ms
+        warm = cube_mpc.solve([0.05, 0, 0, 0, 0, 0, 0, 0], [0.1, 0.0],
+                              initial_guess=sol.decision_variables)
+        assert 1 <= warm.transition_evaluations < sol.transition_evaluations
+        assert 0.0 < warm.transitions_ms < warm.solve_time_ms
+
     def test_non_finite_input_does_not_call_the_solver(self, cube_mpc):
         X0 = np.zeros(8)
         X0[2] = math.nan
@@ -296,8 +322,10 @@ def test_bench_mpc_reports_the_keys():
     scenario.station = "gimbal"
     result = bench_mpc(scenario, seconds=0.3)
     for key in ("drake_ms_median", "drake_ms_p99", "casadi_ms_median", "ratio",
-                "loop_realtime_factor"):
+                "loop_realtime_factor", "drake_transitions_ms_median", "drake_solver_ms_median",
+                "drake_transitions_share"):
         assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
+    assert result["drake_transitions_share"] < 1.0
 
 
 def test_bench_mpc_rmpc_reports_the_rls_step_and_pmpc_beside_it():

@@ -225,6 +225,10 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 100) -
     the very same start point and bounds. The first (cold) instant only seeds the chain.
     CasADi runs with the MPC's Ipopt options and SPRAL (``casadi_ms_*``; ``ratio`` is
     drake / casadi of the medians) and with its default MUMPS (``casadi_mumps_ms_median``).
+    The Drake re-solves are split into the time spent in the MPC's own transition constraint
+    (``drake_transitions_ms_median``, ``drake_transitions_share`` of the total) and the
+    rest, Ipopt with SPRAL and Drake's wrapper (``drake_solver_ms_median``): the part no
+    change to this project's Python can shorten.
     Returns ``{"casadi": "not installed"}`` without CasADi.
     """
     try:
@@ -243,6 +247,7 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 100) -
     programs = {name: CasadiProgram(mpc.prog(), casadi_ipopt_options(mpc, solver), translators)
                 for name, solver in (("spral", "spral"), ("mumps", "mumps"))}
     drake_ms, casadi_ms = [], {name: [] for name in programs}
+    transitions_ms = []
     cost_gap, previous = [], None
     for i in picks:
         u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
@@ -253,6 +258,7 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 100) -
         if guess is None or not sol.success:
             continue
         drake_ms.append(sol.solve_time_ms)
+        transitions_ms.append(sol.transitions_ms)
         for name, program in programs.items():
             x, success, ms = program.solve(guess)
             casadi_ms[name].append(ms)
@@ -262,7 +268,11 @@ def compare_on_log(scenario, log, method: str = "pmpc", max_states: int = 100) -
         return {"casadi": "no warm-started successful solve to compare", "compared_states": 0}
     d, cs, cm = (np.median(drake_ms), np.median(casadi_ms["spral"]),
                  np.median(casadi_ms["mumps"]))
-    return {"casadi_ms_median": float(cs),
+    drake_ms, transitions_ms = np.asarray(drake_ms), np.asarray(transitions_ms)
+    return {"drake_transitions_ms_median": float(np.median(transitions_ms)),
+            "drake_solver_ms_median": float(np.median(drake_ms - transitions_ms)),
+            "drake_transitions_share": float(transitions_ms.sum() / drake_ms.sum()),
+            "casadi_ms_median": float(cs),
             "casadi_ms_p99": float(np.percentile(casadi_ms["spral"], 99)),
             "casadi_mumps_ms_median": float(cm),
             "drake_resolve_ms_median": float(d),

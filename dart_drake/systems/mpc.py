@@ -294,6 +294,11 @@ class MpcSolution:
         solve_time_ms: Wall time of ``IpoptSolver.Solve``.
         stopped_by_limit: Whether Ipopt stopped at its iteration or time limit (its last
             iterate is then usually a good warm start although it is not a solution).
+        transitions_ms: Wall time spent inside the batched transition constraint (numpy
+            values and finite-difference Jacobian, and pydrake's AutoDiff conversions) during
+            the solve; the rest of ``solve_time_ms`` is Ipopt and Drake's wrapper. 0 with the
+            symbolic transcription (Drake evaluates those constraints itself).
+        transition_evaluations: Calls of the transition constraint during the solve.
     """
 
     success: bool
@@ -304,6 +309,8 @@ class MpcSolution:
     cost: float
     solve_time_ms: float
     stopped_by_limit: bool = False
+    transitions_ms: float = 0.0
+    transition_evaluations: int = 0
 
 
 def _is_affine(e: Expression) -> bool:
@@ -481,6 +488,10 @@ class _BatchedTransitions:
         self._identity = np.eye(self.num_vars)
         self._cache_key = None
         self._cache = None
+        #: Wall seconds spent in numeric calls (values and AutoDiff) and their number;
+        #: `TrayTiltMpc` reads and resets them around each solve.
+        self.eval_seconds = 0.0
+        self.num_evaluations = 0
 
     def _step_structure(self, f_deps) -> list:
         """For each row of Phi, the set of knot inputs z = (X_k, U_k, P) it depends on."""
@@ -539,6 +550,10 @@ class _BatchedTransitions:
         self._cache_key, self._cache = key, (residual, values)
         return self._cache
 
+    def _count(self, start: float) -> None:
+        self.eval_seconds += time.perf_counter() - start
+        self.num_evaluations += 1
+
     def jacobian(self, v) -> np.ndarray:
         """The dense Jacobian of the residuals at ``v`` (floats)."""
         _, values = self._evaluate(np.asarray(v, dtype=float).reshape(-1))
@@ -547,9 +562,12 @@ class _BatchedTransitions:
         return jacobian
 
     def __call__(self, v):
+        start = time.perf_counter()
         v = np.asarray(v).reshape(-1)
         if v.dtype != object:
-            return self._evaluate(v.astype(float))[0].copy()
+            result = self._evaluate(v.astype(float))[0].copy()
+            self._count(start)
+            return result
         if isinstance(v[0], AutoDiffXd):
             x = ExtractValue(v).reshape(-1)
             residual = self._evaluate(x)[0]
@@ -558,7 +576,9 @@ class _BatchedTransitions:
             # Drake's solvers pass the identity; anything else is chained.
             if dx.shape != self._identity.shape or not np.array_equal(dx, self._identity):
                 jacobian = jacobian @ dx
-            return InitializeAutoDiff(residual, jacobian).reshape(-1)
+            result = InitializeAutoDiff(residual, jacobian).reshape(-1)
+            self._count(start)
+            return result
         if isinstance(v[0], (Variable, Expression)):
             X, U, P = self._split(v)
             # numpy flags spurious "invalid value" warnings on object arrays of Expressions.
@@ -932,6 +952,8 @@ class TrayTiltMpc(LeafSystem):
                     guess = first.decision_variables
                 second = self._solve_once(X0, goal, params, u_prev, guess, options)
                 second.solve_time_ms += first.solve_time_ms
+                second.transitions_ms += first.transitions_ms
+                second.transition_evaluations += first.transition_evaluations
                 return second
             return self._solve_once(X0, goal, params, u_prev, guess, options)
         return self._solve_once(X0, goal, params, u_prev, initial_guess, self._solver_options)
@@ -956,9 +978,15 @@ class TrayTiltMpc(LeafSystem):
         guess[self._u_prev_indices] = u_prev
         guess[self._P_indices] = params
 
+        transitions = self._transitions
+        if transitions is not None:
+            transitions.eval_seconds, transitions.num_evaluations = 0.0, 0
         start = time.perf_counter()
         result = self._solver.Solve(self._prog, guess, options)
         solve_time_ms = 1e3 * (time.perf_counter() - start)
+        transitions_ms, evaluations = ((1e3 * transitions.eval_seconds,
+                                        transitions.num_evaluations)
+                                       if transitions is not None else (0.0, 0))
         z = result.GetSolution()
         finite = bool(np.all(np.isfinite(z)))
         success = bool(result.is_success()) and finite
@@ -972,6 +1000,8 @@ class TrayTiltMpc(LeafSystem):
             cost=float(result.get_optimal_cost()) if success else math.nan,
             solve_time_ms=solve_time_ms,
             stopped_by_limit=finite and not success and "exceeded" in status_text.lower(),
+            transitions_ms=transitions_ms,
+            transition_evaluations=evaluations,
         )
 
     # ---- system -------------------------------------------------------------------------
