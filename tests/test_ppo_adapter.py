@@ -498,3 +498,71 @@ def test_from_sb3_copies_the_actor():
                   use_sde=True)
     with pytest.raises(PolicyError, match="DiagGaussian"):
         from_sb3(ppo_bad, {"parameter_names": names})
+
+
+# ---- observation layout v2: the model's prediction error ---------------------------------
+def test_prediction_error_frames_hold_the_models_one_step_error(model):
+    """Layout v2: every frame ends with (v - v_pred) / Es, where v_pred is the model's RK4
+    step over one update period from the previous update's state, under the command held
+    since then and the psi in force since then; 0 at the first update."""
+    seen = []
+
+    def recording_policy(obs):
+        seen.append(np.array(obs))
+        return np.zeros(N_PSI)
+
+    config = PpoAdapterConfig(prediction_error=True, prediction_error_scale=0.02)
+    assert config.frame_size == 12
+    dut = PpoParameterAdapter(model, config, recording_policy)
+    assert dut.obs_dim == 12 * 4 + N_PSI
+    names = dut.observation_names()
+    assert names[10:12] == ("evx[n-3]", "evy[n-3]") and names[46:48] == ("evx[n]", "evy[n]")
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    step(dut, context)
+    frame0 = seen[0][:12]
+    np.testing.assert_array_equal(frame0[10:], [0.0, 0.0])
+    psi0 = dut.GetOutputPort("parameters").Eval(context).copy()
+
+    X1 = X0 + np.array([0.002, -0.001, 0.03, 0.01, 0.0, 0.0, 0.0, 0.0])
+    U1 = np.array([0.2, -0.1])
+    fix_inputs(dut, context, X=X1, u=U1)
+    preview = dut.GetOutputPort("observation").Eval(context)
+    step(dut, context)
+    np.testing.assert_array_equal(seen[1], preview)
+    # The prediction written out: the model's own step with the MPC's smoothing of psi.
+    dt = config.update_period
+    predicted = model.discrete_step(X0, U1, model.parameters_for_step(psi0, dt, "rk4"), dt,
+                                    "rk4")
+    error = (X1[2:4] - np.array(predicted[2:4], dtype=float)) / 0.02
+    np.testing.assert_allclose(seen[1][46:48], error, rtol=1e-12)
+    assert np.all(np.abs(error) > 0.1)  # a real signal, not a zero by construction
+    np.testing.assert_array_equal(seen[1][24:36], frame0)  # frame 0 shifted along
+    # A state the model predicts exactly gives no error.
+    exact = np.array(model.discrete_step(
+        X1, U1, model.parameters_for_step(dut.GetOutputPort("parameters").Eval(context), dt,
+                                          "rk4"), dt, "rk4"), dtype=float)
+    fix_inputs(dut, context, X=exact, u=U1)
+    np.testing.assert_allclose(dut.GetOutputPort("observation").Eval(context)[46:48],
+                               [0.0, 0.0], atol=1e-9)
+
+
+def test_prediction_error_layout_is_part_of_the_policy_contract(tmp_path, model):
+    """A v1 policy does not load into a v2 adapter (and back): obs_dim and layout differ."""
+    v1 = PpoAdapterConfig()
+    v2 = PpoAdapterConfig(prediction_error=True)
+    assert v1.observation_spec()["layout"] == "dart_drake.ppo_adapter.v1"
+    assert "prediction_error_scale" not in v1.observation_spec()
+    assert v2.observation_spec()["layout"] == "dart_drake.ppo_adapter.v2"
+    net, meta = random_policy(obs_dim=58)
+    path = save_policy(tmp_path / "v2.pt", net, dict(meta, observation=v2.observation_spec()))
+    PpoParameterAdapter(model, v2, load_policy(path))  # fits
+    with pytest.raises(PolicyError, match="obs_dim 58"):
+        PpoParameterAdapter(model, v1, load_policy(path))
+    scaled = PpoAdapterConfig(prediction_error=True, prediction_error_scale=0.05)
+    with pytest.raises(PolicyError, match="prediction_error_scale"):
+        PpoParameterAdapter(model, scaled, load_policy(path))
+    with pytest.raises(ValueError, match="prediction_error must be a bool"):
+        PpoAdapterConfig(prediction_error="yes")
+    with pytest.raises(ValueError, match="prediction_error_scale must be > 0"):
+        PpoAdapterConfig(prediction_error_scale=0.0)

@@ -15,6 +15,19 @@ with Ls = ``position_scale``, Vs = ``velocity_scale``, Ts = ``tilt_scale``, Rs =
 ``tilt_rate_scale``; every frame entry is clipped to +-``observation_clip``, the psi part
 lies in (-1, 1). Before the first update the history is the current frame repeated.
 
+With ``prediction_error`` (layout v2, obs_dim = 12 H + n_psi) each frame also holds the
+model's one-step prediction error of the object velocity since the previous update,
+
+    [(vx - vx_pred) / Es, (vy - vy_pred) / Es],
+    (vx_pred, vy_pred) = velocity of model.discrete_step(X_prev, u, psi, update_period, rk4)
+
+with X_prev the state at the previous update, u the command held since then (the input
+``tilt_command``), psi the parameters in force since then (the MPC's friction smoothing
+applied, as in its own prediction: ``parameters_for_step``) and Es =
+``prediction_error_scale``; 0 at the first update. It is the signal an adaptive law
+would use (RLS fits the same residual): a model friction too high shows as an object
+faster than predicted, from the first sliding interval on.
+
 Action and update (act_dim = n_psi, or the number of ``adapted`` entries)
 -----------------------------------
 The policy (or, with ``use_external_action``, the ``action`` input) gives a in R^n_psi,
@@ -44,9 +57,12 @@ __all__ = ["OBSERVATION_LAYOUT", "PpoAdapterConfig", "PpoParameterAdapter", "Pol
 
 #: Identifies the observation definition above (stored in policy metadata).
 OBSERVATION_LAYOUT = "dart_drake.ppo_adapter.v1"
+#: The layout with the prediction error in every frame (``PpoAdapterConfig.prediction_error``).
+OBSERVATION_LAYOUT_V2 = "dart_drake.ppo_adapter.v2"
 FRAME_NAMES = ("ex", "ey", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate",
                "roll_cmd", "pitch_cmd")
 FRAME_SIZE = len(FRAME_NAMES)
+PREDICTION_ERROR_NAMES = ("evx", "evy")
 
 
 @dataclasses.dataclass
@@ -71,6 +87,9 @@ class PpoAdapterConfig:
             the model's order; empty (default) = all of them. The others keep their nominal
             value. A small action space is far cheaper to explore for PPO, and entries a
             configuration does not use (see ``dart_drake.dynamics.learned``) only add noise.
+        prediction_error: Add the model's one-step velocity prediction error to every
+            frame (observation layout v2, module docstring).
+        prediction_error_scale: Es, m/s, divides the prediction error.
     """
 
     update_every: int = 8
@@ -85,6 +104,8 @@ class PpoAdapterConfig:
     tilt_rate_scale: float = 5.0
     observation_clip: float = 10.0
     adapted: list[str] = dataclasses.field(default_factory=list)
+    prediction_error: bool = False
+    prediction_error_scale: float = 0.02
 
     def __post_init__(self):
         self.validate()
@@ -99,11 +120,13 @@ class PpoAdapterConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PpoAdapterConfig.{name} must be an integer >= 1, got {value!r}")
-        if not isinstance(self.use_external_action, bool):
-            raise ValueError("PpoAdapterConfig.use_external_action must be a bool, got "
-                             f"{self.use_external_action!r}")
+        for name in ("use_external_action", "prediction_error"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PpoAdapterConfig.{name} must be a bool, got "
+                                 f"{getattr(self, name)!r}")
         for name in ("period", "step_bound", "smoothing", "position_scale", "velocity_scale",
-                     "tilt_scale", "tilt_rate_scale", "observation_clip"):
+                     "tilt_scale", "tilt_rate_scale", "observation_clip",
+                     "prediction_error_scale"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value):
@@ -118,12 +141,21 @@ class PpoAdapterConfig:
         """Seconds between updates, update_every * period."""
         return self.update_every * self.period
 
+    @property
+    def frame_size(self) -> int:
+        """Entries per history frame (10, or 12 with ``prediction_error``)."""
+        return FRAME_SIZE + (len(PREDICTION_ERROR_NAMES) if self.prediction_error else 0)
+
     def observation_spec(self) -> dict:
         """What a policy must have been trained with (stored in its metadata)."""
-        return {"layout": OBSERVATION_LAYOUT, "history": self.history,
+        spec = {"layout": OBSERVATION_LAYOUT_V2 if self.prediction_error else OBSERVATION_LAYOUT,
+                "history": self.history,
                 "position_scale": self.position_scale, "velocity_scale": self.velocity_scale,
                 "tilt_scale": self.tilt_scale, "tilt_rate_scale": self.tilt_rate_scale,
                 "observation_clip": self.observation_clip}
+        if self.prediction_error:
+            spec["prediction_error_scale"] = self.prediction_error_scale
+        return spec
 
 
 class PpoParameterAdapter(LeafSystem):
@@ -140,12 +172,14 @@ class PpoParameterAdapter(LeafSystem):
 
     State (discrete groups):
         0 ``psi`` (n_psi): the parameters (initially the model's nominal).
-        1 ``history`` (10 H): the last H frames, oldest first.
+        1 ``history`` (F H, F = ``config.frame_size``): the last H frames, oldest first.
         2 ``counters`` (2): num_updates, num_skipped.
+        3 ``previous_state`` (8): the object state at the last update (used only with
+            ``prediction_error``).
 
     Output ports:
         parameters (n_psi): psi (held state), for the MPC's parameter input.
-        observation (10 H + n_psi): the observation the next update would build from the
+        observation (F H + n_psi): the observation the next update would build from the
             current inputs (direct feedthrough of object_state, goal, tilt_command; not of
             action), for the gym env.
         diagnostics (2): num_updates, num_skipped (held state).
@@ -183,7 +217,8 @@ class PpoParameterAdapter(LeafSystem):
         self._act_names = tuple(names[i] for i in self._act_idx)
         self._n_act = len(self._act_idx)
         self._psi_max = model.psi_max
-        self._obs_dim = FRAME_SIZE * c.history + self._n
+        self._frame_size = c.frame_size
+        self._obs_dim = self._frame_size * c.history + self._n
         self._scales = np.array([c.position_scale] * 2 + [c.velocity_scale] * 2 +
                                 [c.tilt_scale] * 2 + [c.tilt_rate_scale] * 2 +
                                 [c.tilt_scale] * 2)
@@ -201,8 +236,9 @@ class PpoParameterAdapter(LeafSystem):
             raise ValueError(f"policy must be callable, got {type(policy).__name__}")
 
         self._psi_index = self.DeclareDiscreteState(model.nominal_parameters())
-        self._history_index = self.DeclareDiscreteState(FRAME_SIZE * c.history)
+        self._history_index = self.DeclareDiscreteState(self._frame_size * c.history)
         self._counters_index = self.DeclareDiscreteState(2)
+        self._previous_index = self.DeclareDiscreteState(NUM_STATES)
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
         self._goal_port = self.DeclareVectorInputPort("goal", 2)
         self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
@@ -243,8 +279,9 @@ class PpoParameterAdapter(LeafSystem):
     def observation_names(self) -> tuple[str, ...]:
         """Names of the observation entries (``ex[n-3]``, ..., ``r_mu_x``, ...)."""
         H = self._config.history
+        names = FRAME_NAMES + (PREDICTION_ERROR_NAMES if self._config.prediction_error else ())
         frames = [f"{name}[n-{H - 1 - i}]" if i < H - 1 else f"{name}[n]"
-                  for i in range(H) for name in FRAME_NAMES]
+                  for i in range(H) for name in names]
         return tuple(frames + [f"r_{name}" for name in self._model.parameter_names()])
 
     def policy_metadata(self, **info) -> dict:
@@ -296,26 +333,50 @@ class PpoParameterAdapter(LeafSystem):
         u = np.asarray(self._command_port.Eval(context), dtype=float)
         return X, goal, u
 
-    def _frame(self, X, goal, u) -> np.ndarray:
+    def prediction_error(self, X_prev, X, u, psi) -> np.ndarray:
+        """The velocity prediction error (vx, vy) - model prediction, m/s (not scaled).
+
+        Args:
+            X_prev: Object state at the previous update.
+            X: Object state now.
+            u: The command held since the previous update.
+            psi: The parameters in force since then.
+        """
+        c = self._config
+        params = self._model.parameters_for_step(np.asarray(psi, float), c.update_period, "rk4")
+        predicted = self._model.discrete_step(np.asarray(X_prev, float), np.asarray(u, float),
+                                              params, c.update_period, "rk4")
+        return np.asarray(X[2:4], float) - np.array([float(predicted[2]), float(predicted[3])])
+
+    def _frame(self, X, goal, u, error=None) -> np.ndarray:
+        c = self._config
         raw = np.concatenate([X[0:2] - goal, X[2:8], u])
-        bound = self._config.observation_clip
-        return np.clip(raw / self._scales, -bound, bound)
+        bound = c.observation_clip
+        frame = np.clip(raw / self._scales, -bound, bound)
+        if not c.prediction_error:
+            return frame
+        error = np.zeros(2) if error is None else error / c.prediction_error_scale
+        return np.concatenate([frame, np.clip(error, -bound, bound)])
 
     def _observation(self, context):
-        """(obs, new history) from the current inputs and state."""
+        """(obs, new history, inputs finite) from the current inputs and state."""
         X, goal, u = self._inputs(context)
-        frame = self._frame(X, goal, u)
-        H = self._config.history
         counters = context.get_discrete_state(self._counters_index).get_value()
+        psi = context.get_discrete_state(self._psi_index).get_value()
+        finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(goal)) and
+                      np.all(np.isfinite(u)))
+        error = None
+        if self._config.prediction_error and counters[0] > 0 and finite:
+            X_prev = context.get_discrete_state(self._previous_index).get_value()
+            error = self.prediction_error(X_prev, X, u, psi)
+        frame = self._frame(X, goal, u, error)
+        H, F = self._config.history, self._frame_size
         if counters[0] == 0:
             history = np.tile(frame, H)
         else:
             stored = context.get_discrete_state(self._history_index).get_value()
-            history = np.concatenate([stored[FRAME_SIZE:], frame])
-        psi = context.get_discrete_state(self._psi_index).get_value()
+            history = np.concatenate([stored[F:], frame])
         obs = np.concatenate([history, 2.0 * psi / self._psi_max - 1.0])
-        finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(goal)) and
-                      np.all(np.isfinite(u)))
         return obs, history, finite
 
     def _calc_observation(self, context, output):
@@ -350,3 +411,5 @@ class PpoParameterAdapter(LeafSystem):
         discrete_state.get_mutable_vector(self._psi_index).SetFromVector(psi_new)
         discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
         discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
+        discrete_state.get_mutable_vector(self._previous_index).SetFromVector(
+            self._inputs(context)[0])
