@@ -64,6 +64,23 @@ the least-squares multipliers, limited_memory_aug_solver extended and
 limited_memory_initialization were all within the noise or worse (loqo 3x, no NLP scaling
 +20% and one failure).
 
+Why Ipopt's part cannot be made much cheaper from here (measured 2026-12-15). A dual-arm
+PMPC episode's warm solves replayed in one process: solve time = 2.2 ms + 3.2 ms per Ipopt
+iteration (least squares over 79 solves; Ipopt's own iteration counts from its output
+file), 64 of the 79 solves take 2 iterations (8.7 ms median). The transition constraint
+(`MpcSolution.transitions_ms`, `bench mpc`'s ``drake_transitions_share``) is 18% of the
+solve time, so even a free constraint leaves ~7 ms at the median. Its batch width is
+not what costs: leaving P out of the finite differences (21 instead of 33 points per knot,
+41 for LMPC's 10 parameters) changed the replayed median by < 2% (8.27 vs 8.34 ms PMPC,
+11.4 vs 11.7 ms LMPC): numpy's per-operation overhead dominates. The rest is Ipopt and
+SPRAL, the wheel's only linear solver (``linear_solver mumps`` is rejected), and SPRAL's
+dense kernels in the wheel are slow: a native profile (py-spy --native) of a small LQ
+program spends ~40% of its solve in one scalar multiply-add loop inside libdrake.so
+called from SPRAL's factorisation, compiled without optimisation (loop counters reloaded
+from the stack each iteration). The same LQ program (N 16, limited-memory Hessian, 3
+iterations) takes 5.7 ms in Drake, 5.6 ms in CasADi with SPRAL and 2.0 ms in CasADi with
+MUMPS; ``spral_nemin 4`` (our default) brings Drake's to 3.0 ms.
+
 Closed loop against the model itself (dt 0.05, RK4; cube +x, cylinder -y, sphere at 135
 deg, cube at 45 deg; 0.1 m goals, 1 kg, mu 0.1; 60 solves each, statistics of the 236 warm
 solves; CPU ms, one process; settle = last time |e| > 1 mm):
