@@ -205,7 +205,8 @@ def cmd_train(args) -> int:
     overrides = {k: v for k, v in (("timesteps", args.timesteps), ("workers", args.workers),
                                    ("seed", args.seed),
                                    ("max_wall_minutes", args.max_minutes),
-                                   ("episode_seconds", args.episode_seconds))
+                                   ("episode_seconds", args.episode_seconds),
+                                   ("reward_w_psi", args.reward_w_psi))
                  if v is not None}
     config = dc.replace(config, **overrides)
     if config.timesteps <= 0 or config.workers <= 0:
@@ -253,6 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--max-minutes", type=float,
                     help="stop after this much wall time (a budget; default: none)")
     tr.add_argument("--episode-seconds", type=float, help="simulated seconds per episode")
+    tr.add_argument("--reward-w-psi", type=float,
+                    help="reward cost of adapting, per logit unit of psi moved from nominal "
+                         "(RewardConfig.w_psi; default 0)")
     tr.add_argument("--out", default="runs/train")
     tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     tr.add_argument("--smoke", action="store_true", help="a tiny end-to-end run (CI)")

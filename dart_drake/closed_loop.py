@@ -217,8 +217,15 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         from dart_drake.rl.env import TrayReward
         reward_config, period = reward
         tray = scenario.tray.size
+        adapter = source if method == "lmpc" else None
+        reference = (None if adapter is None or reward_config.w_psi <= 0 else (
+            adapter.model.nominal_parameters(), adapter.model.psi_max,
+            [adapter.model.parameter_names().index(n) for n in adapter.adapted_names]))
         reward_system = builder.AddNamedSystem("reward", TrayReward(
-            reward_config, period, (tray[0] / 2, tray[1] / 2)))
+            reward_config, period, (tray[0] / 2, tray[1] / 2), reference))
+        if reference is not None:
+            builder.Connect(adapter.GetOutputPort("parameters"),
+                            reward_system.GetInputPort("parameters"))
         builder.Connect(estimator.GetOutputPort("object_state"),
                         reward_system.GetInputPort("object_state"))
         builder.Connect(goal.get_output_port(0), reward_system.GetInputPort("goal"))

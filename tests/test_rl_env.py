@@ -105,3 +105,43 @@ def test_learning_curve_plots_the_rows_with_a_return_and_skips_an_empty_log(tmp_
     csv_path.write_text("time/total_timesteps,rollout/ep_rew_mean\n64,\n128,1.5\n192,2.5\n")
     png = plot_learning_curve(csv_path, tmp_path / "curve.png")
     assert png == tmp_path / "curve.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_reward_charges_the_logit_distance_of_the_adapted_psi_from_nominal():
+    from dart_drake.dynamics.learned import LearnedObjectTrayModel, psi_to_eta
+    model = LearnedObjectTrayModel()
+    nominal, psi_max = model.nominal_parameters(), model.psi_max
+    adapted = [2, 3]  # mu_x, mu_y
+    config = RewardConfig(w_psi=0.5)
+    dut = TrayReward(config, 0.05, (0.2, 0.15), (nominal, psi_max, adapted))
+    plain = TrayReward(RewardConfig(), 0.05, (0.2, 0.15))
+    assert not plain.HasInputPort("parameters")
+    x, goal, u = np.zeros(8), [0.1, 0.0], [0.0, 0.0]
+    psi = nominal.copy()
+    psi[2], psi[3], psi[0] = 0.2, 0.05, 1.5  # entry 0 is not adapted: free
+    eta = psi_to_eta(psi, psi_max)
+    eta0 = psi_to_eta(nominal, psi_max)
+    cost = 0.5 * (abs(eta[2] - eta0[2]) + abs(eta[3] - eta0[3])) * config.scale
+    base = dut.reward(x, goal, u, u)
+    assert base == plain.reward(x, goal, u, u)
+    assert dut.reward(x, goal, u, u, psi) == pytest.approx(base - cost, rel=1e-12)
+    assert dut.reward(x, goal, u, u, nominal) == pytest.approx(base, abs=1e-15)
+    # Through the port, as in the env.
+    context = dut.CreateDefaultContext()
+    for name, value in (("object_state", x), ("goal", goal), ("tilt_command", u),
+                        ("parameters", psi)):
+        dut.GetInputPort(name).FixValue(context, value)
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
+    assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(base - cost)
+
+
+def test_closed_loop_wires_the_adapter_into_the_psi_term():
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.scenario import LoadScenario
+    s = LoadScenario("default")
+    s.station = "gimbal"
+    loop = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(w_psi=0.5), 0.05))
+    reward = loop.diagram.GetSubsystemByName("reward")
+    assert reward.HasInputPort("parameters")
+    loop0 = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(), 0.05))
+    assert not loop0.diagram.GetSubsystemByName("reward").HasInputPort("parameters")

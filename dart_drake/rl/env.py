@@ -30,6 +30,11 @@ class RewardConfig:
     paper's term is ~0 further than ~6 cm from the goal and gives no gradient there), a
     success bonus while within `success_radius` and slow, and a penalty for leaving the tray.
     Authors' values: s_p = s_v = 0.02, w_p 40, w_v 0.1, w_du 10, +20 success, -20 off tray.
+
+    ``w_psi`` (ours, 0 = off) adds -w_psi sum_i |eta_i - eta_nominal_i| over the adapted psi
+    entries (eta = logit(psi / psi_max), the adapter's own coordinates): adapting costs
+    something, so a policy moves psi only where that pays in tracking, and not where the
+    nominal model is already right.
     """
 
     sigma_p: float = 0.02
@@ -42,32 +47,51 @@ class RewardConfig:
     success_speed: float = 0.01
     success_bonus: float = 1.0
     off_tray_penalty: float = 20.0
+    w_psi: float = 0.0
     scale: float = 0.05  # overall scale keeps per-step rewards O(1) for PPO's value net
 
 
 class TrayReward(LeafSystem):
     """The per-env-step reward, held between steps.
 
-    Input ports: ``object_state`` (8), ``goal`` (2), ``tilt_command`` (2).
+    Input ports: ``object_state`` (8), ``goal`` (2), ``tilt_command`` (2), and with
+    ``parameter_reference`` also ``parameters`` (n_psi: the adapter's psi).
     State: [reward, previous command (2)], updated every `period` (one env step).
     Output port: ``reward`` (1).
+
+    Args:
+        config: The reward.
+        period: One env step, s.
+        tray_half_extents: (x, y) half sizes of the tray, m.
+        parameter_reference: (nominal psi, psi_max, adapted indices) for the ``w_psi``
+            term; None leaves the term and the ``parameters`` port out.
     """
 
-    def __init__(self, config: RewardConfig, period: float, tray_half_extents):
+    def __init__(self, config: RewardConfig, period: float, tray_half_extents,
+                 parameter_reference=None):
         super().__init__()
         self._config = config
         self._limits = tuple(tray_half_extents)
         self._x = self.DeclareVectorInputPort("object_state", 8)
         self._goal = self.DeclareVectorInputPort("goal", 2)
         self._u = self.DeclareVectorInputPort("tilt_command", 2)
+        self._psi = None
+        if parameter_reference is not None:
+            from dart_drake.dynamics.learned import psi_to_eta
+            nominal, psi_max, adapted = parameter_reference
+            self._psi_max = np.asarray(psi_max, dtype=float)
+            self._adapted = np.asarray(adapted, dtype=int)
+            self._eta_nominal = psi_to_eta(nominal, self._psi_max)
+            self._psi = self.DeclareVectorInputPort("parameters", len(self._psi_max))
         state = self.DeclareDiscreteState(3)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=period,
                                                 update=self._update)
         self.DeclareVectorOutputPort("reward", 1, lambda c, out: out.SetFromVector(
             c.get_discrete_state(state).value()[:1]), prerequisites_of_calc={self.xd_ticket()})
 
-    def reward(self, x, goal, u, u_prev) -> float:
-        """The reward for state `x`, goal, command `u` after the previous command."""
+    def reward(self, x, goal, u, u_prev, psi=None) -> float:
+        """The reward for state `x`, goal, command `u` after the previous command (and
+        the adapter's `psi`, for the ``w_psi`` term)."""
         c = self._config
         if not np.all(np.isfinite(x)):
             return -c.off_tray_penalty * c.scale
@@ -82,12 +106,18 @@ class TrayReward(LeafSystem):
             r += c.success_bonus
         if abs(x[0]) > self._limits[0] or abs(x[1]) > self._limits[1]:
             r -= c.off_tray_penalty
+        if psi is not None and self._psi is not None and c.w_psi > 0:
+            from dart_drake.dynamics.learned import psi_to_eta
+            i = self._adapted
+            r -= c.w_psi * float(np.abs(psi_to_eta(np.asarray(psi, float), self._psi_max)[i]
+                                        - self._eta_nominal[i]).sum())
         return r * c.scale
 
     def _update(self, context, discrete_state):
         state = context.get_discrete_state_vector().value()
         u = self._u.Eval(context)
-        r = self.reward(self._x.Eval(context), self._goal.Eval(context), u, state[1:3])
+        psi = self._psi.Eval(context) if self._psi is not None else None
+        r = self.reward(self._x.Eval(context), self._goal.Eval(context), u, state[1:3], psi)
         discrete_state.set_value(np.r_[r, u])
 
 

@@ -22,6 +22,7 @@ class TrainConfig:
 
     ``max_wall_minutes`` > 0 stops training at the first rollout boundary after that much
     wall time (whatever ``timesteps`` says): a budget that holds on a loaded machine too.
+    ``reward_w_psi`` is the reward's cost of adapting (`RewardConfig.w_psi`).
     """
 
     timesteps: int = 200_000
@@ -43,6 +44,7 @@ class TrainConfig:
     episode_seconds: float = 6.0
     progress_bar: bool = True
     max_wall_minutes: float = 0.0
+    reward_w_psi: float = 0.0
 
 
 def smoke_config() -> TrainConfig:
@@ -52,14 +54,16 @@ def smoke_config() -> TrainConfig:
                        episode_seconds=0.8, progress_bar=False)
 
 
-def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file):
+def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
+                 w_psi: float = 0.0):
     def _init():
         from stable_baselines3.common.monitor import Monitor
 
-        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
+        from dart_drake.rl.env import RewardConfig, TrainingEnvConfig, make_training_env
         from dart_drake.scenario import LoadScenario
         base = LoadScenario(scenario_file)
-        env = make_training_env(base, TrainingEnvConfig(episode_seconds=episode_seconds))
+        env = make_training_env(base, TrainingEnvConfig(
+            episode_seconds=episode_seconds, reward=RewardConfig(w_psi=w_psi)))
         env.reset(seed=seed + 1000 * rank)
         return Monitor(env)
     return _init
@@ -127,11 +131,11 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     except OSError as e:
         raise ConfigError(f"cannot create {str(out_dir)!r}: {e}") from e
     torch.set_num_threads(1)
-    fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file)
-           for i in range(config.workers)]
+    fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file,
+                        config.reward_w_psi) for i in range(config.workers)]
     vec = SubprocVecEnv(fns, start_method="spawn") if config.workers > 1 else DummyVecEnv(fns)
     eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, config.episode_seconds,
-                                         scenario_file)])
+                                         scenario_file, config.reward_w_psi)])
     checkpoints = out_dir / "checkpoints"
     latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
                     key=lambda p: int(p.stem.split("_")[-2])) if resume else []
