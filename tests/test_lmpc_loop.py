@@ -51,3 +51,30 @@ def test_lmpc_is_deterministic_with_a_fixed_seed():
     assert not np.array_equal(first["object_state"], other["object_state"])
     # psi moved, so the policy is part of what was reproduced.
     assert not np.allclose(first["parameters"][0], first["parameters"][-1])
+
+
+def test_the_alternative_v4_policy_fits_its_preset_and_runs():
+    """assets/policies/lmpc_v4/ (prediction-error observation, friction entries adapted)
+    loads into the adapter of its preset, and not into the default adapter."""
+    import pytest
+
+    from dart_drake.rl.policy import PolicyError
+    from dart_drake.systems.ppo_adapter import PpoParameterAdapter
+    path = default_policy_path().parent / "lmpc_v4" / "lmpc_policy.pt"
+    policy = load_policy(path)
+    assert policy.parameter_names == ("mu_x", "mu_y") and policy.obs_dim == 58
+    assert (path.parent / "MODEL_CARD.md").exists()
+    from dart_drake.closed_loop import MakeMpcModel
+    for name in ("lmpc_v4", "unknown_friction_lmpc_v4"):
+        s = LoadScenario(name)
+        PpoParameterAdapter(MakeMpcModel(s, "lmpc"), s.ppo_adapter, policy)
+    default = LoadScenario("default")
+    with pytest.raises(PolicyError, match="obs_dim 58"):
+        PpoParameterAdapter(MakeMpcModel(default, "lmpc"), default.ppo_adapter, policy)
+    s = _scenario("gimbal", 1.0)
+    s.ppo_adapter = LoadScenario("lmpc_v4").ppo_adapter
+    log = run_episode(s, "lmpc", policy=path)
+    assert log.status == "ok"
+    # Only the two friction entries moved.
+    moved = np.any(log.parameters != log.parameters[0], axis=0)
+    assert list(np.nonzero(moved)[0]) == [2, 3]

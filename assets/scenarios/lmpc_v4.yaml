@@ -1,0 +1,8 @@
+# The default scenario with the adapter settings of the alternative LMPC policy
+# assets/policies/lmpc_v4/ (its MODEL_CARD.md): the observation holds the model's one-step
+# velocity prediction error (layout v2) and only the friction entries are adapted.
+#   dart-drake run --method lmpc --scenario lmpc_v4 --policy assets/policies/lmpc_v4/lmpc_policy.pt
+base: default
+ppo_adapter:
+  prediction_error: true
+  adapted: [mu_x, mu_y]

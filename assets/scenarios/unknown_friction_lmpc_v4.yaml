@@ -1,0 +1,6 @@
+# unknown_friction (the MPC's nominal model assumes mu = 0.1 for every object) with the
+# adapter settings of assets/policies/lmpc_v4/: the setting that policy is evaluated in.
+base: unknown_friction
+ppo_adapter:
+  prediction_error: true
+  adapted: [mu_x, mu_y]
