@@ -16,6 +16,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from dart_drake.dynamics.learned import psi_to_eta
 from dart_drake.scenario import Scenario
 
 SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
@@ -77,7 +78,6 @@ class TrayReward(LeafSystem):
         self._u = self.DeclareVectorInputPort("tilt_command", 2)
         self._psi = None
         if parameter_reference is not None:
-            from dart_drake.dynamics.learned import psi_to_eta
             nominal, psi_max, adapted = parameter_reference
             self._psi_max = np.asarray(psi_max, dtype=float)
             self._adapted = np.asarray(adapted, dtype=int)
@@ -107,7 +107,6 @@ class TrayReward(LeafSystem):
         if abs(x[0]) > self._limits[0] or abs(x[1]) > self._limits[1]:
             r -= c.off_tray_penalty
         if psi is not None and self._psi is not None and c.w_psi > 0:
-            from dart_drake.dynamics.learned import psi_to_eta
             i = self._adapted
             r -= c.w_psi * float(np.abs(psi_to_eta(np.asarray(psi, float), self._psi_max)[i]
                                         - self._eta_nominal[i]).sum())

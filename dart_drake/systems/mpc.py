@@ -72,9 +72,9 @@ file), 64 of the 79 solves take 2 iterations (8.7 ms median). The transition con
 2-iteration solves' time (27% of all), so even a free constraint leaves ~7 ms at the
 median; `bench mpc --station dual_arm --seconds 5` on the first 100 solve instants
 (more transient ones): 10.3 ms median, 7.8 ms median outside the constraint, share 0.35.
-Its batch width is
-not what costs: leaving P out of the finite differences (21 instead of 33 points per knot,
-41 for LMPC's 10 parameters) changed the replayed median by < 2% (8.27 vs 8.34 ms PMPC,
+Its batch width is not what costs: leaving P out of the finite differences (21 instead of
+33 points per knot, 41 for LMPC's 10 parameters) changed the replayed median by < 2%
+(8.27 vs 8.34 ms PMPC,
 11.4 vs 11.7 ms LMPC): numpy's per-operation overhead dominates. The rest is Ipopt and
 SPRAL, the wheel's only linear solver (``linear_solver mumps`` is rejected), and SPRAL's
 dense kernels in the wheel are slow: a native profile (py-spy --native) of a small LQ
