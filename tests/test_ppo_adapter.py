@@ -566,3 +566,29 @@ def test_prediction_error_layout_is_part_of_the_policy_contract(tmp_path, model)
         PpoAdapterConfig(prediction_error="yes")
     with pytest.raises(ValueError, match="prediction_error_scale must be > 0"):
         PpoAdapterConfig(prediction_error_scale=0.0)
+
+
+def test_prediction_error_restarts_at_zero_after_a_skipped_update(model):
+    """A skipped update (non-finite input) leaves no state one period old to predict from:
+    the next frame's error is 0, and the one after is a real one-period error again."""
+    seen = []
+
+    def recording_policy(obs):
+        seen.append(np.array(obs))
+        return np.zeros(N_PSI)
+
+    dut = PpoParameterAdapter(model, PpoAdapterConfig(prediction_error=True), recording_policy)
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    step(dut, context)
+    X1 = X0 + np.array([0.0, 0.0, 0.03, 0.01, 0.0, 0.0, 0.0, 0.0])
+    fix_inputs(dut, context, X=np.full(8, np.nan))
+    step(dut, context)  # skipped
+    assert dut.GetOutputPort("diagnostics").Eval(context)[1] == 1
+    assert len(seen) == 1
+    fix_inputs(dut, context, X=X1)
+    step(dut, context)
+    np.testing.assert_array_equal(seen[1][46:48], [0.0, 0.0])
+    fix_inputs(dut, context, X=X1 + np.array([0, 0, 0.02, 0, 0, 0, 0, 0]))
+    step(dut, context)
+    assert np.all(np.abs(seen[2][46:48]) > 0.1)

@@ -175,7 +175,7 @@ class PpoParameterAdapter(LeafSystem):
         1 ``history`` (F H, F = ``config.frame_size``): the last H frames, oldest first.
         2 ``counters`` (2): num_updates, num_skipped.
         3 ``previous_state`` (8): the object state at the last update (used only with
-            ``prediction_error``).
+            ``prediction_error``; NaN after a skipped update, and the next error is 0).
 
     Output ports:
         parameters (n_psi): psi (held state), for the MPC's parameter input.
@@ -359,15 +359,17 @@ class PpoParameterAdapter(LeafSystem):
         return np.concatenate([frame, np.clip(error, -bound, bound)])
 
     def _observation(self, context):
-        """(obs, new history, inputs finite) from the current inputs and state."""
+        """(obs, new history, inputs finite, object state) from the current inputs and
+        state."""
         X, goal, u = self._inputs(context)
         counters = context.get_discrete_state(self._counters_index).get_value()
         psi = context.get_discrete_state(self._psi_index).get_value()
         finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(goal)) and
                       np.all(np.isfinite(u)))
         error = None
-        if self._config.prediction_error and counters[0] > 0 and finite:
-            X_prev = context.get_discrete_state(self._previous_index).get_value()
+        X_prev = context.get_discrete_state(self._previous_index).get_value()
+        if (self._config.prediction_error and counters[0] > 0 and finite
+                and np.all(np.isfinite(X_prev))):
             error = self.prediction_error(X_prev, X, u, psi)
         frame = self._frame(X, goal, u, error)
         H, F = self._config.history, self._frame_size
@@ -377,7 +379,7 @@ class PpoParameterAdapter(LeafSystem):
             stored = context.get_discrete_state(self._history_index).get_value()
             history = np.concatenate([stored[F:], frame])
         obs = np.concatenate([history, 2.0 * psi / self._psi_max - 1.0])
-        return obs, history, finite
+        return obs, history, finite, X
 
     def _calc_observation(self, context, output):
         output.SetFromVector(self._observation(context)[0])
@@ -394,11 +396,15 @@ class PpoParameterAdapter(LeafSystem):
     def _update(self, context, discrete_state):
         c = self._config
         counters = np.array(context.get_discrete_state(self._counters_index).get_value())
-        obs, history, finite = self._observation(context)
+        obs, history, finite, X = self._observation(context)
         action = self._action(context, obs) if finite else None
         if action is None or not np.all(np.isfinite(action)):
             counters[1] += 1.0
             discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
+            # The stored state is now more than one update period old: the next prediction
+            # error would compare against the wrong interval, so it reads 0 instead.
+            discrete_state.get_mutable_vector(self._previous_index).SetFromVector(
+                np.full(NUM_STATES, np.nan))
             return
         psi = np.array(context.get_discrete_state(self._psi_index).get_value())
         d_eta = np.zeros(self._n)
@@ -411,5 +417,4 @@ class PpoParameterAdapter(LeafSystem):
         discrete_state.get_mutable_vector(self._psi_index).SetFromVector(psi_new)
         discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
         discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
-        discrete_state.get_mutable_vector(self._previous_index).SetFromVector(
-            self._inputs(context)[0])
+        discrete_state.get_mutable_vector(self._previous_index).SetFromVector(X)
