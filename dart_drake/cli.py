@@ -206,7 +206,8 @@ def cmd_train(args) -> int:
                                    ("seed", args.seed),
                                    ("max_wall_minutes", args.max_minutes),
                                    ("episode_seconds", args.episode_seconds),
-                                   ("reward_w_psi", args.reward_w_psi))
+                                   ("reward_w_psi", args.reward_w_psi),
+                                   ("reward_w_fine", args.reward_w_fine))
                  if v is not None}
     config = dc.replace(config, **overrides)
     if config.timesteps <= 0 or config.workers <= 0:
@@ -257,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--reward-w-psi", type=float,
                     help="reward cost of adapting, per logit unit of psi moved from nominal "
                          "(RewardConfig.w_psi; default 0)")
+    tr.add_argument("--reward-w-fine", type=float,
+                    help="weight of the reward's 5 mm-wide precision term around the goal "
+                         "(RewardConfig.w_fine; default 0)")
     tr.add_argument("--out", default="runs/train")
     tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     tr.add_argument("--smoke", action="store_true", help="a tiny end-to-end run (CI)")

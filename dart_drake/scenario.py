@@ -337,9 +337,11 @@ def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
         if filename is None:
             filename = "default"
         path = Path(filename)
-        if not path.suffix and not path.exists():
+        if not path.suffix and not path.is_file():
+            # A preset name; a folder of the same name in the working directory (a run's
+            # output, say) does not shadow it.
             path = scenarios_dir() / f"{filename}.yaml"
-        if not path.exists():
+        if not path.is_file():
             raise ConfigError(f"scenario file not found: {str(filename)!r}")
         data = path.read_text()
         where = str(path)

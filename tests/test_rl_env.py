@@ -135,6 +135,45 @@ def test_reward_charges_the_logit_distance_of_the_adapted_psi_from_nominal():
     assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(base - cost)
 
 
+def test_reward_fine_term_adds_a_5mm_wide_gaussian_only_when_weighted():
+    x, goal, u = np.zeros(8), [0.1, 0.0], [0.0, 0.0]
+    plain = TrayReward(RewardConfig(), 0.05, (0.2, 0.15))
+    config = RewardConfig(w_fine=20.0)
+    fine = TrayReward(config, 0.05, (0.2, 0.15))
+    for d in (0.0, 0.003, 0.006, 0.05):
+        x[0] = 0.1 + d
+        extra = 20.0 * math.exp(-d**2 / (2 * 0.005**2)) * config.scale
+        assert fine.reward(x, goal, u, u) == pytest.approx(plain.reward(x, goal, u, u) + extra,
+                                                           rel=1e-12, abs=1e-15)
+    # The point of the term: 3 mm pays clearly more than 6 mm, where the paper's terms
+    # (plus our distance shaping) differ by ~6 %.
+    x[0] = 0.103
+    r3 = fine.reward(x, goal, u, u), plain.reward(x, goal, u, u)
+    x[0] = 0.106
+    r6 = fine.reward(x, goal, u, u), plain.reward(x, goal, u, u)
+    assert r3[1] / r6[1] < 1.07 and r3[0] - r6[0] > 3 * (r3[1] - r6[1])
+
+
+def test_training_workers_get_the_reward_weights(monkeypatch):
+    import dart_drake.rl.env as env_module
+    from dart_drake.rl.train import _make_env_fn
+    seen = []
+
+    class _Env:
+        def reset(self, seed=None):
+            seen.append(seed)
+
+    def fake_make_training_env(base, config):
+        seen.append(config)
+        return _Env()
+    monkeypatch.setattr(env_module, "make_training_env", fake_make_training_env)
+    monkeypatch.setattr("stable_baselines3.common.monitor.Monitor", lambda env: env)
+    _make_env_fn(1, 5, 2.5, "default", w_psi=0.7, w_fine=12.0)()
+    config, seed = seen
+    assert config.reward.w_psi == 0.7 and config.reward.w_fine == 12.0
+    assert config.episode_seconds == 2.5 and seed == 1005
+
+
 def test_closed_loop_wires_the_adapter_into_the_psi_term():
     from dart_drake.closed_loop import MakeClosedLoop
     from dart_drake.scenario import LoadScenario

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, LoadScenario, Scenario, reachable_half_extents
+from dart_drake.scenario import (
+    DumpScenario,
+    LoadScenario,
+    Scenario,
+    reachable_half_extents,
+    scenarios_dir,
+)
 
 
 @pytest.mark.parametrize("name", ["default", "paper"])
@@ -55,6 +61,15 @@ def test_bad_yaml_names_the_bad_value(text, needle):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         LoadScenario(tmp_path / "nope.yaml")
+
+
+def test_a_folder_named_like_a_preset_does_not_shadow_it(tmp_path, monkeypatch):
+    (tmp_path / "paper").mkdir()  # e.g. a run's output folder
+    monkeypatch.chdir(tmp_path)
+    assert (DumpScenario(LoadScenario("paper"))
+            == DumpScenario(LoadScenario(scenarios_dir() / "paper.yaml")))
+    with pytest.raises(ConfigError, match="not found"):
+        LoadScenario(tmp_path / "paper")  # A folder is not a scenario file.
 
 
 def test_reachable_area_accounts_for_the_footprint():

@@ -32,6 +32,11 @@ class RewardConfig:
     success bonus while within `success_radius` and slow, and a penalty for leaving the tray.
     Authors' values: s_p = s_v = 0.02, w_p 40, w_v 0.1, w_du 10, +20 success, -20 off tray.
 
+    ``w_fine`` (ours, 0 = off) adds w_fine exp(-|p - p*|^2 / 2 sigma_fine^2): with
+    s_p = 2 cm the paper's term differs by only ~3 % between 3 mm and 6 mm from the goal, so
+    a policy gains next to nothing by the last few millimetres of steady-state error; a
+    5 mm-wide term makes them pay.
+
     ``w_psi`` (ours, 0 = off) adds -w_psi sum_i |eta_i - eta_nominal_i| over the adapted psi
     entries (eta = logit(psi / psi_max), the adapter's own coordinates): adapting costs
     something, so a policy moves psi only where that pays in tracking, and not where the
@@ -49,6 +54,8 @@ class RewardConfig:
     success_bonus: float = 1.0
     off_tray_penalty: float = 20.0
     w_psi: float = 0.0
+    w_fine: float = 0.0
+    sigma_fine: float = 0.005
     scale: float = 0.05  # overall scale keeps per-step rewards O(1) for PPO's value net
 
 
@@ -102,6 +109,8 @@ class TrayReward(LeafSystem):
             c.w_p + c.w_v * math.exp(-speed2 / (2 * c.sigma_v**2)))
         r -= c.w_du * float(np.abs(np.asarray(u) - np.asarray(u_prev)).sum())
         r -= c.w_dist * math.sqrt(dist2)
+        if c.w_fine > 0:
+            r += c.w_fine * math.exp(-dist2 / (2 * c.sigma_fine**2))
         if dist2 <= c.success_radius**2 and speed2 <= c.success_speed**2:
             r += c.success_bonus
         if abs(x[0]) > self._limits[0] or abs(x[1]) > self._limits[1]:
