@@ -207,7 +207,8 @@ def cmd_train(args) -> int:
                                    ("max_wall_minutes", args.max_minutes),
                                    ("episode_seconds", args.episode_seconds),
                                    ("reward_w_psi", args.reward_w_psi),
-                                   ("reward_w_fine", args.reward_w_fine))
+                                   ("reward_w_fine", args.reward_w_fine),
+                                   ("reward_w_fit", args.reward_w_fit))
                  if v is not None}
     config = dc.replace(config, **overrides)
     if config.timesteps <= 0 or config.workers <= 0:
@@ -261,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--reward-w-fine", type=float,
                     help="weight of the reward's 5 mm-wide precision term around the goal "
                          "(RewardConfig.w_fine; default 0)")
+    tr.add_argument("--reward-w-fit", type=float,
+                    help="reward cost per m/s of the adapted model's one-step velocity "
+                         "prediction error (RewardConfig.w_fit; default 0)")
     tr.add_argument("--out", default="runs/train")
     tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
     tr.add_argument("--smoke", action="store_true", help="a tiny end-to-end run (CI)")

@@ -218,11 +218,13 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         reward_config, period = reward
         tray = scenario.tray.size
         adapter = source if method == "lmpc" else None
-        reference = (None if adapter is None or reward_config.w_psi <= 0 else (
+        uses_psi = reward_config.w_psi > 0 or reward_config.w_fit > 0
+        reference = (None if adapter is None or not uses_psi else (
             adapter.model.nominal_parameters(), adapter.model.psi_max,
             [adapter.model.parameter_names().index(n) for n in adapter.adapted_names]))
+        predictor = adapter.prediction_error if adapter is not None else None
         reward_system = builder.AddNamedSystem("reward", TrayReward(
-            reward_config, period, (tray[0] / 2, tray[1] / 2), reference))
+            reward_config, period, (tray[0] / 2, tray[1] / 2), reference, predictor))
         if reference is not None:
             builder.Connect(adapter.GetOutputPort("parameters"),
                             reward_system.GetInputPort("parameters"))

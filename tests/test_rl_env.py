@@ -49,7 +49,9 @@ def test_reward_system_holds_the_value_and_the_previous_command():
     context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
     expected = dut.reward(x, [0.1, 0.0], [0.2, 0.0], [0.0, 0.0])
     assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(expected)
-    np.testing.assert_array_equal(context.get_discrete_state_vector().value()[1:], [0.2, 0])
+    state = context.get_discrete_state_vector().value()
+    np.testing.assert_array_equal(state[1:3], [0.2, 0])  # the previous command
+    np.testing.assert_array_equal(state[3:], x)  # the previous object state (w_fit)
 
 
 def test_domain_randomisation_covers_the_grid_and_goals_stay_on_the_tray():
@@ -156,7 +158,7 @@ def test_reward_fine_term_adds_a_5mm_wide_gaussian_only_when_weighted():
 
 def test_training_workers_get_the_reward_weights(monkeypatch):
     import dart_drake.rl.env as env_module
-    from dart_drake.rl.train import _make_env_fn
+    from dart_drake.rl.train import TrainConfig, _make_env_fn
     seen = []
 
     class _Env:
@@ -168,9 +170,10 @@ def test_training_workers_get_the_reward_weights(monkeypatch):
         return _Env()
     monkeypatch.setattr(env_module, "make_training_env", fake_make_training_env)
     monkeypatch.setattr("stable_baselines3.common.monitor.Monitor", lambda env: env)
-    _make_env_fn(1, 5, 2.5, "default", w_psi=0.7, w_fine=12.0)()
+    weights = TrainConfig(reward_w_psi=0.7, reward_w_fine=12.0, reward_w_fit=300.0)
+    _make_env_fn(1, 5, 2.5, "default", weights.reward_weights())()
     config, seed = seen
-    assert config.reward.w_psi == 0.7 and config.reward.w_fine == 12.0
+    assert (config.reward.w_psi, config.reward.w_fine, config.reward.w_fit) == (0.7, 12, 300)
     assert config.episode_seconds == 2.5 and seed == 1005
 
 
@@ -184,3 +187,45 @@ def test_closed_loop_wires_the_adapter_into_the_psi_term():
     assert reward.HasInputPort("parameters")
     loop0 = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(), 0.05))
     assert not loop0.diagram.GetSubsystemByName("reward").HasInputPort("parameters")
+
+
+def test_reward_fit_term_charges_the_adapted_models_one_step_prediction_error():
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.scenario import LoadScenario
+    s = LoadScenario("default")
+    s.station = "gimbal"
+    config = RewardConfig(w_fit=300.0)
+    loop = MakeClosedLoop(s, "lmpc", external_action=True, reward=(config, 0.05))
+    adapter = loop.diagram.GetSubsystemByName("ppo_adapter")
+    dut = loop.diagram.GetSubsystemByName("reward")
+    assert dut.HasInputPort("parameters")  # wired to the adapter's psi
+    model = adapter.model
+    nominal = model.nominal_parameters()
+    psi = nominal.copy()
+    psi[2] = psi[3] = 0.01  # a slippery model...
+    x_prev = np.zeros(8)
+    x_prev[4], x_prev[5] = 0.05, 0.0  # ...of an object at rest on a tray tilted 0.05 rad
+    x = x_prev.copy()  # ...that stays at rest (so the model mispredicts).
+    goal, u = [0.1, 0.0], [0.05, 0.0]
+    error = adapter.prediction_error(x_prev, x, u, psi)
+    assert np.linalg.norm(error) > 0.01  # the slippery model slides
+    plain = TrayReward(RewardConfig(), 0.05, (0.2, 0.15))
+    base = plain.reward(x, goal, u, u)
+    expected = base - 300.0 * np.linalg.norm(error) * config.scale
+    assert dut.reward(x, goal, u, u, psi, x_prev) == pytest.approx(expected, rel=1e-12)
+    assert dut.reward(x, goal, u, u, psi) == pytest.approx(base)  # no previous state
+    assert dut.reward(x, goal, u, u, psi, np.full(8, np.nan)) == pytest.approx(base)
+    # Through the ports and the state: the first step has no previous state (term 0), the
+    # second charges the error from the state the first one stored.
+    context = dut.CreateDefaultContext()
+    for name, value in (("object_state", x_prev), ("goal", goal), ("tilt_command", u),
+                        ("parameters", psi)):
+        dut.GetInputPort(name).FixValue(context, value)
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
+    assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(
+        plain.reward(x_prev, goal, u, [0.0, 0.0]))  # the initial previous command is 0
+    dut.GetInputPort("object_state").FixValue(context, x)
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
+    assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(expected)
+    with pytest.raises(ValueError, match="w_fit"):
+        TrayReward(config, 0.05, (0.2, 0.15))  # nothing to predict with

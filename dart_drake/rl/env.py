@@ -37,6 +37,15 @@ class RewardConfig:
     a policy gains next to nothing by the last few millimetres of steady-state error; a
     5 mm-wide term makes them pay.
 
+    ``w_fit`` (ours, 0 = off) adds -w_fit |v - v_model| (m/s): the error of the adapted
+    model's one-step prediction of the object velocity over the env step just ended (from
+    the state at its start, the command, and the psi in force; the adapter's own
+    `PpoParameterAdapter.prediction_error`). It rewards the policy for what an adaptive law
+    does, making the model fit the object, with immediate credit: the psi an action sets is
+    scored one step later. A friction biased away from the true one shows up here (a model
+    that slides when the object sticks, or sticks when it slides) well before it costs
+    tracking.
+
     ``w_psi`` (ours, 0 = off) adds -w_psi sum_i |eta_i - eta_nominal_i| over the adapted psi
     entries (eta = logit(psi / psi_max), the adapter's own coordinates): adapting costs
     something, so a policy moves psi only where that pays in tracking, and not where the
@@ -55,6 +64,7 @@ class RewardConfig:
     off_tray_penalty: float = 20.0
     w_psi: float = 0.0
     w_fine: float = 0.0
+    w_fit: float = 0.0
     sigma_fine: float = 0.005
     scale: float = 0.05  # overall scale keeps per-step rewards O(1) for PPO's value net
 
@@ -64,7 +74,8 @@ class TrayReward(LeafSystem):
 
     Input ports: ``object_state`` (8), ``goal`` (2), ``tilt_command`` (2), and with
     ``parameter_reference`` also ``parameters`` (n_psi: the adapter's psi).
-    State: [reward, previous command (2)], updated every `period` (one env step).
+    State: [reward, previous command (2), object state at the previous step (8; NaN
+    before the first)], updated every `period` (one env step).
     Output port: ``reward`` (1).
 
     Args:
@@ -72,11 +83,13 @@ class TrayReward(LeafSystem):
         period: One env step, s.
         tray_half_extents: (x, y) half sizes of the tray, m.
         parameter_reference: (nominal psi, psi_max, adapted indices) for the ``w_psi``
-            term; None leaves the term and the ``parameters`` port out.
+            and ``w_fit`` terms; None leaves them and the ``parameters`` port out.
+        predictor: ``(X_prev, X, u, psi) -> (2,)`` velocity prediction error over one
+            step (the adapter's ``prediction_error``), for the ``w_fit`` term.
     """
 
     def __init__(self, config: RewardConfig, period: float, tray_half_extents,
-                 parameter_reference=None):
+                 parameter_reference=None, predictor=None):
         super().__init__()
         self._config = config
         self._limits = tuple(tray_half_extents)
@@ -84,21 +97,26 @@ class TrayReward(LeafSystem):
         self._goal = self.DeclareVectorInputPort("goal", 2)
         self._u = self.DeclareVectorInputPort("tilt_command", 2)
         self._psi = None
+        self._predictor = predictor
+        if config.w_fit > 0 and (predictor is None or parameter_reference is None):
+            raise ValueError("RewardConfig.w_fit > 0 needs a predictor and the parameter "
+                             "reference (the adapter's psi)")
         if parameter_reference is not None:
             nominal, psi_max, adapted = parameter_reference
             self._psi_max = np.asarray(psi_max, dtype=float)
             self._adapted = np.asarray(adapted, dtype=int)
             self._eta_nominal = psi_to_eta(nominal, self._psi_max)
             self._psi = self.DeclareVectorInputPort("parameters", len(self._psi_max))
-        state = self.DeclareDiscreteState(3)
+        state = self.DeclareDiscreteState(np.r_[0.0, 0.0, 0.0, np.full(8, np.nan)])
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=period, offset_sec=period,
                                                 update=self._update)
         self.DeclareVectorOutputPort("reward", 1, lambda c, out: out.SetFromVector(
             c.get_discrete_state(state).value()[:1]), prerequisites_of_calc={self.xd_ticket()})
 
-    def reward(self, x, goal, u, u_prev, psi=None) -> float:
+    def reward(self, x, goal, u, u_prev, psi=None, x_prev=None) -> float:
         """The reward for state `x`, goal, command `u` after the previous command (and
-        the adapter's `psi`, for the ``w_psi`` term)."""
+        the adapter's `psi`, for the ``w_psi`` term, and the state one step ago, for the
+        ``w_fit`` term: none or NaN gives that term 0)."""
         c = self._config
         if not np.all(np.isfinite(x)):
             return -c.off_tray_penalty * c.scale
@@ -119,14 +137,20 @@ class TrayReward(LeafSystem):
             i = self._adapted
             r -= c.w_psi * float(np.abs(psi_to_eta(np.asarray(psi, float), self._psi_max)[i]
                                         - self._eta_nominal[i]).sum())
+        if (c.w_fit > 0 and psi is not None and x_prev is not None
+                and np.all(np.isfinite(x_prev))):
+            error = self._predictor(np.asarray(x_prev, float), np.asarray(x, float),
+                                    np.asarray(u, float), np.asarray(psi, float))
+            r -= c.w_fit * float(np.linalg.norm(error))
         return r * c.scale
 
     def _update(self, context, discrete_state):
         state = context.get_discrete_state_vector().value()
         u = self._u.Eval(context)
         psi = self._psi.Eval(context) if self._psi is not None else None
-        r = self.reward(self._x.Eval(context), self._goal.Eval(context), u, state[1:3], psi)
-        discrete_state.set_value(np.r_[r, u])
+        x = np.asarray(self._x.Eval(context), dtype=float)
+        r = self.reward(x, self._goal.Eval(context), u, state[1:3], psi, state[3:11])
+        discrete_state.set_value(np.r_[r, u, x])
 
 
 @dc.dataclass

@@ -22,8 +22,9 @@ class TrainConfig:
 
     ``max_wall_minutes`` > 0 stops training at the first rollout boundary after that much
     wall time (whatever ``timesteps`` says): a budget that holds on a loaded machine too.
-    ``reward_w_psi`` is the reward's cost of adapting (`RewardConfig.w_psi`),
-    ``reward_w_fine`` the weight of its 5 mm-wide precision term (`RewardConfig.w_fine`).
+    ``reward_w_psi``, ``reward_w_fine`` and ``reward_w_fit`` are the reward's cost of
+    adapting, the weight of its 5 mm-wide precision term and its cost of the model's
+    prediction error (`RewardConfig.w_psi`, ``w_fine``, ``w_fit``; 0 = off).
     """
 
     timesteps: int = 200_000
@@ -47,6 +48,12 @@ class TrainConfig:
     max_wall_minutes: float = 0.0
     reward_w_psi: float = 0.0
     reward_w_fine: float = 0.0
+    reward_w_fit: float = 0.0
+
+    def reward_weights(self) -> dict:
+        """The `RewardConfig` fields this run sets."""
+        return {"w_psi": self.reward_w_psi, "w_fine": self.reward_w_fine,
+                "w_fit": self.reward_w_fit}
 
 
 def smoke_config() -> TrainConfig:
@@ -57,7 +64,7 @@ def smoke_config() -> TrainConfig:
 
 
 def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
-                 w_psi: float = 0.0, w_fine: float = 0.0):
+                 reward_weights: dict | None = None):
     def _init():
         from stable_baselines3.common.monitor import Monitor
 
@@ -66,7 +73,7 @@ def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
         base = LoadScenario(scenario_file)
         env = make_training_env(base, TrainingEnvConfig(
             episode_seconds=episode_seconds,
-            reward=RewardConfig(w_psi=w_psi, w_fine=w_fine)))
+            reward=RewardConfig(**(reward_weights or {}))))
         env.reset(seed=seed + 1000 * rank)
         return Monitor(env)
     return _init
@@ -135,12 +142,10 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
         raise ConfigError(f"cannot create {str(out_dir)!r}: {e}") from e
     torch.set_num_threads(1)
     fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file,
-                        config.reward_w_psi, config.reward_w_fine)
-           for i in range(config.workers)]
+                        config.reward_weights()) for i in range(config.workers)]
     vec = SubprocVecEnv(fns, start_method="spawn") if config.workers > 1 else DummyVecEnv(fns)
     eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, config.episode_seconds,
-                                         scenario_file, config.reward_w_psi,
-                                         config.reward_w_fine)])
+                                         scenario_file, config.reward_weights())])
     checkpoints = out_dir / "checkpoints"
     latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
                     key=lambda p: int(p.stem.split("_")[-2])) if resume else []
