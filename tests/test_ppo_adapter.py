@@ -592,3 +592,52 @@ def test_prediction_error_restarts_at_zero_after_a_skipped_update(model):
     fix_inputs(dut, context, X=X1 + np.array([0, 0, 0.02, 0, 0, 0, 0, 0]))
     step(dut, context)
     assert np.all(np.abs(seen[2][46:48]) > 0.1)
+
+
+def test_excitation_dead_zone_holds_psi_only_while_nothing_can_be_learned(model):
+    config = PpoAdapterConfig(smoothing=0.0, excitation_speed=0.01)
+    dut = PpoParameterAdapter(model, config, constant_policy())
+    nominal = model.nominal_parameters()
+    moved = expected_psi(nominal, ACTION32, model.psi_max, 1, smoothing=0.0)[0]
+
+    def run(X, u, updates):
+        context = dut.CreateDefaultContext()
+        fix_inputs(dut, context, X=X, u=u)
+        psis = []
+        for _ in range(updates):
+            step(dut, context)
+            psis.append(np.array(dut.GetOutputPort("parameters").Eval(context)))
+        return psis, context
+
+    # At rest on a level tray, and predicted at rest: held, though the updates ran.
+    rest = np.r_[0.03, -0.02, np.zeros(6)]
+    psis, context = run(rest, [0.0, 0.0], 3)
+    for psi in psis:
+        np.testing.assert_array_equal(psi, nominal)
+    np.testing.assert_array_equal(dut.GetOutputPort("diagnostics").Eval(context), [3, 0])
+    # At rest on a tray tilted 0.05 rad, below the model's mu 0.1: still predicted at rest.
+    tilted = rest.copy()
+    tilted[4] = 0.05
+    psis, _ = run(tilted, [0.05, 0.0], 3)
+    np.testing.assert_array_equal(psis[-1], nominal)
+    # At rest on a tray tilted 0.2 rad, beyond it: the first update has no error yet (held),
+    # the second sees the model predict sliding that did not happen and moves psi.
+    steep = rest.copy()
+    steep[4] = 0.2
+    error = dut.prediction_error(steep, steep, [0.2, 0.0], nominal)
+    assert np.hypot(*error) > 0.01
+    psis, _ = run(steep, [0.2, 0.0], 2)
+    np.testing.assert_array_equal(psis[0], nominal)
+    np.testing.assert_allclose(psis[1], moved, rtol=1e-14)
+    # A moving object moves psi from the first update on.
+    psis, _ = run(X0, U0, 1)
+    np.testing.assert_allclose(psis[0], moved, rtol=1e-14)
+    # Off (the default): the same rest moves psi.
+    off = PpoParameterAdapter(model, PpoAdapterConfig(smoothing=0.0), constant_policy())
+    context = off.CreateDefaultContext()
+    fix_inputs(off, context, X=rest, u=[0.0, 0.0])
+    step(off, context)
+    np.testing.assert_allclose(off.GetOutputPort("parameters").Eval(context), moved, rtol=1e-14)
+    assert dut.policy_metadata()["info"]["excitation_speed"] == 0.01
+    with pytest.raises(ValueError, match="excitation_speed.*-0.1"):
+        PpoAdapterConfig(excitation_speed=-0.1)

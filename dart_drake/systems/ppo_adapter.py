@@ -90,6 +90,13 @@ class PpoAdapterConfig:
         prediction_error: Add the model's one-step velocity prediction error to every
             frame (observation layout v2, module docstring).
         prediction_error_scale: Es, m/s, divides the prediction error.
+        excitation_speed: > 0: an update holds psi (the action is not applied; the
+            history still advances) while the object's speed on the tray and the model's
+            one-step velocity prediction error (computed whether or not it is observed)
+            are both below this, m/s. An object at rest that the model also predicts at
+            rest carries no information about its parameters, and a policy's bias would
+            otherwise drift psi there (the classical dead-zone against parameter drift in
+            adaptive control). 0 (default) = off.
     """
 
     update_every: int = 8
@@ -106,6 +113,7 @@ class PpoAdapterConfig:
     adapted: list[str] = dataclasses.field(default_factory=list)
     prediction_error: bool = False
     prediction_error_scale: float = 0.02
+    excitation_speed: float = 0.0
 
     def __post_init__(self):
         self.validate()
@@ -126,12 +134,13 @@ class PpoAdapterConfig:
                                  f"{getattr(self, name)!r}")
         for name in ("period", "step_bound", "smoothing", "position_scale", "velocity_scale",
                      "tilt_scale", "tilt_rate_scale", "observation_clip",
-                     "prediction_error_scale"):
+                     "prediction_error_scale", "excitation_speed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value):
                 raise ValueError(f"PpoAdapterConfig.{name} must be a finite number, got {value!r}")
-            if value < 0 or (value == 0 and name not in ("step_bound", "smoothing")):
+            if value < 0 or (value == 0 and name not in ("step_bound", "smoothing",
+                                                         "excitation_speed")):
                 raise ValueError(f"PpoAdapterConfig.{name} must be > 0, got {value!r}")
         if not self.smoothing < 1.0:
             raise ValueError(f"PpoAdapterConfig.smoothing must be < 1, got {self.smoothing!r}")
@@ -293,6 +302,7 @@ class PpoParameterAdapter(LeafSystem):
                 "observation": c.observation_spec(),
                 "info": {"update_every": c.update_every, "period": c.period,
                          "step_bound": c.step_bound, "smoothing": c.smoothing,
+                         "excitation_speed": c.excitation_speed,
                          "state_names": list(STATE_NAMES), "input_names": list(INPUT_NAMES),
                          **info}}
 
@@ -348,6 +358,15 @@ class PpoParameterAdapter(LeafSystem):
                                               params, c.update_period, "rk4")
         return np.asarray(X[2:4], float) - np.array([float(predicted[2]), float(predicted[3])])
 
+    def excited(self, X, error) -> bool:
+        """Whether an update may move psi under ``excitation_speed``: the object moves on
+        the tray or the model mispredicts it (an unknown error, at the first update or
+        after a skipped one, counts as excited only if the object moves)."""
+        v_min = self._config.excitation_speed
+        moving = float(np.hypot(X[2], X[3])) >= v_min
+        mispredicted = error is not None and float(np.hypot(*error)) >= v_min
+        return moving or mispredicted
+
     def _frame(self, X, goal, u, error=None) -> np.ndarray:
         c = self._config
         raw = np.concatenate([X[0:2] - goal, X[2:8], u])
@@ -359,8 +378,8 @@ class PpoParameterAdapter(LeafSystem):
         return np.concatenate([frame, np.clip(error, -bound, bound)])
 
     def _observation(self, context):
-        """(obs, new history, inputs finite, object state) from the current inputs and
-        state."""
+        """(obs, new history, inputs finite, object state, prediction error or None)
+        from the current inputs and state."""
         X, goal, u = self._inputs(context)
         counters = context.get_discrete_state(self._counters_index).get_value()
         psi = context.get_discrete_state(self._psi_index).get_value()
@@ -368,10 +387,12 @@ class PpoParameterAdapter(LeafSystem):
                       np.all(np.isfinite(u)))
         error = None
         X_prev = context.get_discrete_state(self._previous_index).get_value()
-        if (self._config.prediction_error and counters[0] > 0 and finite
+        c = self._config
+        if ((c.prediction_error or c.excitation_speed > 0) and counters[0] > 0 and finite
                 and np.all(np.isfinite(X_prev))):
             error = self.prediction_error(X_prev, X, u, psi)
-        frame = self._frame(X, goal, u, error)
+        observed_error = error if c.prediction_error else None
+        frame = self._frame(X, goal, u, observed_error)
         H, F = self._config.history, self._frame_size
         if counters[0] == 0:
             history = np.tile(frame, H)
@@ -379,7 +400,7 @@ class PpoParameterAdapter(LeafSystem):
             stored = context.get_discrete_state(self._history_index).get_value()
             history = np.concatenate([stored[F:], frame])
         obs = np.concatenate([history, 2.0 * psi / self._psi_max - 1.0])
-        return obs, history, finite, X
+        return obs, history, finite, X, error
 
     def _calc_observation(self, context, output):
         output.SetFromVector(self._observation(context)[0])
@@ -396,7 +417,7 @@ class PpoParameterAdapter(LeafSystem):
     def _update(self, context, discrete_state):
         c = self._config
         counters = np.array(context.get_discrete_state(self._counters_index).get_value())
-        obs, history, finite, X = self._observation(context)
+        obs, history, finite, X, error = self._observation(context)
         action = self._action(context, obs) if finite else None
         if action is None or not np.all(np.isfinite(action)):
             counters[1] += 1.0
@@ -413,6 +434,8 @@ class PpoParameterAdapter(LeafSystem):
         psi_new = psi.copy()  # Entries the policy does not move keep their value exactly.
         i = self._act_idx
         psi_new[i] = c.smoothing * psi[i] + (1.0 - c.smoothing) * target[i]
+        if c.excitation_speed > 0 and not self.excited(X, error):
+            psi_new = psi  # The dead-zone: nothing to learn from, so nothing moves.
         counters[0] += 1.0
         discrete_state.get_mutable_vector(self._psi_index).SetFromVector(psi_new)
         discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
