@@ -1,5 +1,6 @@
 """Tests for dart_drake.systems.ppo_adapter and dart_drake.rl.policy."""
 
+import dataclasses
 import json
 import math
 
@@ -641,3 +642,75 @@ def test_excitation_dead_zone_holds_psi_only_while_nothing_can_be_learned(model)
     assert dut.policy_metadata()["info"]["excitation_speed"] == 0.01
     with pytest.raises(ValueError, match="excitation_speed.*-0.1"):
         PpoAdapterConfig(excitation_speed=-0.1)
+
+
+def _leak_sequence(a, updates, step_bound=0.1, leak=0.1, mu0=0.1):
+    """mu under a constant action with the leak, written out with ``math``."""
+    eta0 = math.log(mu0 / (1.0 - mu0))
+    eta, out = eta0, []
+    for _ in range(updates):
+        eta = eta + step_bound * min(max(a, -1.0), 1.0) - leak * (eta - eta0)
+        out.append(1.0 / (1.0 + math.exp(-eta)))
+    return out
+
+
+def test_leak_holds_a_constant_action_at_a_bounded_offset(model):
+    """With leak, eta_k+1 = eta_k + step_bound a - leak (eta_k - eta_nominal): a constant
+    action settles at eta_nominal + step_bound a / leak instead of integrating to the bound."""
+    names = ["mu_x", "mu_y"]
+    config = PpoAdapterConfig(smoothing=0.0, step_bound=0.1, leak=0.1, adapted=names)
+    action = np.array([0.5, -3.0])  # -3 is clipped to -1
+    dut = PpoParameterAdapter(model, config, constant_policy(action, parameter_names=names))
+    context = dut.CreateDefaultContext()
+    fix_inputs(dut, context)
+    nominal = model.nominal_parameters()
+    i_x, i_y = (model.parameter_names().index(n) for n in names)
+    want_x, want_y = _leak_sequence(0.5, 400), _leak_sequence(-1.0, 400)
+    for k in range(400):
+        step(dut, context)
+        psi = np.array(dut.GetOutputPort("parameters").Eval(context))
+        if k < 5 or k == 399:
+            assert psi[i_x] == pytest.approx(want_x[k], rel=1e-12)
+            assert psi[i_y] == pytest.approx(want_y[k], rel=1e-12)
+        others = np.delete(np.arange(len(psi)), [i_x, i_y])
+        np.testing.assert_array_equal(psi[others], nominal[others])
+        eta = model.to_logit(psi)
+        eta0 = model.to_logit(nominal)
+        assert eta0[i_y] - 1.0 - 1e-12 <= eta[i_y] <= eta0[i_y]
+        assert eta0[i_x] <= eta[i_x] <= eta0[i_x] + 0.5 + 1e-12
+    # The fixed points: eta_nominal + 0.5 and eta_nominal - 1 (mu 0.155 and 0.039).
+    assert psi[i_x] == pytest.approx(1 / (1 + math.exp(-(math.log(1 / 9) + 0.5))), rel=1e-9)
+    assert psi[i_y] == pytest.approx(1 / (1 + math.exp(-(math.log(1 / 9) - 1.0))), rel=1e-9)
+    # Without the leak the same action integrates far beyond (to mu_y = r_min psi_max).
+    free = PpoParameterAdapter(model, dataclasses.replace(config, leak=0.0),
+                               constant_policy(action, parameter_names=names))
+    context = free.CreateDefaultContext()
+    fix_inputs(free, context)
+    for _ in range(400):
+        step(free, context)
+    assert free.GetOutputPort("parameters").Eval(context)[i_y] == pytest.approx(1e-3)
+    for bad in (-0.1, 1.0, math.nan):
+        with pytest.raises(ValueError, match="leak"):
+            PpoAdapterConfig(leak=bad)
+
+
+def test_policy_trained_with_another_update_rule_is_refused(tmp_path, model):
+    names = ["mu_x", "mu_y"]
+    trained = PpoAdapterConfig(smoothing=0.0, step_bound=0.1, leak=0.1, adapted=names,
+                               use_external_action=True)
+    net = PolicyNetwork(OBS_DIM, 2)
+    meta = PpoParameterAdapter(model, trained).policy_metadata(run="unit-test")
+    assert meta["info"]["leak"] == 0.1
+    path = save_policy(tmp_path / "leaky.pt", net, meta)
+    same = dataclasses.replace(trained, use_external_action=False)
+    PpoParameterAdapter(model, same, load_policy(path))  # fits
+    with pytest.raises(PolicyError, match=r"leak 0.1 \(adapter 0.0\)"):
+        PpoParameterAdapter(model, dataclasses.replace(same, leak=0.0), load_policy(path))
+    with pytest.raises(PolicyError, match=r"step_bound 0.1 \(adapter 0.2\).*use the scenario"):
+        PpoParameterAdapter(model, dataclasses.replace(same, step_bound=0.2), load_policy(path))
+    # A policy saved before leak / excitation_speed existed was trained with them off.
+    old = {k: v for k, v in meta["info"].items() if k not in ("leak", "excitation_speed")}
+    old_path = save_policy(tmp_path / "old.pt", net, dict(meta, info=old))
+    PpoParameterAdapter(model, dataclasses.replace(same, leak=0.0), load_policy(old_path))
+    with pytest.raises(PolicyError, match=r"leak 0.0 \(adapter 0.1\)"):
+        PpoParameterAdapter(model, same, load_policy(old_path))

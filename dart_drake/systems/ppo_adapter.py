@@ -33,12 +33,19 @@ Action and update (act_dim = n_psi, or the number of ``adapted`` entries)
 The policy (or, with ``use_external_action``, the ``action`` input) gives a in R^n_psi,
 nominally in [-1, 1]. Every update:
 
-    d_eta  = step_bound * clip(a, -1, 1)
+    d_eta  = step_bound * clip(a, -1, 1) - leak * (eta - eta_nominal)
     target = psi_max sigmoid(clip(logit(clip(psi / psi_max, r_min, 1 - r_min)) + d_eta, ...))
     psi   <- smoothing * psi + (1 - smoothing) * target
 
 (the bounded map of :mod:`dart_drake.dynamics.learned`; the blend is in psi space, so psi
-stays strictly inside (0, psi_max) and eta moves by at most step_bound). A non-finite input
+stays strictly inside (0, psi_max) and the action moves eta by at most step_bound).
+
+``leak`` (0 by default: the paper's rule) is the sigma-modification of robust adaptive
+control: eta relaxes towards its nominal value by that fraction per update, so a constant
+action a holds eta at eta_nominal + step_bound a / leak instead of integrating it. A policy's
+small observation-independent bias then costs a bounded offset, not a drift to the bound, and
+the reachable range is eta_nominal +- step_bound / leak (for mu, nominal 0.1, psi_max 1,
+step_bound 0.1, leak 0.1: 0.039-0.23). A non-finite input
 or action skips the update: psi and the history are held and ``num_skipped`` counts it.
 """
 
@@ -97,6 +104,8 @@ class PpoAdapterConfig:
             rest carries no information about its parameters, and a policy's bias would
             otherwise drift psi there (the classical dead-zone against parameter drift in
             adaptive control). 0 (default) = off.
+        leak: 0 <= leak < 1, fraction of eta - eta_nominal removed per update (the
+            sigma-modification in the module docstring). 0 (default) = off.
     """
 
     update_every: int = 8
@@ -114,6 +123,7 @@ class PpoAdapterConfig:
     prediction_error: bool = False
     prediction_error_scale: float = 0.02
     excitation_speed: float = 0.0
+    leak: float = 0.0
 
     def __post_init__(self):
         self.validate()
@@ -134,16 +144,25 @@ class PpoAdapterConfig:
                                  f"{getattr(self, name)!r}")
         for name in ("period", "step_bound", "smoothing", "position_scale", "velocity_scale",
                      "tilt_scale", "tilt_rate_scale", "observation_clip",
-                     "prediction_error_scale", "excitation_speed"):
+                     "prediction_error_scale", "excitation_speed", "leak"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value):
                 raise ValueError(f"PpoAdapterConfig.{name} must be a finite number, got {value!r}")
             if value < 0 or (value == 0 and name not in ("step_bound", "smoothing",
-                                                         "excitation_speed")):
+                                                         "excitation_speed", "leak")):
                 raise ValueError(f"PpoAdapterConfig.{name} must be > 0, got {value!r}")
-        if not self.smoothing < 1.0:
-            raise ValueError(f"PpoAdapterConfig.smoothing must be < 1, got {self.smoothing!r}")
+        for name in ("smoothing", "leak"):
+            if not getattr(self, name) < 1.0:
+                raise ValueError(f"PpoAdapterConfig.{name} must be < 1, got "
+                                 f"{getattr(self, name)!r}")
+
+    def update_rule(self) -> dict:
+        """The settings that decide what an action does to psi; a policy is trained for
+        these (stored in its metadata ``info``, checked by the adapter)."""
+        return {"update_every": self.update_every, "period": self.period,
+                "step_bound": self.step_bound, "smoothing": self.smoothing,
+                "excitation_speed": self.excitation_speed, "leak": self.leak}
 
     @property
     def update_period(self) -> float:
@@ -226,6 +245,7 @@ class PpoParameterAdapter(LeafSystem):
         self._act_names = tuple(names[i] for i in self._act_idx)
         self._n_act = len(self._act_idx)
         self._psi_max = model.psi_max
+        self._eta_nominal = model.to_logit(model.nominal_parameters())
         self._frame_size = c.frame_size
         self._obs_dim = self._frame_size * c.history + self._n
         self._scales = np.array([c.position_scale] * 2 + [c.velocity_scale] * 2 +
@@ -300,9 +320,7 @@ class PpoParameterAdapter(LeafSystem):
         return {"obs_dim": self._obs_dim, "act_dim": self._n_act,
                 "parameter_names": list(self._act_names),
                 "observation": c.observation_spec(),
-                "info": {"update_every": c.update_every, "period": c.period,
-                         "step_bound": c.step_bound, "smoothing": c.smoothing,
-                         "excitation_speed": c.excitation_speed,
+                "info": {**c.update_rule(),
                          "state_names": list(STATE_NAMES), "input_names": list(INPUT_NAMES),
                          **info}}
 
@@ -335,6 +353,22 @@ class PpoParameterAdapter(LeafSystem):
         if spec is not None and spec != self._config.observation_spec():
             raise PolicyError(f"{where}: trained with observation {spec}, the adapter builds "
                               f"{self._config.observation_spec()}")
+        info = policy.metadata.get("info")
+        if info is None:  # A hand-made handle, not a trained policy: nothing recorded.
+            return
+        # Policies saved before a setting existed were trained with its default (off).
+        defaults = {"excitation_speed": 0.0, "leak": 0.0}
+        mismatched = {}
+        for name, value in self._config.update_rule().items():
+            trained = info.get(name, defaults.get(name))
+            if trained is not None and not math.isclose(float(trained), float(value),
+                                                         rel_tol=1e-9, abs_tol=1e-12):
+                mismatched[name] = (trained, value)
+        if mismatched:
+            detail = ", ".join(f"{name} {trained} (adapter {value})"
+                               for name, (trained, value) in mismatched.items())
+            raise PolicyError(f"{where}: trained with a different update rule: {detail}; "
+                              f"use the scenario it was trained with (its ppo_adapter block)")
 
     # ---- computation -------------------------------------------------------------------
     def _inputs(self, context):
@@ -429,10 +463,16 @@ class PpoParameterAdapter(LeafSystem):
             return
         psi = np.array(context.get_discrete_state(self._psi_index).get_value())
         d_eta = np.zeros(self._n)
-        d_eta[self._act_idx] = c.step_bound * np.clip(action, -1.0, 1.0)
-        target = self._model.logit_step(psi, d_eta, c.step_bound)
-        psi_new = psi.copy()  # Entries the policy does not move keep their value exactly.
         i = self._act_idx
+        d_eta[i] = c.step_bound * np.clip(action, -1.0, 1.0)
+        bound = c.step_bound
+        if c.leak > 0:
+            eta = self._model.to_logit(psi)[i]
+            leak = c.leak * (eta - self._eta_nominal[i])
+            d_eta[i] -= leak
+            bound = c.step_bound + float(np.max(np.abs(leak)))
+        target = self._model.logit_step(psi, d_eta, bound)
+        psi_new = psi.copy()  # Entries the policy does not move keep their value exactly.
         psi_new[i] = c.smoothing * psi[i] + (1.0 - c.smoothing) * target[i]
         if c.excitation_speed > 0 and not self.excited(X, error):
             psi_new = psi  # The dead-zone: nothing to learn from, so nothing moves.
