@@ -2,6 +2,7 @@
 
 
 import numpy as np
+import pytest
 
 from dart_drake.closed_loop import episode_summary, run_episode
 from dart_drake.rl.policy import default_policy_path, load_policy
@@ -36,6 +37,14 @@ def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
     assert psi.shape[1] == 10 and np.all(np.isfinite(psi))
     upper = np.array([2.0, 2.0, 1.0, 1.0, 3.0, 0.5, 20.0, 20.0, 0.5, 1.0])
     assert np.all(psi >= 0.0) and np.all(psi < upper)
+    # The default adapter's leak (0.1, step bound 0.1) keeps the adapted friction within one
+    # logit unit of the nominal mu 0.1 (0.039-0.232); the other entries never move.
+    config = LoadScenario("default").ppo_adapter
+    assert config.leak == 0.1 and config.step_bound == 0.1
+    eta = np.log(psi[:, 2:4] / (1.0 - psi[:, 2:4]))
+    assert np.all(np.abs(eta - np.log(0.1 / 0.9)) <= 1.0 + 1e-9)
+    np.testing.assert_array_equal(np.delete(psi, [2, 3], axis=1),
+                                  np.delete(np.repeat(psi[:1], len(psi), 0), [2, 3], axis=1))
 
 
 def test_lmpc_is_deterministic_with_a_fixed_seed():
@@ -53,28 +62,32 @@ def test_lmpc_is_deterministic_with_a_fixed_seed():
     assert not np.allclose(first["parameters"][0], first["parameters"][-1])
 
 
-def test_the_alternative_v4_policy_fits_its_preset_and_runs():
-    """assets/policies/lmpc_v4/ (prediction-error observation, friction entries adapted)
-    loads into the adapter of its preset, and not into the default adapter."""
-    import pytest
-
+@pytest.mark.parametrize("version,names,obs_dim,refusal,moved", [
+    ("lmpc_v1", ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y"), 50, "obs_dim 50",
+     [0, 1, 2, 3]),
+    ("lmpc_v4", ("mu_x", "mu_y"), 58, r"leak 0.0 \(adapter 0.1\)", [2, 3]),
+])
+def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim, refusal,
+                                                        moved):
+    """assets/policies/lmpc_v1/ and lmpc_v4/ load into the adapters of their presets, and
+    not into the default adapter (v1: observation layout v1; v4: trained without the leak)."""
+    from dart_drake.closed_loop import MakeMpcModel
     from dart_drake.rl.policy import PolicyError
     from dart_drake.systems.ppo_adapter import PpoParameterAdapter
-    path = default_policy_path().parent / "lmpc_v4" / "lmpc_policy.pt"
+    path = default_policy_path().parent / version / "lmpc_policy.pt"
     policy = load_policy(path)
-    assert policy.parameter_names == ("mu_x", "mu_y") and policy.obs_dim == 58
+    assert policy.parameter_names == names and policy.obs_dim == obs_dim
     assert (path.parent / "MODEL_CARD.md").exists()
-    from dart_drake.closed_loop import MakeMpcModel
-    for name in ("lmpc_v4", "unknown_friction_lmpc_v4"):
+    for name in (version, f"unknown_friction_{version}"):
         s = LoadScenario(name)
         PpoParameterAdapter(MakeMpcModel(s, "lmpc"), s.ppo_adapter, policy)
     default = LoadScenario("default")
-    with pytest.raises(PolicyError, match="obs_dim 58"):
+    with pytest.raises(PolicyError, match=refusal):
         PpoParameterAdapter(MakeMpcModel(default, "lmpc"), default.ppo_adapter, policy)
     s = _scenario("gimbal", 1.0)
-    s.ppo_adapter = LoadScenario("lmpc_v4").ppo_adapter
+    s.ppo_adapter = LoadScenario(version).ppo_adapter
     log = run_episode(s, "lmpc", policy=path)
     assert log.status == "ok"
-    # Only the two friction entries moved.
-    moved = np.any(log.parameters != log.parameters[0], axis=0)
-    assert list(np.nonzero(moved)[0]) == [2, 3]
+    # Only the adapted entries moved.
+    changed = np.any(log.parameters != log.parameters[0], axis=0)
+    assert list(np.nonzero(changed)[0]) == moved

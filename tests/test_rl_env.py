@@ -89,9 +89,12 @@ def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     from dart_drake.rl.policy import load_policy
     assert main(["train", "--smoke", "--out", str(tmp_path)]) == 0
     policy = load_policy(tmp_path / "policy.pt")
-    # default.yaml's adapter moves 4 of the 10 psi entries; the observation holds all 10.
-    assert policy.obs_dim == 50 and policy.act_dim == 4
-    assert policy.parameter_names == ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y")
+    # default.yaml's adapter moves the 2 friction entries of the 10; the observation holds
+    # 4 frames of 12 (layout v2: with the prediction error) and all 10 psi entries.
+    assert policy.obs_dim == 58 and policy.act_dim == 2
+    assert policy.parameter_names == ("mu_x", "mu_y")
+    # It records the update rule it was trained with (the default's leak among it).
+    assert policy.metadata["info"]["leak"] == 0.1
     assert (tmp_path / "progress.csv").exists()
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
 

@@ -124,6 +124,30 @@ def test_unwritable_or_incompatible_directory_is_a_config_error(tmp_path, capsys
     assert "seed" in capsys.readouterr().err
 
 
+def test_a_manifest_from_before_a_new_setting_still_matches_its_scenario(tmp_path):
+    """A scenario.yaml written before a setting existed lacks it; read back it gets the
+    setting's default, which its episodes ran with: the sweep resumes. A changed value, or a
+    key that no longer exists, is another scenario."""
+    from dart_drake.evaluation.sweep import _check_resumable, _same_scenario, _write_manifest
+    from dart_drake.scenario import DumpScenario
+    scenario = LoadScenario("lmpc_v1")
+    assert scenario.ppo_adapter.leak == 0.0
+    text = DumpScenario(scenario)
+    older = "\n".join(line for line in text.splitlines() if "leak:" not in line) + "\n"
+    assert older != text and _same_scenario(older, text)
+    assert not _same_scenario(older.replace("step_bound: 0.1", "step_bound: 0.2"), text)
+    assert not _same_scenario(older.replace("step_bound:", "step_size:"), text)
+    # The default's leak is 0.1: a manifest without it is not the default scenario.
+    assert not _same_scenario(older, DumpScenario(LoadScenario("default")))
+    out = tmp_path / "s"
+    out.mkdir()
+    config = _tiny(out)
+    _write_manifest(out, config, older)
+    _check_resumable(out, config, text)  # resumes
+    with pytest.raises(ConfigError, match="another scenario"):
+        _check_resumable(out, config, DumpScenario(LoadScenario("default")))
+
+
 # ------------------------------------------------------------------------------ sweeps
 def test_quick_sweep_writes_episodes_table_and_figures_and_records_failures(tmp_path):
     out = tmp_path / "quick"

@@ -42,9 +42,16 @@ rls_model:
 ppo_adapter:
   # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
   # steps: updates between two solves never reach the plan. The step bound is raised so
-  # that psi can still move ~2 logit units per second, and the policy moves only the
-  # entries the 18 configurations' model error lives in (see the policy's model card).
+  # that psi can still move ~2 logit units per second. The settings of the shipped policy
+  # (assets/policies/MODEL_CARD.md, run v9): the observation holds the model's one-step
+  # velocity prediction error (layout v2), only the friction entries are adapted (the
+  # 18 configurations' model error lives there), and a leak of 0.1 per update pulls eta
+  # back towards nominal, so a constant action holds mu at most 1 logit unit from it
+  # (0.039-0.23 around 0.1) instead of drifting to its bound. The earlier policies run
+  # with their own presets: lmpc_v1, lmpc_v4.
   update_every: 25
   step_bound: 0.1
   smoothing: 0.0
-  adapted: [drive_scale_x, drive_scale_y, mu_x, mu_y]
+  prediction_error: true
+  adapted: [mu_x, mu_y]
+  leak: 0.1

@@ -1,8 +1,10 @@
 # The default scenario with the adapter settings of the alternative LMPC policy
 # assets/policies/lmpc_v4/ (its MODEL_CARD.md): the observation holds the model's one-step
-# velocity prediction error (layout v2) and only the friction entries are adapted.
+# velocity prediction error (layout v2) and only the friction entries are adapted, as in
+# the default, but without the default's leak towards nominal.
 #   dart-drake run --method lmpc --scenario lmpc_v4 --policy assets/policies/lmpc_v4/lmpc_policy.pt
 base: default
 ppo_adapter:
   prediction_error: true
   adapted: [mu_x, mu_y]
+  leak: 0.0

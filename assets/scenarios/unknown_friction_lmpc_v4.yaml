@@ -4,3 +4,4 @@ base: unknown_friction
 ppo_adapter:
   prediction_error: true
   adapted: [mu_x, mu_y]
+  leak: 0.0

@@ -432,13 +432,26 @@ def _check_resumable(out: Path, config: SweepConfig, scenario_yaml: str) -> None
                 f"{out} holds a sweep with {name} {getattr(old, name)!r}, this one has "
                 f"{getattr(config, name)!r}: use another --out")
     old_path = out / "scenario.yaml"
-    if old_path.exists() and old_path.read_text() != scenario_yaml:
+    if old_path.exists() and not _same_scenario(old_path.read_text(), scenario_yaml):
         diff = [line for line in difflib.unified_diff(
             old_path.read_text().splitlines(), scenario_yaml.splitlines(), lineterm="", n=0)
             if line[:1] in "+-" and line[:3] not in ("+++", "---")]
         raise ConfigError(
             f"{out} holds a sweep of another scenario ({'; '.join(diff[:2])}): use another "
             f"--out (or the same --scenario, --station and --duration)")
+
+
+def _same_scenario(old_yaml: str, new_yaml: str) -> bool:
+    """Whether two dumped scenarios are the same scenario. A manifest written before a
+    setting existed lacks it; read back, it gets that setting's default, which is what its
+    episodes ran with (a new setting defaults to the old behaviour), so it still matches."""
+    if old_yaml == new_yaml:
+        return True
+    from dart_drake.scenario import DumpScenario, LoadScenario
+    try:
+        return DumpScenario(LoadScenario(data=old_yaml)) == new_yaml
+    except ConfigError:  # A key that no longer exists: not the same scenario.
+        return False
 
 
 def _write_manifest(out: Path, config: SweepConfig, scenario_yaml: str) -> None:

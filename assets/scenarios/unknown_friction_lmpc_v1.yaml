@@ -1,0 +1,7 @@
+# unknown_friction (the MPC's nominal model assumes mu = 0.1 for every object) with the
+# adapter settings of assets/policies/lmpc_v1/: the setting that policy was evaluated in.
+base: unknown_friction
+ppo_adapter:
+  prediction_error: false
+  adapted: [drive_scale_x, drive_scale_y, mu_x, mu_y]
+  leak: 0.0
