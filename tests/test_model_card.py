@@ -49,3 +49,34 @@ def test_write_model_card_copies_the_policy_and_states_the_verdict(tmp_path):
     assert "**Target (LMPC beats unadapted PMPC on settling time and steady-state error): met**" \
         in card.read_text()
     assert json.loads((out / "lmpc_evaluation.json").read_text())["overall"]["lmpc"]
+
+
+def test_the_card_shows_what_the_adapter_did(tmp_path):
+    """The final psi of each LMPC episode, min-max per configuration, for the entries that
+    moved (read from the episode logs); PMPC episodes and episodes without a log are left
+    out."""
+    import numpy as np
+
+    from dart_drake.dynamics.learned import PARAMETER_NAMES
+    from dart_drake.rl.model_card import adaptation_ranges
+    episodes = tmp_path / "episodes"
+    episodes.mkdir()
+    nominal = np.linspace(0.1, 1.0, len(PARAMETER_NAMES))
+    i_x, i_y = PARAMETER_NAMES.index("mu_x"), PARAMETER_NAMES.index("mu_y")
+    rows = [_summary("lmpc", ts=1.0), _summary("lmpc", ts=2.0), _summary("lmpc", ts=3.0),
+            _summary("pmpc", ts=1.0)]
+    for row, (mu_x, mu_y) in zip(rows, [(0.07, 0.1), (0.09, 0.1), (0.5, 0.5), (0.5, 0.5)]):
+        if row["episode_id"] == "lmpc-cube-3.0":
+            continue  # no log: skipped
+        end = nominal.copy()
+        end[i_x], end[i_y] = mu_x, mu_y
+        np.savez(episodes / f"{row['episode_id']}.npz", parameters=np.stack([nominal, end]))
+    ranges = adaptation_ranges(rows, episodes)
+    assert ranges["names"] == ["mu_x", "mu_y"]
+    got = ranges["configurations"]["cube 1 kg mu 0.05"]
+    assert got["mu_x"] == [0.07, 0.09]
+    assert got["mu_y"] == [0.1, 0.1]
+    text = render({"config": {"seed": 0}}, compare(rows), "c", "e", {}, ranges)
+    assert "| Configuration | mu_x | mu_y |" in text
+    assert "| cube 1 kg mu 0.05 | 0.070-0.090 | 0.100-0.100 |" in text
+    assert "What the adapter did" not in render({"config": {}}, compare(rows), "c", "e", {})

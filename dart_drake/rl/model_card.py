@@ -4,7 +4,8 @@
 ``DIR/policy.pt`` and ``DIR/learning_curve.png`` into ``assets/policies/`` and writes
 ``assets/policies/MODEL_CARD.md``: the exact command, seed, timesteps, wall time, the
 learning curve and LMPC against PMPC with the same unadapted nominal model on every
-configuration of the evaluation sweep (`dart-drake sweep --methods pmpc,lmpc`).
+configuration of the evaluation sweep (`dart-drake sweep --methods pmpc,lmpc`), and what
+the adapter did there (the final psi per configuration, from the episode logs).
 
 Episodes are compared as the paper does (steady-state error over the last 20 %, settling
 time with eps = 1.01 e_ss), with one change that matters here: an episode that lost the
@@ -69,6 +70,37 @@ def compare(summaries: list[dict], methods=("pmpc", "lmpc")) -> dict:
     return {"configurations": table, "overall": overall}
 
 
+def adaptation_ranges(summaries: list[dict], episodes_dir) -> dict:
+    """What the adapter did: per configuration, the [min, max] over its LMPC episodes of each
+    psi entry at the episode's end, for the entries that moved in any episode (read from
+    the episode logs ``ID.npz``, ``parameters``; episodes without one are skipped).
+
+    Returns:
+        {"names": [entry, ...], "configurations": {key: {entry: [min, max]}}}.
+    """
+    from dart_drake.dynamics.learned import PARAMETER_NAMES
+    finals: dict = {}
+    moved = np.zeros(len(PARAMETER_NAMES), dtype=bool)
+    for s in summaries:
+        path = Path(episodes_dir) / f"{s.get('episode_id')}.npz"
+        if s.get("method") != "lmpc" or not path.exists():
+            continue
+        with np.load(path) as log:
+            if "parameters" not in log.files or len(log["parameters"]) == 0:
+                continue
+            psi = np.asarray(log["parameters"], dtype=float)
+        moved |= np.any(psi != psi[0], axis=0)
+        key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
+        finals.setdefault(key, []).append(psi[-1])
+    names = [n for n, m in zip(PARAMETER_NAMES, moved) if m]
+    table = {}
+    for key, rows in finals.items():
+        rows = np.array(rows)[:, moved]
+        table[key] = {n: [float(rows[:, i].min()), float(rows[:, i].max())]
+                      for i, n in enumerate(names)}
+    return {"names": names, "configurations": table}
+
+
 def _fmt(value, digits=2) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "inf" if value == math.inf else "n/a"
@@ -76,8 +108,8 @@ def _fmt(value, digits=2) -> str:
 
 
 def render(train: dict, comparison: dict, command: str, eval_command: str,
-           eval_info: dict) -> str:
-    """The model card's Markdown text."""
+           eval_info: dict, adaptation: dict | None = None) -> str:
+    """The model card's Markdown text (``adaptation``: :func:`adaptation_ranges`)."""
     cfg = train.get("config", {})
     lines = [
         "# LMPC policy `lmpc_policy.pt`: model card",
@@ -133,6 +165,16 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
     verdict = eval_info.get("verdict")
     if verdict:
         lines += ["", verdict]
+    if adaptation and adaptation["names"] and adaptation["configurations"]:
+        names = adaptation["names"]
+        lines += ["", "## What the adapter did", "",
+                  "psi at the end of each LMPC episode, min-max over the configuration's "
+                  "episodes (the entries that moved; the nominal model has mu = 0.1):", "",
+                  "| Configuration | " + " | ".join(names) + " |",
+                  "|---|" + "---|" * len(names)]
+        for key, ranges in adaptation["configurations"].items():
+            lines.append(f"| {key} | " + " | ".join(
+                f"{ranges[n][0]:.3f}-{ranges[n][1]:.3f}" for n in names) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -172,7 +214,8 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
         shutil.copyfile(train_dir / "learning_curve.png", out_dir / "lmpc_learning_curve.png")
     (out_dir / "lmpc_evaluation.json").write_text(json.dumps(comparison, indent=2) + "\n")
     card = out_dir / "MODEL_CARD.md"
-    card.write_text(render(train, comparison, command, eval_command, info))
+    adaptation = adaptation_ranges(summaries, eval_dir / "episodes")
+    card.write_text(render(train, comparison, command, eval_command, info, adaptation))
     return card
 
 
