@@ -356,13 +356,12 @@ class PpoParameterAdapter(LeafSystem):
         info = policy.metadata.get("info")
         if info is None:  # A hand-made handle, not a trained policy: nothing recorded.
             return
-        # Policies saved before a setting existed were trained with its default (off).
-        defaults = {"excitation_speed": 0.0, "leak": 0.0}
+        # A policy saved before a setting existed was trained with its default (off).
+        defaults = PpoAdapterConfig().update_rule()
         mismatched = {}
         for name, value in self._config.update_rule().items():
-            trained = info.get(name, defaults.get(name))
-            if trained is not None and not math.isclose(float(trained), float(value),
-                                                         rel_tol=1e-9, abs_tol=1e-12):
+            trained = info.get(name, defaults[name])
+            if not math.isclose(float(trained), float(value), rel_tol=1e-9, abs_tol=1e-12):
                 mismatched[name] = (trained, value)
         if mismatched:
             detail = ", ".join(f"{name} {trained} (adapter {value})"
