@@ -85,7 +85,7 @@ def adaptation_ranges(summaries: list[dict], episodes_dir) -> dict:
         path = Path(episodes_dir) / f"{s.get('episode_id')}.npz"
         if s.get("method") != "lmpc" or not path.exists():
             continue
-        with np.load(path) as log:
+        with np.load(path, allow_pickle=False) as log:
             if "parameters" not in log.files or len(log["parameters"]) == 0:
                 continue
             psi = np.asarray(log["parameters"], dtype=float)
