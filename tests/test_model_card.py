@@ -80,3 +80,7 @@ def test_the_card_shows_what_the_adapter_did(tmp_path):
     assert "| Configuration | mu_x | mu_y |" in text
     assert "| cube 1 kg mu 0.05 | 0.070-0.090 | 0.100-0.100 |" in text
     assert "What the adapter did" not in render({"config": {}}, compare(rows), "c", "e", {})
+    assert "nominal model has mu" not in text  # unknown without the sweep's scenario.yaml
+    text = render({"config": {}}, compare(rows), "c", "e", {},
+                  dict(ranges, nominal_friction=0.1))
+    assert "the nominal model has mu = 0.1)" in text

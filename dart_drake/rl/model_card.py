@@ -169,7 +169,9 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
         names = adaptation["names"]
         lines += ["", "## What the adapter did", "",
                   "psi at the end of each LMPC episode, min-max over the configuration's "
-                  "episodes (the entries that moved; the nominal model has mu = 0.1):", "",
+                  "episodes (the entries that moved"
+                  + (f"; the nominal model has mu = {adaptation['nominal_friction']:g}"
+                     if adaptation.get("nominal_friction") is not None else "") + "):", "",
                   "| Configuration | " + " | ".join(names) + " |",
                   "|---|" + "---|" * len(names)]
         for key, ranges in adaptation["configurations"].items():
@@ -215,6 +217,10 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
     (out_dir / "lmpc_evaluation.json").write_text(json.dumps(comparison, indent=2) + "\n")
     card = out_dir / "MODEL_CARD.md"
     adaptation = adaptation_ranges(summaries, eval_dir / "episodes")
+    if (eval_dir / "scenario.yaml").exists():  # The sweep's manifest: its nominal model.
+        from dart_drake.scenario import LoadScenario
+        adaptation["nominal_friction"] = LoadScenario(
+            data=(eval_dir / "scenario.yaml").read_text()).model.friction
     card.write_text(render(train, comparison, command, eval_command, info, adaptation))
     return card
 
