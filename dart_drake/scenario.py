@@ -1,17 +1,24 @@
 """The Scenario: one dataclass tree, loaded and dumped with Drake's typed YAML.
 
-Presets live in ``assets/scenarios/*.yaml``: ``default.yaml`` (tuned settings) and
-``paper.yaml`` (the paper's Table I values). Load with `LoadScenario`; every field not
-given keeps its default; unknown keys are an error.
+Presets live in ``assets/scenarios/*.yaml`` (`ListPresets`): ``default.yaml`` (the tuned
+settings every command uses), ``paper.yaml`` (the paper's Table I values) and variants
+that state how they differ from one of those (``base: default``). Load with `LoadScenario`:
+a file starts from the default preset unless it names another ``base``, so a user's file
+holds only what it changes; `ApplyScenarioText` lays a YAML overlay on a loaded scenario
+(the ``--scenario-text`` of every command, which the friendly flags are built on). Unknown
+keys, here or as attributes set in Python, are an error naming their block.
 """
 
 
 import dataclasses as dc
+import difflib
+import typing
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlantConfig
 
@@ -30,6 +37,11 @@ from dart_drake.systems.rls import RlsEstimatorConfig
 from dart_drake.systems.tilt_reference import TiltShaperConfig
 
 STATIONS = ("dual_arm", "gimbal")
+
+# Each shape's (size, length) in the paper's experiments: cube edge 5 cm, cylinder radius
+# 2.5 cm and length 5 cm, sphere radius 2.5 cm (length unused). What a scenario layer or a
+# flag that changes the shape without a size gets.
+SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -168,7 +180,8 @@ class Scenario:
         seed: the episode's random seed: the estimator's noise is drawn from
             (seed, estimator.seed).
         base: a preset name or scenario file (relative to this file) whose values this
-            file's keys override ("" = the dataclass defaults); see `LoadScenario`.
+            file's keys override; a file without it starts from the ``default`` preset,
+            ``""`` from the dataclass defaults; see `LoadScenario`.
     """
 
     station: str = "dual_arm"
@@ -198,7 +211,9 @@ class Scenario:
     base: str = ""
 
     def validate(self) -> None:
-        """Raises ConfigError naming the first invalid field and its value."""
+        """Raises ConfigError naming the first invalid field and its value, or the first
+        attribute that is not a field (``s.object.mas = 3.0``, a typo YAML would reject)."""
+        check_known_attributes(self)
         if self.station not in STATIONS:
             raise ConfigError(f"station must be one of {STATIONS}, got {self.station!r}")
         check_all_finite(self)
@@ -272,6 +287,24 @@ def _check_positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be > 0, got {value!r}")
 
 
+def check_known_attributes(config, prefix: str = "") -> None:
+    """Raises ConfigError naming the first attribute of the dataclass tree `config` that
+    is not one of its fields, with the closest field: a typo assigned in Python would
+    otherwise be ignored silently."""
+    if not dc.is_dataclass(config):
+        return
+    names = [f.name for f in dc.fields(config)]
+    for attribute in getattr(config, "__dict__", {}):
+        if attribute not in names:
+            close = difflib.get_close_matches(attribute, names, n=1)
+            hint = f"; did you mean {prefix}{close[0]}?" if close else ""
+            block = prefix.rstrip(".") or "Scenario"
+            raise ConfigError(f"{prefix}{attribute} is not a field of {block} "
+                              f"({type(config).__name__}){hint}")
+    for name in names:
+        check_known_attributes(getattr(config, name), f"{prefix}{name}.")
+
+
 def check_all_finite(config, prefix: str = "") -> None:
     """Raises ConfigError naming the first non-finite number anywhere in the dataclass
     tree `config` (numbers, lists and nested lists of numbers; other fields are skipped).
@@ -320,17 +353,35 @@ def scenarios_dir() -> Path:
     return assets_dir() / "scenarios"
 
 
-def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
-                 _chain: tuple = ()) -> Scenario:
-    """Loads a Scenario from a YAML file (a preset name like "paper" also works) or text.
+def ListPresets() -> dict[str, str]:
+    """The shipped presets (``assets/scenarios/*.yaml``): name -> the first line of the
+    file's opening comment (what the preset is for)."""
+    presets = {}
+    for path in sorted(scenarios_dir().glob("*.yaml")):
+        lines = path.read_text().splitlines()
+        first = next((line for line in lines if line.startswith("#")), "#")
+        presets[path.stem] = first.lstrip("#").strip()
+    # The default first: it is what every command uses.
+    return dict(sorted(presets.items(), key=lambda item: item[0] != "default"))
 
-    A file with a ``base`` key is read on top of that scenario (loaded the same way; a
-    relative path is taken from the file's folder), so a preset can state only how it
-    differs, e.g. ``unknown_friction.yaml`` is ``base: default`` plus the model's friction.
+
+def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
+                 scenario_text: str | Sequence[str] = (), _chain: tuple = ()) -> Scenario:
+    """Loads a Scenario from a YAML file (a preset name like "paper" also works) or text,
+    then applies `scenario_text` overlays.
+
+    Layers, each overriding the one before: the ``base`` of the file (a preset name or a
+    file; a relative path is taken from the file's folder), the file, then each overlay
+    in order (`ApplyScenarioText`, as the ``--scenario-text`` of every command). A file
+    without a ``base`` key starts from the ``default`` preset, the tuned settings every
+    command uses; ``base: ""`` starts from the dataclass defaults (a dump of a scenario
+    says so: every value is in it). A layer that changes ``object.shape`` without giving
+    ``object.size`` (``length``) resets it to the new shape's (`SHAPE_SIZES`).
 
     Raises:
-        ConfigError: the file is missing, unparsable, has unknown keys or invalid values,
-            or its bases form a cycle.
+        ConfigError: the file is missing, unparsable, has unknown keys, wrongly typed or
+            invalid values, or its bases form a cycle. The message names the file (or
+            ``<string>``) and the field.
     """
     folder = Path.cwd()
     if data is None:
@@ -342,35 +393,177 @@ def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
             # output, say) does not shadow it.
             path = scenarios_dir() / f"{filename}.yaml"
         if not path.is_file():
-            raise ConfigError(f"scenario file not found: {str(filename)!r}")
+            raise ConfigError(_not_found_message(filename))
         data = path.read_text()
         where = str(path)
         folder = path.resolve().parent
     else:
         where = "<string>"
-
-    def load(defaults):
-        try:
-            return yaml_load_typed(schema=Scenario, data=data, defaults=defaults,
-                                   allow_schema_with_no_yaml=True,
-                                   retain_map_defaults=True)
-        except Exception as e:  # Drake raises RuntimeError naming the offending key.
-            raise ConfigError(f"cannot load scenario {where}: {e}") from e
-
-    scenario = load(Scenario())
-    if scenario.base:
-        base = Path(scenario.base)
-        if base.suffix and not base.is_absolute():
-            base = folder / base
-        key = str(base.resolve()) if base.suffix else str(base)
+    raw = _parse_layer(data, where)
+    base = raw.get("base", _DEFAULT_BASE)
+    if not isinstance(base, str):
+        raise ConfigError(f"scenario {where}: base must be a preset name or a file, "
+                          f"got {base!r}")
+    if base:
+        base_path = Path(base)
+        if base_path.suffix and not base_path.is_absolute():
+            base_path = folder / base_path
+        key = str(base_path.resolve()) if base_path.suffix else str(base_path)
         if key in _chain or len(_chain) > 8:
-            raise ConfigError(f"scenario {where}: base {scenario.base!r} makes a cycle "
+            raise ConfigError(f"scenario {where}: base {base!r} makes a cycle "
                               f"({' -> '.join(_chain + (key,))})")
-        parent = LoadScenario(base, _chain=_chain + (key,))
-        scenario = load(parent)
-        scenario.base = ""  # Every value is now explicit; dumping it needs no base.
+        parent = LoadScenario(base_path, _chain=_chain + (key,))
+    else:
+        parent = Scenario()
+    scenario = _apply_layer(parent, data, raw, where)
+    scenario.base = ""  # Every value is now explicit; dumping it needs no base.
+    texts = [scenario_text] if isinstance(scenario_text, str) else list(scenario_text)
+    for i, text in enumerate(texts):
+        where = "--scenario-text" if len(texts) == 1 else f"--scenario-text #{i + 1}"
+        scenario = _apply_layer(scenario, text, None, where, overlay=True)
     scenario.validate()
     return scenario
+
+
+def ApplyScenarioText(scenario: Scenario, text: str, *,
+                      where: str = "--scenario-text") -> Scenario:
+    """Returns a copy of `scenario` with the YAML mapping `text` laid over it (validated).
+
+    Keys not in `text` keep their values in `scenario`; unknown keys are an error. As in
+    `LoadScenario`, an overlay that changes ``object.shape`` without ``object.size``
+    (``length``) resets it to the new shape's (`SHAPE_SIZES`): ``{object: {shape:
+    sphere}}`` is the 2.5 cm sphere, not a 5 cm one from the cube's edge.
+
+    Raises:
+        ConfigError: naming `where` and the field (an overlay cannot set ``base``).
+    """
+    result = _apply_layer(scenario, text, None, where, overlay=True)
+    result.validate()
+    return result
+
+
+def ScenarioOverlay(values: Mapping) -> str:
+    """The YAML text of the nested mapping `values` (e.g. ``{"object": {"mass": 2.0}}``),
+    for `ApplyScenarioText`: how the command line's friendly flags become an overlay."""
+    return yaml_dump(dict(values)).strip() if values else "{}"
+
+
+# The preset a scenario file without a `base` key starts from.
+_DEFAULT_BASE = "default"
+
+
+def _not_found_message(filename) -> str:
+    presets = list(ListPresets())
+    hint = ""
+    name = str(filename)
+    if not Path(name).suffix:
+        close = difflib.get_close_matches(name, presets, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+    return (f"scenario file not found: {name!r} (give a YAML file or a preset: "
+            f"{', '.join(presets)}{hint})")
+
+
+def _parse_layer(text: str, where: str) -> dict:
+    """The YAML mapping `text`, untyped (to see which keys a layer sets)."""
+    try:
+        raw = yaml_load(data=text) if text.strip() else {}
+    except Exception as e:  # noqa: BLE001 - any parser error is a broken file.
+        raise ConfigError(f"cannot load scenario {where}: {e}") from e
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"cannot load scenario {where}: it must be a YAML mapping "
+                          f"(key: value), got {raw!r}")
+    return raw
+
+
+def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
+                 overlay: bool = False) -> Scenario:
+    """`parent` with the YAML layer `text` (parsed: `raw`) laid over it, not validated."""
+    if raw is None:
+        raw = _parse_layer(text, where)
+    if overlay and "base" in raw:
+        raise ConfigError(f"scenario {where}: base is only for scenario files (an overlay "
+                          f"applies to the loaded scenario), got base {raw['base']!r}")
+    _check_layer(raw, Scenario, "", where)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text if raw else "{}",
+                                   defaults=parent, allow_schema_with_no_yaml=True,
+                                   retain_map_defaults=True)
+    except Exception as e:  # Drake raises RuntimeError naming the offending key.
+        raise ConfigError(f"cannot load scenario {where}: {e}") from e
+    layer_object = raw.get("object") or {}
+    if "shape" in layer_object and layer_object["shape"] != parent.object.shape:
+        sizes = SHAPE_SIZES.get(layer_object["shape"])
+        if sizes is not None:  # An unknown shape is reported by validate().
+            if "size" not in layer_object:
+                scenario.object.size = sizes[0]
+            if "length" not in layer_object:
+                scenario.object.length = sizes[1]
+    return scenario
+
+
+def _field_types(schema) -> dict:
+    if isinstance(schema, type) and dc.is_dataclass(schema):
+        return typing.get_type_hints(schema)
+    fields = getattr(schema, "__fields__", None)  # Drake's own config structs.
+    return {f.name: None for f in fields} if fields is not None else {}
+
+
+def _check_layer(raw, schema, prefix: str, where: str) -> None:
+    """Raises ConfigError naming the block of the first unknown key (with the closest
+    known one) or wrongly typed value in the YAML mapping `raw` of dataclass `schema`."""
+    types = _field_types(schema)
+    if not types:
+        return
+    block = prefix.rstrip(".") or "the scenario"
+    if not isinstance(raw, dict):
+        raise ConfigError(f"scenario {where}: {block} must be a mapping (key: value), "
+                          f"got {raw!r}")
+    for key, value in raw.items():
+        name = f"{prefix}{key}"
+        if key not in types:
+            close = difflib.get_close_matches(str(key), list(types), n=1)
+            hint = (f"; did you mean {prefix}{close[0]}?" if close else
+                    f"; {block} has {', '.join(types)}")
+            raise ConfigError(f"scenario {where}: unknown key {name}{hint}")
+        kind = types[key]
+        if kind is None:
+            continue
+        if isinstance(kind, type) and (dc.is_dataclass(kind) or hasattr(kind, "__fields__")):
+            if kind is not Transform:  # Transform's YAML (tags, variants) is Drake's.
+                _check_layer(value, kind, f"{name}.", where)
+            continue
+        _check_value(name, value, kind, where)
+
+
+def _check_value(name: str, value, kind, where: str) -> None:
+    """Raises ConfigError if `value` (from YAML) cannot be a `kind` (float, int, str, bool,
+    list[...] of those, or Optional of one); other kinds are left to Drake."""
+    args = typing.get_args(kind)
+    if type(None) in args:
+        if value is None:
+            return
+        rest = [a for a in args if a is not type(None)]
+        if len(rest) != 1:
+            return
+        kind, args = rest[0], typing.get_args(rest[0])
+    origin = typing.get_origin(kind)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(f"scenario {where}: {name} must be a list, got {value!r}")
+        for i, item in enumerate(value):
+            _check_value(f"{name}[{i}]", item, args[0] if args else None, where)
+        return
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is float and not number:
+        raise ConfigError(f"scenario {where}: {name} must be a number, got {value!r}")
+    if kind is int and not (isinstance(value, int) and not isinstance(value, bool)):
+        raise ConfigError(f"scenario {where}: {name} must be an integer, got {value!r}")
+    if kind is bool and not isinstance(value, bool):
+        raise ConfigError(f"scenario {where}: {name} must be true or false, got {value!r}")
+    if kind is str and not isinstance(value, str):
+        raise ConfigError(f"scenario {where}: {name} must be a string, got {value!r}")
 
 
 def DumpScenario(scenario: Scenario) -> str:

@@ -1,5 +1,7 @@
 # dart_drake default scenario: the tuned settings every command uses unless told otherwise.
-# Any field left out keeps the dataclass default (see dart_drake/scenario.py).
+# It is the root: any field left out keeps the dataclass default (see dart_drake/scenario.py);
+# a scenario file without a `base` key starts from this one.
+base: ""
 station: dual_arm
 plant_config:
   time_step: 0.002

@@ -1,4 +1,7 @@
 # The paper's settings (DART, Table I; REFERENCE.md for the values taken from the code).
+# Starts from the dataclass defaults (the paper's values where it gives them), not from
+# default.yaml's tuning.
+base: ""
 station: dual_arm
 plant_config:
   time_step: 0.002  # Ts: simulation step 2 ms (500 Hz)
