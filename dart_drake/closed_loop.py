@@ -554,8 +554,9 @@ def episode_summary(log: EpisodeLog) -> dict:
 
     The metrics are taken on the true object position (`EpisodeLog.p_TO_true`) against the
     final goal, over the samples since the goal last changed; with a goal sequence,
-    ``goal_segments`` lists each goal's metrics. The fault counts are
-    `EpisodeLog.fault_counts`; dual_arm adds ``weld_gap_max_m``.
+    ``goal_segments`` lists each goal's metrics. ``steady_command_rate_rms`` (rad/s) is the
+    tilt command's chatter over the same window as e_ss (`metrics.command_rate_rms`). The
+    fault counts are `EpisodeLog.fault_counts`; dual_arm adds ``weld_gap_max_m``.
     """
     summary = {"status": log.status, "reason": log.reason, "method": log.method,
                "station": log.station, "sim_time_s": log.sim_time_s,
@@ -597,10 +598,12 @@ def goal_segment_metrics(log: EpisodeLog) -> list[dict]:
     """Metrics (`compute_metrics`, on the true position) of each stretch of constant goal.
 
     Each entry: the metrics, ``goal`` and ``t_start`` (s); settling times are measured from
-    ``t_start``. Samples with a non-finite position are left out; a stretch with fewer than
-    two finite samples is skipped.
+    ``t_start``; the command rate is over the scenario's MPC period (`_command_period`).
+    Samples with a non-finite position are left out; a stretch with fewer than two finite
+    samples is skipped.
     """
     from dart_drake.evaluation.metrics import compute_metrics
+    period = _command_period(log)
     goals, p = log.goal_per_sample, log.p_TO_true
     n = min(len(log.t), len(goals), len(p))
     if n < 2:
@@ -613,10 +616,22 @@ def goal_segment_metrics(log: EpisodeLog) -> list[dict]:
         if finite.sum() < 2:
             continue
         tau = log.tau[a:b][finite] if log.tau.shape[1] else None
-        metrics = compute_metrics(log.t[a:b][finite], p[a:b][finite], goals[a], tau)
+        metrics = compute_metrics(log.t[a:b][finite], p[a:b][finite], goals[a], tau,
+                                  log.u[a:b][finite], period)
         segments.append({"goal": goals[a].tolist(), "t_start": float(log.t[a]),
                          **metrics.as_dict()})
     return segments
+
+
+def _command_period(log: EpisodeLog) -> float | None:
+    """The MPC's re-solve period (s) of the scenario in `log`; None if it has none."""
+    if not log.scenario_yaml:
+        return None
+    from dart_drake.scenario import LoadScenario
+    try:
+        return LoadScenario(data=log.scenario_yaml).mpc.resolved_period()
+    except ConfigError:  # A log from a scenario with keys that no longer exist.
+        return None
 
 
 def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool = False,

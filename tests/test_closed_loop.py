@@ -14,7 +14,7 @@ from dart_drake.scenario import LoadScenario
 RUN_KEYS = {"status", "settling_time_s", "steady_state_error_m", "final_error_m",
             "control_effort", "mpc_solve_ms_median", "mpc_solve_ms_p99", "realtime_factor",
             "sim_time_s", "wall_time_s", "object", "mass", "friction", "goal", "method",
-            "station", "seed", "duration"}
+            "station", "seed", "duration", "steady_command_rate_rms"}
 
 
 def _scenario(station="gimbal", shape="cube", duration=6.0, goal=(0.1, 0.0)):
@@ -104,6 +104,7 @@ def test_run_json_has_the_keys(tmp_path):
     data = json.loads(js.read_text())
     assert RUN_KEYS <= set(data), RUN_KEYS - set(data)
     assert rc == (0 if data["status"] == "ok" else 1)
+    assert data["steady_command_rate_rms"] >= 0.0  # finite: the last 0.2 s span 4 updates
     for name in ("error.png", "tilt.png", "path.png", "episode.npz"):
         assert (out / name).exists()
 

@@ -13,6 +13,8 @@ Signals are sampled on a uniform grid (the paper: 500 Hz for 20 s). With e_i = p
 * conventional: settling into a 2 % band of the initial error, into a 5 mm band, overshoot
   (largest excursion past the goal along the initial error direction), success
   (final error <= 1 cm), final error.
+* not in the paper: the steady command rate (`command_rate_rms`), the RMS of the tilt
+  command's rate over the last 20 % of the samples (chatter at rest).
 """
 
 import dataclasses as dc
@@ -34,6 +36,7 @@ class EpisodeMetrics:
     final_error_m: float
     control_effort: float
     success: bool
+    steady_command_rate_rms: float = math.nan
 
     def as_dict(self) -> dict:
         return dc.asdict(self)
@@ -83,6 +86,35 @@ def control_effort(t: np.ndarray, tau: np.ndarray,
     return float(w_E * energy + w_R * rate)
 
 
+def command_rate_rms(t: np.ndarray, u: np.ndarray, period: float,
+                     fraction: float = 0.2) -> float:
+    """RMS of |r_i| over the last `fraction` of the samples (e_ss's window), rad/s.
+
+    r_i = (u_i - u_{i-m}) / (t_i - t_{i-m}), m = ceil(period / dt) >= 1 samples: the
+    command's change over one MPC re-solve `period` T, roll and pitch in one norm. The MPC
+    holds u between updates, so on a log with dt <= T (T a multiple of dt) r is each
+    update's step |u_k - u_{k-1}| / T, held for T, and the figure does not depend on the
+    log rate. A log coarser than T (a sweep's 10 Hz archive) gives the rate over its own
+    sample period, which averages consecutive steps and reads lower for a chattering
+    command: sweeps take it from the full log. nan if the window has no such pair.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"the command period must be finite and > 0 s, got {period!r}")
+    n = len(t)
+    if n < 2:
+        return math.nan
+    dt = float(np.median(np.diff(t)))
+    m = max(1, math.ceil(period / dt - 1e-6))
+    start = max(n - max(1, int(round(fraction * n))), m)
+    if start >= n:
+        return math.nan
+    i = np.arange(start, n)
+    rate = np.linalg.norm(u[i] - u[i - m], axis=1) / (t[i] - t[i - m])
+    return float(np.sqrt(np.mean(rate**2)))
+
+
 def overshoot(p: np.ndarray, goal, start) -> float:
     """Largest travel past the goal along the start->goal direction (m, >= 0)."""
     goal = np.asarray(goal, dtype=float)
@@ -94,7 +126,8 @@ def overshoot(p: np.ndarray, goal, start) -> float:
     return float(max(0.0, along.max()))
 
 
-def compute_metrics(t, p, goal, tau=None) -> EpisodeMetrics:
+def compute_metrics(t, p, goal, tau=None, u=None,
+                    command_period: float | None = None) -> EpisodeMetrics:
     """All metrics of one episode.
 
     Args:
@@ -102,6 +135,8 @@ def compute_metrics(t, p, goal, tau=None) -> EpisodeMetrics:
         p: object positions p_TO (n, 2).
         goal: goal p_TO (2,).
         tau: joint torques (n, k) or None (effort reported as nan).
+        u: tilt commands (n, 2), rad, or None (command rate reported as nan).
+        command_period: the MPC's re-solve period, s (`command_rate_rms`); None: nan.
     """
     t = np.asarray(t, dtype=float)
     p = np.asarray(p, dtype=float)
@@ -116,6 +151,11 @@ def compute_metrics(t, p, goal, tau=None) -> EpisodeMetrics:
         tau = np.asarray(tau, dtype=float)
         _check_signal(t, "tau", tau)
         effort = control_effort(t, tau)
+    rate = math.nan
+    if u is not None and command_period is not None:
+        u = np.asarray(u, dtype=float)
+        _check_signal(t, "u", u)
+        rate = command_rate_rms(t, u, command_period)
     return EpisodeMetrics(
         steady_state_error_m=e_ss,
         settling_time_s=settling_time(t, err, 1.01 * e_ss),
@@ -125,4 +165,5 @@ def compute_metrics(t, p, goal, tau=None) -> EpisodeMetrics:
         final_error_m=float(err[-1]),
         control_effort=effort,
         success=bool(err[-1] <= SUCCESS_RADIUS),
+        steady_command_rate_rms=rate,
     )
