@@ -119,9 +119,66 @@ def test_figures_fall_back_to_present_configurations_and_show_missing_as_na(swee
     files = build_report(sweep_dir)
     names = {f.name for f in files}
     for metric in ("settling_time_s", "steady_state_error_m", "control_effort",
-                   "settling_time_5mm_s", "success_rate"):
+                   "settling_time_5mm_s", "steady_command_rate_rms", "success_rate"):
         assert f"overview_{metric}.png" in names
     assert all(f.stat().st_size > 1000 for f in files)
+
+
+def test_steady_command_rate_per_cell_and_old_summaries_without_it(tmp_path):
+    """Summaries written before `steady_command_rate_rms` existed lack it: their cells say
+    n/a (or how many of the cell's episodes have it), the report does not fail."""
+    episodes = tmp_path / "episodes"
+    episodes.mkdir()
+    cube = ("cube", 1.0, 0.2)
+    for i, rate in enumerate([0.01, 0.04, None]):  # goal 2: an old summary
+        extra = {} if rate is None else {"steady_command_rate_rms": rate}
+        _episode(episodes, "pmpc", *cube, i, (0.1, 0.0), settling_time_s=1.0,
+                 steady_state_error_m=0.001, success=True, **extra)
+    _episode(episodes, "rmpc", *cube, 0, (0.1, 0.0), settling_time_s=1.0,
+             steady_state_error_m=0.001, success=True)  # old only
+    _episode(episodes, "lmpc", *cube, 0, (0.1, 0.0), settling_time_s=1.0,
+             steady_state_error_m=0.001, success=True, steady_command_rate_rms=None)  # nan
+    build_report(tmp_path)
+    table = (tmp_path / "table.md").read_text()
+    section = table[table.index("## Tilt command rate RMS, last 20 % (rad/s)"):]
+    assert section.splitlines()[4] == (
+        "| cube | 1 | 0.2 | 0.025 ± 0.015 (2 of 3) | - | n/a | - | n/a | - |")
+    row = _csv_rows(tmp_path / "table.csv")[cube]
+    assert float(row["pmpc_steady_command_rate_rms_mean"]) == pytest.approx(0.025)
+    assert float(row["pmpc_steady_command_rate_rms_std"]) == pytest.approx(0.015)
+    assert row["pmpc_steady_command_rate_rms_n"] == "2"
+    for method in ("rmpc", "lmpc"):
+        assert row[f"{method}_steady_command_rate_rms_mean"] == ""
+
+    # A sweep with no summary that has it (e.g. the committed one) still reports.
+    for path in episodes.glob("*.json"):
+        text = path.read_text()
+        path.write_text(re.sub(r'\s*"steady_command_rate_rms": [^,\n]*,?', "", text))
+    build_report(tmp_path)
+    row = _csv_rows(tmp_path / "table.csv")[cube]
+    assert row["pmpc_steady_command_rate_rms_n"] == "0" and row["pmpc_episodes"] == "3"
+    assert float(row["pmpc_settling_time_s_mean"]) == 1.0
+    assert (tmp_path / "figures" / "overview_steady_command_rate_rms.png").exists()
+
+
+COMMITTED_SWEEP = ROOT / "docs" / "results" / "sweep"
+
+
+@pytest.mark.skipif(not (COMMITTED_SWEEP / "episodes").is_dir(), reason="no committed sweep")
+def test_the_committed_sweep_still_reports_with_the_command_rate_missing(tmp_path):
+    from dart_drake.evaluation.report import write_table
+    summaries = load_summaries(COMMITTED_SWEEP)
+    write_table(tmp_path, summaries)
+    table = (tmp_path / "table.md").read_text()
+    committed = (COMMITTED_SWEEP / "table.md").read_text()
+    assert set(committed.splitlines()) <= set(table.splitlines())
+    section = table[table.index("## Tilt command rate RMS"):].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and
+            not line.startswith("| Object")]
+    assert len(rows) == 18
+    if not any("steady_command_rate_rms" in s for s in summaries):
+        assert all(row.split(" | ")[3:] == ["n/a", "-", "n/a", "-", "n/a", "- |"]
+                   for row in rows), rows
 
 
 def test_short_goal_is_the_closest_goal_most_methods_ran(sweep_dir):

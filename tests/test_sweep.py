@@ -1,5 +1,6 @@
 """`dart-drake sweep`: goals, episode files, failures, resume after a kill, Ray = local."""
 
+import csv
 import json
 import math
 import os
@@ -13,6 +14,7 @@ import pytest
 
 from dart_drake.cli import main
 from dart_drake.closed_loop import EpisodeLog
+from dart_drake.evaluation.metrics import command_rate_rms
 from dart_drake.evaluation.sweep import (
     TIMING_KEYS,
     SweepConfig,
@@ -27,7 +29,7 @@ from dart_drake.scenario import LoadScenario, reachable_half_extents
 
 FIGURES = ("fig3_error_tilt.png", "fig4_paths.png", "overview_settling_time_s.png",
            "overview_steady_state_error_m.png", "overview_control_effort.png",
-           "overview_success_rate.png")
+           "overview_steady_command_rate_rms.png", "overview_success_rate.png")
 
 
 def _tiny(out, **overrides) -> SweepConfig:
@@ -295,6 +297,13 @@ def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them
     assert len(full_log.t) == 251 and thin_log.t.tolist() == pytest.approx(
         [0.1 * i for i in range(6)])
     np.testing.assert_allclose(thin_log.p_TO, full_log.p_TO[::50], rtol=1e-6, atol=1e-9)
+    # The command rate, too, is the full log's (over the MPC's 0.05 s period), in the
+    # summary and in the report's table.
+    rate = command_rate_rms(full_log.t, full_log.u, 0.05)
+    assert math.isfinite(rate) and thin["steady_command_rate_rms"] == rate
+    with open(tmp_path / "rate10" / "table.csv") as f:
+        row = next(csv.DictReader(f))
+    assert float(row["pmpc_steady_command_rate_rms_mean"]) == pytest.approx(rate, rel=1e-12)
     assert thin_log.tau.shape == (6, 0) and thin_log.object_state.dtype == np.float32
     sizes = {r: (path.parent / f"{path.name}.npz").stat().st_size for r, path in runs.items()}
     assert sizes[10.0] < sizes[0.0] / 5

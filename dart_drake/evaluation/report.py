@@ -3,11 +3,13 @@
 * ``DIR/table.md`` and ``DIR/table.csv``: the analogue of the paper's Table II. One row per
   configuration (object, mass, friction); per method the settling time, steady-state error
   and control effort as mean +- std over the goals, beside the paper's own number
-  (`dart_drake.evaluation.paper_table`), and the success rate. Means and spreads are over
+  (`dart_drake.evaluation.paper_table`), our metrics without a paper number (settling into
+  5 mm, the steady command rate), and the success rate. Means and spreads are over
   the episodes that ran to the end (status "ok") and whose metric is finite; the success
   rate is over every finished episode (a dropped or failed episode is a failure); episodes
   that raised (status "error") are no result and are only counted. Missing methods and
-  metrics (e.g. the control effort on the gimbal station, which has no arms) are "n/a".
+  metrics (e.g. the control effort on the gimbal station, which has no arms, or the
+  steady command rate in summaries written before it existed) are "n/a".
 * ``DIR/figures/fig3_error_tilt.png``: the Fig. 3 analogue, mean +- std over the goals of the
   position error and of the tilt command's magnitude vs time, cube and cylinder, per method.
 * ``DIR/figures/fig4_paths.png``: the Fig. 4 analogue, the object's path on the tray for each
@@ -44,6 +46,8 @@ METRICS = (
     # Not in the paper: its settling time's band is 1 % of the episode's own e_ss, so a
     # sub-millimetre e_ss makes any creep count as unsettled; a fixed band reads plainly.
     ("settling_time_5mm_s", "Settling time into a 5 mm band (s)", "{:.2f}", None),
+    # Not in the paper: chatter of the tilt command at rest (`metrics.command_rate_rms`).
+    ("steady_command_rate_rms", "Tilt command rate RMS, last 20 % (rad/s)", "{:.3f}", None),
 )
 FIGURE_CONFIG = (1.0, 0.2)  # the paper's Fig. 4 configuration (mass kg, friction)
 FIG3_SHAPES = ("cube", "cylinder")

@@ -104,7 +104,8 @@ class SweepConfig:
             (`EpisodeLog.thinned`: the signals the report reads, float32, ~13 kB for a 20 s
             episode at 10 Hz instead of ~2 MB) so a sweep directory can be archived (the
             committed ``docs/results/``); 0 keeps the full log at the plant rate. The
-            summary's metrics always come from the full log.
+            summary's metrics always come from the full log (a 10 Hz log could not show
+            the 20 Hz command's ``steady_command_rate_rms``).
     """
 
     methods: list[str] = dc.field(default_factory=lambda: list(METHODS))
