@@ -635,40 +635,106 @@ def _command_period(log: EpisodeLog) -> float | None:
 
 
 def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool = False,
-                   record: str | None = None, policy=None) -> dict:
-    """`dart-drake run`: one episode, printed metrics, PNG plots, optional HTML replay."""
+                   record: str | None = None, policy=None, *, keep_serving: bool = False,
+                   progress: bool = True, out=print) -> dict:
+    """`dart-drake run`: one episode, told as it goes, and everything it produced on disk.
+
+    Prints (through `out`) a start line (method, station, object, goal, duration) and the
+    metrics with their units, then a ``wrote`` line per file; a progress bar goes to
+    stderr unless `progress` is False. Writes ``episode.npz`` (`EpisodeLog.load` reads
+    it), ``summary.json`` (the returned summary) and the plots into `out_dir`, and with
+    `record` a self-contained Meshcat HTML replay. Every output location is checked
+    before the episode starts. `meshcat` shows the episode live at real time, with the
+    camera on the station and a goal marker on the tray; `keep_serving` (implies
+    `meshcat`) keeps the server, and the episode's replay, up after it until Ctrl-C.
+    The controller sees none of this: the log is the same as `run_episode`'s.
+
+    Raises:
+        ConfigError: `out_dir` or `record` is not writable, or the scenario is invalid.
+    """
+    import os
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from dart_drake.evaluation.console import EpisodeProgress, describe_run, summary_lines
     from dart_drake.evaluation.plots import plot_episode
+    from dart_drake.systems.sim_progress import SimulationProgress
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"results directory {str(out_dir)!r} is not writable: {e}") from e
+    for what, folder in (("results directory", out_dir),
+                         ("record file", Path(record).parent if record else None)):
+        if folder is None:
+            continue
+        target = out_dir if what == "results directory" else record
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".write_test.{os.getpid()}"
+            probe.write_text("")
+            probe.unlink()
+        except OSError as e:
+            raise ConfigError(f"{what} {str(target)!r} is not writable: {e}") from e
+    scenario.validate()
+    meshcat = meshcat or keep_serving
     mc = None
     if meshcat or record:
         from pydrake.geometry import StartMeshcat
         mc = StartMeshcat()
-        if record:
-            mc.StartRecording()
-    log = run_episode(scenario, method, meshcat=mc, policy=policy, realtime=bool(meshcat))
+        if meshcat:
+            out(f"Meshcat: {mc.web_url()} (open it in a browser; the episode runs at real "
+                f"time)")
+        mc.StartRecording()
+    loop = MakeClosedLoop(scenario, method, meshcat=mc, policy=policy)
+    out(f"{describe_run(scenario, method)} -> {out_dir}")
+
+    # The closed loop inside a diagram that adds a progress callback beside it (no ports,
+    # no state; its period a multiple of the plant step): the loop computes exactly what
+    # it would alone.
+    dt = scenario.plant_config.time_step
+    period = dt * max(1, round(scenario.duration / 100 / dt))
+    bar = EpisodeProgress(scenario.duration) if progress else None
+    view = None
+    if mc is not None:
+        from dart_drake.evaluation.viewer import MeshcatGoalView
+        view = MeshcatGoalView(mc, loop)
+        view.frame_camera()
+
+    def on_progress(t):
+        if view is not None:
+            view.update(t)
+        if bar is not None:
+            bar(t)
+
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("closed_loop", loop.diagram)
+    builder.AddNamedSystem("progress", SimulationProgress(period, on_progress))
+    outer = builder.Build()
+    outer.set_name(f"{loop.diagram.get_name()}_with_progress")
+    log = run_episode(scenario, method, policy=policy, loop=dc.replace(loop, diagram=outer),
+                      realtime=bool(meshcat))
+    if bar is not None:
+        bar.close(log.sim_time_s)
     summary = episode_summary(log)
     summary.update(object=scenario.object.shape, mass=scenario.object.mass,
                    friction=scenario.object.friction, seed=scenario.seed,
                    duration=scenario.duration)
     log.save(out_dir / "episode.npz")
-    summary["plots"] = [str(p) for p in plot_episode(log, out_dir)]
-    if record and mc is not None:
+    plots = plot_episode(log, out_dir)
+    summary["plots"] = [str(p) for p in plots]
+    if mc is not None:
+        view.record_goals()
         mc.StopRecording()
         mc.PublishRecording()
-        Path(record).parent.mkdir(parents=True, exist_ok=True)
+    if record:
         Path(record).write_text(mc.StaticHtml())
         summary["record"] = str(record)
-    for key in ("status", "settling_time_s", "steady_state_error_m", "final_error_m",
-                "control_effort", "settling_time_5mm_s", "mpc_solve_ms_median",
-                "mpc_solve_ms_p99", "realtime_factor"):
-        value = summary.get(key)
-        print(f"{key:>24s}: {value:.4g}" if isinstance(value, float) else
-              f"{key:>24s}: {value}")
+    files = [out_dir / "episode.npz", out_dir / "summary.json", *plots]
+    files += [Path(record)] if record else []
+    (out_dir / "summary.json").write_text(
+        json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    for line in summary_lines(summary):
+        out(line)
+    for f in files:
+        out(f"wrote {f}")
+    if keep_serving:
+        from dart_drake.evaluation.viewer import serve_until_interrupted
+        serve_until_interrupted(mc, out)
     return summary
