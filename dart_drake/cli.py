@@ -1,30 +1,84 @@
-"""The ``dart-drake`` command line: run | diagram | bench | train | sweep | report.
+"""The ``dart-drake`` command line.
 
-Every bad input (unknown object, mass <= 0, goal off the tray, broken YAML, ...) prints one
-line naming the bad value and exits with status 2.
+Every command that simulates takes the scenario the same way: ``--scenario`` (a YAML file,
+which starts from the default preset unless it names a ``base``, or a preset name), then
+each ``--scenario-text`` YAML overlay in order, then the friendly flags (``--station``,
+``--object``, ``--mass``, ...), which are overlays too; ``dart-drake scenario show`` with
+the same options prints the result. Every bad input (unknown object, mass <= 0, goal off
+the tray, broken YAML, ...) prints one line naming the field and the value and exits
+with status 2.
 """
 
 import argparse
+import functools
 import json
 import sys
+import tempfile
 from pathlib import Path
 
-from dart_drake.objects import ConfigError
+from dart_drake.objects import SHAPES, ConfigError
+
+DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to a goal, with a "
+               "learning-enhanced MPC. Simulating commands take the scenario as --scenario "
+               "FILE|PRESET, then --scenario-text YAML overlays, then friendly flags (--object, "
+               "--mass, ...); `dart-drake scenario show` prints the result. Bad input: one "
+               "line naming the field and value, exit status 2.")
+METHOD_HELP = ("pmpc: MPC on the physics model; rmpc: plus a residual learnt online by "
+               "recursive least squares; lmpc: plus parameters adapted by the trained PPO "
+               "policy (--policy)")
+EPILOG = """\
+examples:
+  dart-drake run                                    the default episode -> results/run
+  dart-drake run --station gimbal --object sphere --goal 0.08 0.05 --duration 6
+  dart-drake run --scenario-text '{mpc: {horizon: 20}, estimator: {position_noise: 0.001}}'
+  dart-drake run --meshcat --keep-serving           watch it live, then replay it
+  dart-drake scenario show --scenario mine.yaml     the effective scenario, as YAML
+  dart-drake plot results/run/episode.npz           redraw a saved episode's plots
+"""
 
 
-def _add_scenario_args(p: argparse.ArgumentParser, *, station_default=None) -> None:
-    p.add_argument("--scenario", default="default",
-                   help="scenario YAML file or preset name (default, paper)")
-    p.add_argument("--station", choices=("dual_arm", "gimbal"), default=station_default,
-                   help="override the scenario's station")
+class _Lazy:
+    """A value computed on first use. The method and station names, the presets and the
+    default preset's values live in modules that take seconds to import (torch); as
+    argparse choices and help-text parameters they load only when a command needs them,
+    so `dart-drake --help`, `plot` and `report` start at once."""
+
+    def __init__(self, compute):
+        self._compute, self._value, self._done = compute, None, False
+
+    def get(self):
+        if not self._done:
+            self._value, self._done = self._compute(), True
+        return self._value
+
+    def __str__(self):
+        return str(self.get())
+
+    def __iter__(self):
+        return iter(self.get())
+
+    def __contains__(self, item):
+        return item in self.get()
+
+    def __len__(self):
+        return len(self.get())
+
+    def __getitem__(self, index):
+        return self.get()[index]
 
 
-def _load(args):
-    from dart_drake.scenario import LoadScenario
-    scenario = LoadScenario(args.scenario)
-    if getattr(args, "station", None):
-        scenario.station = args.station
-    return scenario
+def _methods():
+    from dart_drake.closed_loop import METHODS
+    return METHODS
+
+
+def _stations():
+    from dart_drake.scenario import STATIONS
+    return STATIONS
+
+
+METHODS = _Lazy(_methods)
+STATIONS = _Lazy(_stations)
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -32,6 +86,158 @@ class _ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class _Formatter(argparse.HelpFormatter):
+    """Wider help columns than argparse's default; keeps the epilog's lines."""
+
+    def __init__(self, prog):
+        super().__init__(prog, max_help_position=32, width=100)
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("examples:"):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
+@functools.cache
+def _defaults():
+    """The default preset: what the friendly flags' help quotes as their defaults."""
+    from dart_drake.scenario import LoadScenario
+    return LoadScenario("default")
+
+
+def _presets() -> str:
+    from dart_drake.scenario import ListPresets
+    return ", ".join(ListPresets())
+
+
+def _argument(group, *flags, lazy=None, **kwargs):
+    """`group.add_argument`; `lazy` maps help-text parameters (``%(name)s``) to functions
+    of the default preset, evaluated only when the help is printed."""
+    action = group.add_argument(*flags, **kwargs)
+    for name, compute in (lazy or {}).items():
+        setattr(action, name, _Lazy(lambda compute=compute: compute(_defaults())))
+    return action
+
+
+def _goal_bounds(d) -> str:
+    from dart_drake.scenario import reachable_half_extents
+    hx, hy = reachable_half_extents(d)
+    return f"|x| <= {hx:.3f}, |y| <= {hy:.3f}"
+
+
+def _shape_sizes(d) -> str:
+    from dart_drake.scenario import SHAPE_SIZES
+    (cube, _), (radius, length), (sphere, _) = (SHAPE_SIZES[s] for s in SHAPES)
+    return (f"cube {100 * cube:g} cm edge, cylinder r {100 * radius:g} x {100 * length:g} cm "
+            f"lying along x, sphere r {100 * sphere:g} cm")
+
+
+# ------------------------------------------------------------------------------ scenario
+def _add_scenario_file_args(g, what: str = "the scenario") -> None:
+    """--scenario and --scenario-text into the argument group `g`."""
+    _argument(g, "--scenario", default="default", metavar="FILE|PRESET",
+              lazy={"presets": lambda d: _presets()},
+              help="a scenario YAML file (it starts from the default preset unless it sets "
+                   "base: PRESET, FILE or \"\" for the dataclass defaults) or a preset: "
+                   "%(presets)s (default: default; `dart-drake scenario list` says what "
+                   "each is)")
+    g.add_argument("--scenario-text", action="append", default=[], metavar="YAML",
+                   help=f"a YAML mapping laid over {what}, e.g. '{{mpc: {{horizon: 20}}, "
+                        "object: {initial_yaw: 0.3}}'; repeatable, applied in order")
+
+
+def _add_scenario_args(p: argparse.ArgumentParser, *, friendly: bool = False,
+                       station_default: str | None = None) -> None:
+    """--scenario, --scenario-text and --station; with `friendly` the object/goal flags."""
+    g = p.add_argument_group(
+        "scenario", "The scenario is --scenario, then each --scenario-text, then the flags "
+                    "below; `dart-drake scenario show` with the same options prints it.")
+    _add_scenario_file_args(g)
+    station_text = (f"default: {station_default}, whatever the scenario says" if
+                    station_default else "default: the scenario's, %(default_station)s")
+    _argument(g, "--station", choices=STATIONS, metavar="STATION",
+              lazy={"default_station": lambda d: d.station},
+              help="dual_arm: two xArm7s holding the tray, the impedance QP turning the "
+                   "tilt into torques (~1x real time); gimbal: the tray on a pitch-roll "
+                   f"joint pair (fast) ({station_text})")
+    if not friendly:
+        return
+    _argument(g, "--object", choices=SHAPES,
+              lazy={"sizes": _shape_sizes, "shape": lambda d: d.object.shape},
+              help="the object; a new shape gets its paper size: %(sizes)s (default: the "
+                   "scenario's, %(shape)s)")
+    _argument(g, "--mass", type=float, metavar="KG", lazy={"mass": lambda d: d.object.mass},
+              help="object mass, kg, > 0 (default: the scenario's, %(mass)s)")
+    _argument(g, "--friction", type=float, metavar="MU",
+              lazy={"mu": lambda d: d.object.friction},
+              help="object-tray Coulomb friction coefficient, >= 0 (default: the scenario's, "
+                   "%(mu)s; the paper's grid: 0.05, 0.1, 0.2)")
+    _argument(g, "--goal", type=float, nargs=2, metavar=("X", "Y"),
+              lazy={"bounds": _goal_bounds, "goal": lambda d: f"{d.goal[0]:g} {d.goal[1]:g}",
+                    "long": lambda d: f"{100 * d.tray.size[0]:g}",
+                    "short": lambda d: f"{100 * d.tray.size[1]:g}"},
+              help="goal of the object's centre in the tray frame, m: x along the tray's "
+                   "%(long)s cm side (towards the right arm), y along its %(short)s cm side; "
+                   "it must leave the object on the tray: %(bounds)s for the paper's objects "
+                   "(default: the scenario's, %(goal)s; the paper's goals lie 0.08-0.12 m "
+                   "from the centre)")
+    _argument(g, "--duration", type=float, metavar="S",
+              lazy={"seconds": lambda d: f"{d.duration:g}"},
+              help="simulated seconds, > 0 (default: the scenario's, %(seconds)s)")
+    _argument(g, "--seed", type=int, metavar="N", lazy={"seed_value": lambda d: d.seed},
+              help="the episode's random seed (estimator noise, injected faults) (default: "
+                   "the scenario's, %(seed_value)s)")
+
+
+def _flag_overlay(args, station_default: str | None = None) -> dict:
+    """The friendly flags as a scenario overlay (a nested mapping)."""
+    overlay, obj = {}, {}
+    station = getattr(args, "station", None)
+    if station is None and station_default is not None:
+        station = station_default
+    if station is not None:
+        overlay["station"] = station
+    for flag, key in (("object", "shape"), ("mass", "mass"), ("friction", "friction")):
+        value = getattr(args, flag, None)
+        if value is not None:
+            obj[key] = value
+    if obj:
+        overlay["object"] = obj
+    if getattr(args, "goal", None) is not None:
+        overlay["goal"] = list(args.goal)
+    for key in ("duration", "seed"):
+        if getattr(args, key, None) is not None:
+            overlay[key] = getattr(args, key)
+    return overlay
+
+
+def _load(args, *, station_default: str | None = None):
+    """The effective scenario: file, then --scenario-text overlays, then the flags."""
+    from dart_drake.scenario import LoadScenario, ScenarioOverlay
+    texts = list(getattr(args, "scenario_text", []) or [])
+    flags = _flag_overlay(args, station_default)
+    if flags:
+        texts.append(ScenarioOverlay(flags))
+    return LoadScenario(args.scenario, scenario_text=texts)
+
+
+def _scenario_file_for_workers(args, scenario, folder: Path) -> str:
+    """What to hand commands that load the scenario by name in worker processes (sweep,
+    train): the --scenario itself, or with overlays the effective scenario written to
+    ``folder/base_scenario.yaml``."""
+    if not getattr(args, "scenario_text", None):
+        return args.scenario
+    from dart_drake.scenario import DumpScenario
+    path = Path(folder) / "base_scenario.yaml"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(DumpScenario(scenario))
+    except OSError as e:
+        raise ConfigError(f"cannot write the effective scenario {str(path)!r}: {e}") from e
+    print(f"wrote {path} (the scenario with --scenario-text)")
+    return str(path)
 
 
 def _check_writable(path, what="--json") -> None:
@@ -56,42 +262,159 @@ def _write_json(path, data) -> None:
             path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
         except OSError as e:
             raise ConfigError(f"--json file {str(path)!r} is not writable: {e}") from e
+        print(f"wrote {path}")
+
+
+def _check_policy(policy, methods) -> None:
+    """--policy only with lmpc, and only a file that can be a policy (a torch zip)."""
+    if not policy:
+        return
+    if "lmpc" not in methods:
+        raise ConfigError(f"--policy {policy!r} is only used by --method lmpc (this runs "
+                          f"{', '.join(methods)})")
+    path = Path(policy)
+    if path.is_file():
+        with open(path, "rb") as f:
+            head = f.read(4)
+        if head != b"PK\x03\x04":
+            raise ConfigError(f"--policy {policy!r} is not a policy file: it cannot be a "
+                              f"safe (weights-only) torch file, which is a zip archive such "
+                              f"as `dart-drake train` writes (e.g. "
+                              f"assets/policies/lmpc_policy.pt)")
+
+
+# ------------------------------------------------------------------------------ run
+def cmd_run(args) -> int:
+    from dart_drake.closed_loop import run_and_report
+    _check_policy(args.policy, [args.method])
+    scenario = _load(args)
+    _check_writable(args.json)
+    _check_writable(args.record, "--record")
+    summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
+                             meshcat=args.meshcat, record=args.record, policy=args.policy,
+                             keep_serving=args.keep_serving)
+    _write_json(args.json, summary)
+    return 0 if summary["status"] == "ok" else 1
+
+
+# ------------------------------------------------------------------------------ scenario
+def cmd_scenario_show(args) -> int:
+    from dart_drake.scenario import DumpScenario
+    scenario = _load(args)
+    layers = [f"--scenario {args.scenario}"]
+    layers += [f"--scenario-text {t!r}" for t in args.scenario_text]
+    flags = _flag_overlay(args)
+    if flags:
+        layers.append(f"flags {json.dumps(flags)}")
+    text = (f"# The effective scenario of: {' + '.join(layers)}\n"
+            f"# (every value explicit: `base: ''`; load it with --scenario FILE)\n"
+            f"{DumpScenario(scenario)}")
+    if args.out:
+        try:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out).write_text(text)
+        except OSError as e:
+            raise ConfigError(f"--out file {args.out!r} is not writable: {e}") from e
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
+    return 0
+
+
+def cmd_scenario_list(args) -> int:
+    from dart_drake.scenario import ListPresets, scenarios_dir
+    presets = ListPresets()
+    width = max(map(len, presets))
+    for name, purpose in presets.items():
+        print(f"{name:<{width}s}  {purpose}")
+    print(f"\n(files in {scenarios_dir()}; `dart-drake scenario show --scenario NAME` "
+          f"prints one in full)")
+    return 0
 
 
 # ------------------------------------------------------------------------------ diagram
 def cmd_diagram(args) -> int:
     from dart_drake.evaluation.inspection import write_diagram
     scenario = _load(args)
-    files = write_diagram(scenario, Path(args.out), method=args.method,
-                          max_depth=args.max_depth)
+    files, note = write_diagram(scenario, Path(args.out), method=args.method,
+                                max_depth=args.max_depth)
+    for f in files:
+        print(f"wrote {f}")
+    if note:
+        print(note)
+    return 0
+
+
+# ------------------------------------------------------------------------------ plot
+def cmd_plot(args) -> int:
+    from dart_drake.closed_loop import EpisodeLog
+    from dart_drake.evaluation.plots import plot_episode
+    path = Path(args.episode)
+    if not path.is_file():
+        raise ConfigError(f"episode log {str(path)!r} not found (`dart-drake run` writes "
+                          f"DIR/episode.npz)")
+    try:
+        log = EpisodeLog.load(path)
+    except Exception as e:  # noqa: BLE001 - any failure: not an episode log.
+        raise ConfigError(f"{str(path)!r} is not an episode log (an .npz `dart-drake run` "
+                          f"or EpisodeLog.save writes): {type(e).__name__}: {e}") from e
+    out = Path(args.out) if args.out else path.parent
+    try:
+        files = plot_episode(log, out)
+    except OSError as e:
+        raise ConfigError(f"--out directory {str(out)!r} is not writable: {e}") from e
     for f in files:
         print(f"wrote {f}")
     return 0
 
 
 # ------------------------------------------------------------------------------ bench
-def cmd_bench(args) -> int:
-    from dart_drake.evaluation import benchmarks
-    _check_writable(args.json)
-    if args.what == "robustness":
-        return cmd_bench_robustness(args)
-    scenario = _load(args)
-    if args.what == "station":
-        result = benchmarks.bench_station(scenario, seconds=args.seconds)
-    elif args.what == "mpc":
-        result = benchmarks.bench_mpc(scenario, seconds=args.seconds, method=args.method)
-    elif args.what == "train":
-        from dart_drake.rl.train import bench_train
-        result = bench_train(args.scenario or "default", seconds=args.seconds,
-                             policy=args.policy)
-    elif args.what == "sweep":
-        from dart_drake.evaluation.sweep import bench_sweep
-        result = bench_sweep(scenario, seconds=args.seconds, episodes=args.episodes)
-    else:  # pragma: no cover - argparse restricts the choices
-        raise ConfigError(f"unknown benchmark {args.what!r}")
+def _print_figures(result: dict) -> None:
     for key, value in result.items():
         print(f"{key:>28s}: {value:.4g}" if isinstance(value, float) else
               f"{key:>28s}: {value}")
+
+
+def cmd_bench_station(args) -> int:
+    from dart_drake.evaluation import benchmarks
+    _check_writable(args.json)
+    result = benchmarks.bench_station(_load(args), seconds=args.seconds)
+    _print_figures(result)
+    _write_json(args.json, result)
+    return 0
+
+
+def cmd_bench_mpc(args) -> int:
+    from dart_drake.evaluation import benchmarks
+    _check_writable(args.json)
+    result = benchmarks.bench_mpc(_load(args), seconds=args.seconds, method=args.method)
+    _print_figures(result)
+    _write_json(args.json, result)
+    return 0
+
+
+def cmd_bench_sweep(args) -> int:
+    from dart_drake.evaluation.sweep import bench_sweep
+    _check_writable(args.json)
+    result = bench_sweep(_load(args), seconds=args.seconds, episodes=args.episodes)
+    _print_figures(result)
+    _write_json(args.json, result)
+    return 0
+
+
+def cmd_bench_train(args) -> int:
+    from dart_drake.rl.train import bench_train
+    _check_writable(args.json)
+    _check_policy(args.policy, ["lmpc"])
+    scenario = _load(args)
+    with tempfile.TemporaryDirectory(prefix="dart_drake_bench_") as tmp:
+        scenario_file = args.scenario
+        if args.scenario_text:
+            from dart_drake.scenario import DumpScenario
+            scenario_file = str(Path(tmp) / "scenario.yaml")
+            Path(scenario_file).write_text(DumpScenario(scenario))
+        result = bench_train(scenario_file, seconds=args.seconds, policy=args.policy)
+    _print_figures(result)
     _write_json(args.json, result)
     return 0
 
@@ -103,9 +426,10 @@ def cmd_bench_robustness(args) -> int:
         format_table,
         run_robustness,
     )
-    scenario = _load(args)
-    if not args.station:
-        scenario.station = "gimbal"  # The cheap station unless asked (the suite is long).
+    _check_writable(args.json)
+    _check_policy(args.policy, args.methods or METHODS)
+    # The cheap station unless asked for (the suite is long), whatever the scenario says.
+    scenario = _load(args, station_default="gimbal")
     durations = RobustnessDurations.quick() if args.quick else RobustnessDurations()
     for name, value in (("single", args.duration), ("sequence", args.sequence_duration)):
         if value is not None:
@@ -124,37 +448,6 @@ def cmd_bench_robustness(args) -> int:
     return 0
 
 
-# ------------------------------------------------------------------------------ run
-def cmd_run(args) -> int:
-    from dart_drake.closed_loop import run_and_report
-    scenario = _load(args)
-    if args.object:
-        scenario.object.shape = args.object
-        if args.object == "cylinder":
-            scenario.object.size, scenario.object.length = 0.025, 0.05
-        elif args.object == "sphere":
-            scenario.object.size = 0.025
-        else:
-            scenario.object.size = 0.05
-    if args.mass is not None:
-        scenario.object.mass = args.mass
-    if args.friction is not None:
-        scenario.object.friction = args.friction
-    if args.goal is not None:
-        scenario.goal = list(args.goal)
-    if args.duration is not None:
-        scenario.duration = args.duration
-    if args.seed is not None:
-        scenario.seed = args.seed
-    scenario.validate()
-    _check_writable(args.json)
-    summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
-                             meshcat=args.meshcat, record=args.record,
-                             policy=getattr(args, "policy", None))
-    _write_json(args.json, summary)
-    return 0 if summary["status"] == "ok" else 1
-
-
 # ------------------------------------------------------------------------------ sweep
 def _list_arg(flag: str, text, convert=str):
     """A comma-separated flag value as a list (None when the flag was not given)."""
@@ -171,6 +464,7 @@ def _list_arg(flag: str, text, convert=str):
 
 def cmd_sweep(args) -> int:
     from dart_drake.evaluation.sweep import SweepConfig, run_sweep
+    _check_policy(args.policy, _list_arg("--methods", args.methods) or METHODS)
     config = SweepConfig.create(
         quick=args.quick, methods=_list_arg("--methods", args.methods),
         objects=_list_arg("--objects", args.objects),
@@ -180,6 +474,11 @@ def cmd_sweep(args) -> int:
         duration=args.duration, station=args.station, workers=args.workers, out=args.out,
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
+    config.validate()
+    if args.scenario_text:
+        from dart_drake.scenario import LoadScenario
+        scenario = LoadScenario(args.scenario, scenario_text=args.scenario_text)
+        config.scenario = _scenario_file_for_workers(args, scenario, Path(config.out))
     result = run_sweep(config)
     print(f"{len(result.ran)} episodes run ({len(result.errors)} errors), "
           f"{len(result.skipped)} already done, of {len(result.planned)}; "
@@ -214,104 +513,252 @@ def cmd_train(args) -> int:
     if config.timesteps <= 0 or config.workers <= 0:
         raise ConfigError(f"--timesteps and --workers must be > 0, got {config.timesteps}, "
                           f"{config.workers}")
-    summary = train(config, Path(args.out), scenario_file=args.scenario, resume=args.resume)
+    scenario = _load(args)  # Bad input is reported before anything starts.
+    scenario_file = _scenario_file_for_workers(args, scenario, Path(args.out))
+    summary = train(config, Path(args.out), scenario_file=scenario_file, resume=args.resume)
     print(f"trained {summary['timesteps']} steps in {summary['wall_time_s']:.1f} s; "
           f"policy: {summary['policy']}")
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _ArgumentParser(prog="dart-drake", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+# ------------------------------------------------------------------------------ parser
+def _version() -> str:
+    from importlib import metadata
 
-    run = sub.add_parser("run", help="one closed-loop episode: metrics and plots")
-    _add_scenario_args(run)
-    run.add_argument("--method", default="pmpc", choices=("pmpc", "rmpc", "lmpc"))
-    run.add_argument("--object", choices=("cube", "cylinder", "sphere"))
-    run.add_argument("--mass", type=float)
-    run.add_argument("--friction", type=float)
-    run.add_argument("--goal", type=float, nargs=2, metavar=("X", "Y"))
-    run.add_argument("--duration", type=float)
-    run.add_argument("--seed", type=int)
-    run.add_argument("--policy", help="LMPC policy file (default: the shipped policy)")
-    run.add_argument("--out", default="results/run", help="output directory for plots")
-    run.add_argument("--json", help="write the summary as JSON to this file")
-    run.add_argument("--meshcat", action="store_true", help="visualize in Meshcat")
-    run.add_argument("--record", help="write a self-contained Meshcat HTML replay")
+    from dart_drake import __version__
+    try:
+        drake = metadata.version("drake")
+    except metadata.PackageNotFoundError:
+        drake = "unknown"
+    return f"dart-drake {__version__} (drake {drake}, Python {sys.version.split()[0]})"
+
+
+def _json_arg(p, what="the figures") -> None:
+    p.add_argument("--json", metavar="FILE", help=f"also write {what} as JSON to FILE "
+                                                  f"(checked before anything runs)")
+
+
+def _add_bench(sub) -> None:
+    bench = sub.add_parser(
+        "bench", help="benchmarks that print figures (station, mpc, sweep, robustness, "
+                      "train)", formatter_class=_Formatter,
+        description="Benchmarks that print figures; each has its own options "
+                    "(`dart-drake bench NAME --help`).")
+    which = bench.add_subparsers(dest="benchmark", metavar="NAME", parser_class=_ArgumentParser)
+    bench.set_defaults(func=lambda args: _print_help(bench))
+
+    p = which.add_parser("station", formatter_class=_Formatter,
+                         help="the dual-arm station's real-time factor holding the tray, "
+                              "the QP's update time, the gimbal's real-time factor")
+    _add_scenario_args(p)
+    p.add_argument("--seconds", type=float, default=5.0, metavar="S",
+                   help="simulated seconds per measurement (default: 5)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_station)
+
+    p = which.add_parser("mpc", formatter_class=_Formatter,
+                         help="one episode's MPC solve times and loop real-time factor; "
+                              "the same program in CasADi + Ipopt")
+    _add_scenario_args(p)
+    p.add_argument("--method", default="pmpc", choices=METHODS, metavar="METHOD",
+                   help=f"{METHOD_HELP} (default: pmpc)")
+    p.add_argument("--seconds", type=float, default=5.0, metavar="S",
+                   help="simulated seconds of the episode (default: 5)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_mpc)
+
+    p = which.add_parser("sweep", formatter_class=_Formatter,
+                         help="sweep episodes per minute with 1 and 2 workers and the "
+                              "projected wall time of the full sweep")
+    _add_scenario_args(p)
+    p.add_argument("--seconds", type=float, default=5.0, metavar="S",
+                   help="simulated seconds per episode (default: 5)")
+    p.add_argument("--episodes", type=int, default=4, metavar="N",
+                   help="episodes per worker count (default: 4)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_sweep)
+
+    p = which.add_parser("robustness", formatter_class=_Formatter,
+                         help="steady-state error and settling time of each method under "
+                              "noise, delay, a push, model errors and goal sequences")
+    _add_scenario_args(p, station_default="gimbal")
+    p.add_argument("--methods", nargs="+", choices=METHODS, metavar="METHOD",
+                   help="some of pmpc rmpc lmpc (default: all; lmpc is n/a without a "
+                        "policy)")
+    p.add_argument("--conditions", metavar="A,B,...",
+                   help="comma-separated conditions (default: all; long_run only on "
+                        "dual_arm)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="single-goal episode length, s (default: 10; --quick: 2)")
+    p.add_argument("--sequence-duration", type=float, metavar="S",
+                   help="goal-sequence episode length, s (default: 60; --quick: 7.5)")
+    p.add_argument("--quick", action="store_true",
+                   help="short episodes: a smoke run, not a measurement")
+    p.add_argument("--policy", metavar="FILE",
+                   help="LMPC policy file (default: the shipped policy)")
+    _json_arg(p, "the table and rows")
+    p.set_defaults(func=cmd_bench_robustness)
+
+    p = which.add_parser("train", formatter_class=_Formatter,
+                         help="the training env's steps per second with 1 and 2 workers "
+                              "and the LMPC loop's real-time factor")
+    _add_scenario_file_args(p.add_argument_group("scenario"))
+    p.add_argument("--seconds", type=float, default=5.0, metavar="S",
+                   help="simulated seconds of the LMPC episode (default: 5)")
+    p.add_argument("--policy", metavar="FILE",
+                   help="LMPC policy file (default: the shipped policy)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_train)
+
+
+def _print_help(parser) -> int:
+    parser.print_help()
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _ArgumentParser(
+        prog="dart-drake", formatter_class=_Formatter, epilog=EPILOG,
+        description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=_version())
+    parser.set_defaults(func=lambda args: _print_help(parser))
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND",
+                                parser_class=_ArgumentParser)
+
+    run = sub.add_parser(
+        "run", formatter_class=_Formatter,
+        help="one closed-loop episode: metrics, plots, summary.json, optional viewer",
+        description="Runs one closed-loop episode. Prints a start line, progress (stderr) "
+                    "and the metrics; writes episode.npz, summary.json and error/tilt/path "
+                    "plots into --out. Exit status 0 when the episode ends ok, 1 when the "
+                    "object was dropped or the simulation failed, 2 on bad input.")
+    run.add_argument("--method", default="pmpc", choices=METHODS, metavar="METHOD",
+                     help=f"{METHOD_HELP} (default: pmpc)")
+    run.add_argument("--policy", metavar="FILE",
+                     help="LMPC policy file written by `dart-drake train` (default: the "
+                          "shipped assets/policies/lmpc_policy.pt); only with --method lmpc")
+    _add_scenario_args(run, friendly=True)
+    o = run.add_argument_group("output")
+    o.add_argument("--out", default="results/run", metavar="DIR",
+                   help="output directory: episode.npz, summary.json, error.png, tilt.png, "
+                        "path.png (default: results/run)")
+    o.add_argument("--json", metavar="FILE",
+                   help="also write the summary to FILE (checked before the episode runs)")
+    o.add_argument("--meshcat", action="store_true",
+                   help="show the episode live in Meshcat, at real time (open the printed "
+                        "URL in a browser)")
+    o.add_argument("--keep-serving", action="store_true",
+                   help="implies --meshcat: after the episode keep Meshcat serving, with the "
+                        "episode's replay in its Animations panel, until Ctrl-C")
+    o.add_argument("--record", metavar="FILE.html",
+                   help="write a self-contained Meshcat HTML replay (open it in a browser; "
+                        "no server needed; checked before the episode runs)")
     run.set_defaults(func=cmd_run)
 
-    diagram = sub.add_parser("diagram", help="write the closed loop's Graphviz diagram")
-    _add_scenario_args(diagram)
-    diagram.add_argument("--method", default="pmpc", choices=("pmpc", "rmpc", "lmpc", "none"),
-                         help="'none' draws the station alone")
-    diagram.add_argument("--max-depth", type=int, default=1)
-    diagram.add_argument("--out", required=True, help="output .dot file")
+    sc = sub.add_parser("scenario", formatter_class=_Formatter,
+                        help="show the effective scenario, list the presets",
+                        description="Scenario files and presets.")
+    sc.set_defaults(func=lambda args: _print_help(sc))
+    which = sc.add_subparsers(dest="action", metavar="ACTION", parser_class=_ArgumentParser)
+    show = which.add_parser(
+        "show", formatter_class=_Formatter,
+        help="print the effective scenario (file + --scenario-text + flags) as YAML",
+        description="Prints the scenario `dart-drake run` would run with the same options, "
+                    "every value explicit (a file that loads back to the same scenario).")
+    _add_scenario_args(show, friendly=True)
+    show.add_argument("--out", metavar="FILE", help="write it to FILE instead of stdout")
+    show.set_defaults(func=cmd_scenario_show)
+    lst = which.add_parser("list", help="the shipped presets and what each is for")
+    lst.set_defaults(func=cmd_scenario_list)
+
+    diagram = sub.add_parser("diagram", formatter_class=_Formatter,
+                             help="write the closed loop's Graphviz diagram")
+    diagram.add_argument("--method", default="pmpc", metavar="METHOD",
+                         choices=_Lazy(lambda: (*METHODS, "none")),
+                         help="the closed loop of this method, or 'none' for the station "
+                              "alone (default: pmpc)")
+    diagram.add_argument("--max-depth", type=int, default=1, metavar="N",
+                         help="levels of nested diagrams opened (default: 1; 2 opens the "
+                              "station)")
+    diagram.add_argument("--out", required=True, metavar="FILE",
+                         help="FILE.dot (Graphviz text; with Graphviz's `dot` installed also "
+                              ".svg and .png beside it) or FILE.svg / .png / .pdf (rendered, "
+                              "needs `dot`; the .dot beside it)")
+    _add_scenario_args(diagram, friendly=True)
     diagram.set_defaults(func=cmd_diagram)
 
-    tr = sub.add_parser("train", help="train the LMPC adapter with stable-baselines3 PPO")
-    tr.add_argument("--scenario", default="default")
-    tr.add_argument("--timesteps", type=int)
-    tr.add_argument("--workers", type=int)
-    tr.add_argument("--seed", type=int)
-    tr.add_argument("--max-minutes", type=float,
+    plot = sub.add_parser("plot", formatter_class=_Formatter,
+                          help="redraw a saved episode's error, tilt and path plots")
+    plot.add_argument("episode", metavar="EPISODE.npz",
+                      help="an episode log (`dart-drake run` writes DIR/episode.npz)")
+    plot.add_argument("--out", metavar="DIR",
+                      help="where to write the PNGs (default: the log's directory)")
+    plot.set_defaults(func=cmd_plot)
+
+    _add_bench(sub)
+
+    tr = sub.add_parser("train", formatter_class=_Formatter,
+                        help="train the LMPC adapter with stable-baselines3 PPO")
+    _add_scenario_file_args(tr.add_argument_group(
+        "scenario", "With --scenario-text the result goes to OUT/base_scenario.yaml, which "
+                    "the training workers load."))
+    tr.add_argument("--timesteps", type=int, metavar="N",
+                    help="environment steps (default: 200000; --smoke: 256)")
+    tr.add_argument("--workers", type=int, metavar="N",
+                    help="parallel environments (default: 2; --smoke: 1)")
+    tr.add_argument("--seed", type=int, metavar="N", help="training seed (default: 0)")
+    tr.add_argument("--max-minutes", type=float, metavar="MIN",
                     help="stop after this much wall time (a budget; default: none)")
-    tr.add_argument("--episode-seconds", type=float, help="simulated seconds per episode")
-    tr.add_argument("--reward-w-psi", type=float,
+    tr.add_argument("--episode-seconds", type=float, metavar="S",
+                    help="simulated seconds per episode (default: 8; --smoke: 0.8)")
+    tr.add_argument("--reward-w-psi", type=float, metavar="W",
                     help="reward cost of adapting, per logit unit of psi moved from nominal "
                          "(RewardConfig.w_psi; default 0)")
-    tr.add_argument("--reward-w-fine", type=float,
+    tr.add_argument("--reward-w-fine", type=float, metavar="W",
                     help="weight of the reward's 5 mm-wide precision term around the goal "
                          "(RewardConfig.w_fine; default 0)")
-    tr.add_argument("--reward-w-fit", type=float,
+    tr.add_argument("--reward-w-fit", type=float, metavar="W",
                     help="reward cost per m/s of the adapted model's one-step velocity "
                          "prediction error (RewardConfig.w_fit; default 0)")
-    tr.add_argument("--out", default="runs/train")
+    tr.add_argument("--out", default="runs/train", metavar="DIR",
+                    help="run directory: policy.pt, checkpoints, progress.csv, train.json "
+                         "(default: runs/train)")
     tr.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
-    tr.add_argument("--smoke", action="store_true", help="a tiny end-to-end run (CI)")
+    tr.add_argument("--smoke", action="store_true",
+                    help="a tiny end-to-end run, about a minute (CI)")
     tr.set_defaults(func=cmd_train)
 
-    bench = sub.add_parser("bench", help="benchmarks that print figures")
-    bench.add_argument("what", choices=("station", "mpc", "sweep", "robustness", "train"))
-    _add_scenario_args(bench)
-    bench.add_argument("--method", default="pmpc", choices=("pmpc", "rmpc", "lmpc"))
-    bench.add_argument("--seconds", type=float, default=5.0, help="simulated seconds")
-    bench.add_argument("--json", help="write the figures as JSON to this file")
-    bench.add_argument("--episodes", type=int, default=4,
-                       help="sweep: episodes per worker count")
-    bench.add_argument("--methods", nargs="+", choices=("pmpc", "rmpc", "lmpc"),
-                       help="robustness: the methods (default all; lmpc n/a without a policy)")
-    bench.add_argument("--conditions", help="robustness: comma-separated conditions "
-                                            "(default all; long_run only on dual_arm)")
-    bench.add_argument("--duration", type=float,
-                       help="robustness: single-goal episode length, s (default 10; quick 2)")
-    bench.add_argument("--sequence-duration", type=float,
-                       help="robustness: goal-sequence episode length, s (default 60)")
-    bench.add_argument("--quick", action="store_true",
-                       help="robustness: short episodes (a smoke run, not a measurement)")
-    bench.add_argument("--policy", help="robustness, train: LMPC policy file")
-    bench.set_defaults(func=cmd_bench)
-
-    sw = sub.add_parser("sweep", help="the paper's evaluation: methods x configurations x "
-                                      "goals, resumable, then the report")
-    sw.add_argument("--methods", help="comma-separated, default pmpc,rmpc,lmpc")
-    sw.add_argument("--objects", help="comma-separated, default cube,cylinder,sphere")
-    sw.add_argument("--masses", help="comma-separated kg, default 1,2")
-    sw.add_argument("--frictions", help="comma-separated, default 0.05,0.1,0.2")
-    sw.add_argument("--goals", type=int, help="goals per configuration, default 20")
+    sw = sub.add_parser("sweep", formatter_class=_Formatter,
+                        help="the paper's evaluation: methods x configurations x goals, "
+                             "resumable, then the report")
+    sw.add_argument("--methods", metavar="A,B", help="comma-separated, default pmpc,rmpc,lmpc")
+    sw.add_argument("--objects", metavar="A,B",
+                    help="comma-separated, default cube,cylinder,sphere (the paper's sizes)")
+    sw.add_argument("--masses", metavar="KG,KG", help="comma-separated kg, default 1,2")
+    sw.add_argument("--frictions", metavar="MU,MU", help="comma-separated, default 0.05,0.1,0.2")
+    sw.add_argument("--goals", type=int, metavar="N",
+                    help="goals per configuration, default 20")
     sw.add_argument("--radius", type=float, nargs=2, metavar=("MIN", "MAX"),
-                    help="goal radius range (m), default 0.08 0.12")
-    sw.add_argument("--seed", type=int, help="goal seed, default 0")
-    sw.add_argument("--duration", type=float, help="seconds per episode, default 20")
-    sw.add_argument("--station", choices=("dual_arm", "gimbal"), help="default dual_arm")
-    sw.add_argument("--workers", type=int, help="parallel episodes, default 1")
-    sw.add_argument("--out", help="sweep directory, default results/sweep")
+                    help="goal distance from the tray centre, m, default 0.08 0.12")
+    sw.add_argument("--seed", type=int, metavar="N", help="goal seed, default 0")
+    sw.add_argument("--duration", type=float, metavar="S",
+                    help="simulated seconds per episode, default 20")
+    sw.add_argument("--station", choices=STATIONS, metavar="STATION",
+                    help="dual_arm or gimbal, default dual_arm")
+    sw.add_argument("--workers", type=int, metavar="N", help="parallel episodes, default 1")
+    sw.add_argument("--out", metavar="DIR", help="sweep directory, default results/sweep")
     sw.add_argument("--backend", choices=("local", "ray"), help="default local")
-    sw.add_argument("--ray-address", help="join this Ray cluster (default: a local Ray)")
+    sw.add_argument("--ray-address", metavar="ADDR",
+                    help="join this Ray cluster (default: a local Ray)")
     sw.add_argument("--quick", action="store_true",
                     help="a few short gimbal episodes (explicit flags still apply)")
-    sw.add_argument("--scenario", help="base scenario YAML file or preset, default default")
-    sw.add_argument("--policy", help="LMPC policy file (default: the shipped policy)")
-    sw.add_argument("--max-episodes", type=int,
+    _add_scenario_file_args(sw.add_argument_group(
+        "scenario", "The base scenario of every episode (the grid sets object, goal and "
+                    "seed); with --scenario-text the result goes to OUT/base_scenario.yaml, "
+                    "which the workers load."), "the base scenario")
+    sw.add_argument("--policy", metavar="FILE",
+                    help="LMPC policy file (default: the shipped policy)")
+    sw.add_argument("--max-episodes", type=int, metavar="N",
                     help="run at most this many of the missing episodes, then stop")
     sw.add_argument("--log-rate", type=float, metavar="HZ",
                     help="store each episode's log thinned to HZ (the signals the report "
@@ -319,19 +766,22 @@ def build_parser() -> argparse.ArgumentParser:
                          "default 0 = the full log")
     sw.set_defaults(func=cmd_sweep)
 
-    rp = sub.add_parser("report", help="rebuild a sweep's table and figures from its "
-                                       "episode files")
-    rp.add_argument("dir", help="the sweep directory")
+    rp = sub.add_parser("report", formatter_class=_Formatter,
+                        help="rebuild a sweep's table and figures from its episode files")
+    rp.add_argument("dir", metavar="DIR", help="the sweep directory")
     rp.set_defaults(func=cmd_report)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
     try:
+        parser = build_parser()
         args = parser.parse_args(argv)
-    except SystemExit as e:  # --help, or a usage error (already printed as one line).
+    except SystemExit as e:  # --help, --version, or a usage error (printed as one line).
         return e.code if isinstance(e.code, int) else 2
+    except ConfigError as e:  # The default preset itself is broken.
+        print(f"dart-drake: error: {e}", file=sys.stderr)
+        return 2
     from dart_drake.rl.policy import PolicyError
     try:
         return args.func(args)

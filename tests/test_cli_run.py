@@ -1,0 +1,117 @@
+"""`dart-drake run` tells what it does and writes: the start line, progress, the metrics
+with units, ``wrote`` lines, summary.json always; the replay's camera and goal marker;
+Meshcat kept serving until Ctrl-C; `dart-drake plot`. Short gimbal episodes."""
+
+import base64
+import json
+import re
+import signal
+import subprocess
+import sys
+
+import numpy as np
+
+from dart_drake.cli import main
+from dart_drake.closed_loop import EpisodeLog, run_and_report, run_episode
+from dart_drake.scenario import LoadScenario
+
+
+def _recorded_commands(html_file) -> bytes:
+    text = html_file.read_text()
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)
+    return b"".join(base64.b64decode(blob) for blob in blobs)
+
+
+def test_run_says_what_it_runs_shows_progress_and_what_it_wrote(tmp_path, capsys):
+    out_dir = tmp_path / "out"
+    rc = main(["run", "--station", "gimbal", "--object", "sphere", "--goal", "0.06", "0.04",
+               "--duration", "0.6", "--out", str(out_dir)])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    lines = captured.out.splitlines()
+    assert lines[0] == (f"PMPC on gimbal: sphere (r 2.5 cm, 1 kg, mu 0.1), goal (0.060, "
+                        f"0.040) m, 0.6 s simulated, seed 0 -> {out_dir}")
+    # Progress on stderr: at each tenth of the episode (not a terminal), ending at 100 %.
+    progress = [line for line in captured.err.splitlines() if line.startswith("run: [")]
+    assert 5 <= len(progress) <= 11, progress
+    assert "0.6/0.6 s simulated (100 %)" in progress[-1]
+    assert "x real time, ETA" in progress[0]
+    # The metrics with units; the gimbal's missing effort says why.
+    text = captured.out
+    assert re.search(r"steady_state_error_m: [0-9.e-]+ m \([0-9.]+ mm\)", text)
+    assert re.search(r"mpc_solve_ms_median: [0-9.]+ ms", text)
+    assert "control_effort: n/a (the gimbal station has no joint torques)" in text
+    # summary.json without --json, and a wrote line per file, each of which exists.
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["object"] == "sphere"
+    wrote = [line.removeprefix("wrote ") for line in lines if line.startswith("wrote ")]
+    assert wrote == [str(out_dir / name) for name in ("episode.npz", "summary.json",
+                                                      "error.png", "tilt.png", "path.png")]
+    assert all((out_dir / name).stat().st_size > 0 for name in
+               ("episode.npz", "error.png", "tilt.png", "path.png"))
+
+
+def test_progress_and_reporting_leave_the_episode_unchanged(tmp_path):
+    # run_and_report runs the closed loop inside a diagram with the progress system beside
+    # it: the log must be run_episode's, array for array.
+    scenario = LoadScenario("default", scenario_text="{station: gimbal, duration: 0.4, "
+                                                     "goal: [0.08, -0.05], seed: 3}")
+    run_and_report(scenario, "pmpc", tmp_path, out=lambda line: None)
+    saved = EpisodeLog.load(tmp_path / "episode.npz").reproducible_arrays()
+    direct = run_episode(scenario, "pmpc").reproducible_arrays()
+    assert saved.keys() == direct.keys()
+    for key in direct:
+        assert np.array_equal(saved[key], direct[key]), key
+
+
+def test_record_frames_the_station_and_marks_the_goal(tmp_path, capsys):
+    html = tmp_path / "replay.html"
+    text = ("{station: gimbal, duration: 0.5, goal: [0.05, 0.0], "
+            "goals: [[0.25, -0.05, 0.03]]}")
+    assert main(["run", "--scenario-text", text, "--out", str(tmp_path / "o"), "--record",
+                 str(html)]) == 0
+    assert f"wrote {html}" in capsys.readouterr().out
+    commands = _recorded_commands(html)
+    # The camera is set (pose and field of view), and a goal marker sits under the tray.
+    assert b"/Cameras/default/rotated/<object>" in commands and b"fov" in commands
+    marker = b"/drake/visualizer/tray/tray/goal"
+    assert commands.count(marker + b"/disc") >= 1 and commands.count(marker + b"/pole") >= 1
+    # The animation moves the marker at the goal change (keyframes on its path).
+    animation = commands[commands.index(b"set_animation"):]
+    assert marker in animation
+
+
+def test_keep_serving_waits_for_ctrl_c(tmp_path):
+    argv = [sys.executable, "-m", "dart_drake.cli", "run", "--station", "gimbal",
+            "--duration", "0.3", "--keep-serving", "--out", str(tmp_path)]
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, stdin=subprocess.DEVNULL)
+    lines = []
+    try:
+        for line in process.stdout:
+            lines.append(line)
+            if "press Ctrl-C to exit" in line:
+                break
+        assert (tmp_path / "summary.json").exists()  # written before it waits
+        assert process.poll() is None  # still serving
+        process.send_signal(signal.SIGINT)
+        rest, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    out = "".join(lines) + rest
+    assert process.returncode == 0, err
+    assert re.search(r"Meshcat: http://\S+ \(open it in a browser", out)
+    assert re.search(r"Meshcat keeps serving at http://\S+", out)
+    assert "Meshcat closed" in out
+
+
+def test_plot_redraws_a_saved_episode(tmp_path, capsys):
+    scenario = LoadScenario("default", scenario_text="{station: gimbal, duration: 0.3}")
+    log = run_episode(scenario, "pmpc")
+    log.save(tmp_path / "episode.npz")
+    assert main(["plot", str(tmp_path / "episode.npz"), "--out", str(tmp_path / "plots")]) == 0
+    out = capsys.readouterr().out
+    for name in ("error.png", "tilt.png", "path.png"):
+        assert f"wrote {tmp_path / 'plots' / name}" in out
+        assert (tmp_path / "plots" / name).stat().st_size > 10_000
