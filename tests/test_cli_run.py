@@ -115,3 +115,17 @@ def test_plot_redraws_a_saved_episode(tmp_path, capsys):
     for name in ("error.png", "tilt.png", "path.png"):
         assert f"wrote {tmp_path / 'plots' / name}" in out
         assert (tmp_path / "plots" / name).stat().st_size > 10_000
+
+
+def test_sweep_takes_scenario_text_through_a_file_its_workers_load(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--quick", "--methods", "pmpc", "--objects", "cube", "--duration",
+                 "0.4", "--scenario-text", "{monitor: {lift_off_height: 0.02}}", "--out",
+                 str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {out / 'base_scenario.yaml'}" in printed
+    assert LoadScenario(out / "base_scenario.yaml").monitor.lift_off_height == 0.02
+    # The sweep's own record of its scenario, and its one episode, carry the overlay.
+    assert LoadScenario(out / "scenario.yaml").monitor.lift_off_height == 0.02
+    [episode] = (out / "episodes").glob("*.json")
+    assert json.loads(episode.read_text())["status"] == "ok"
