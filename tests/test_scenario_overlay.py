@@ -167,3 +167,9 @@ def test_scenario_overlay_text_round_trips_numbers_and_non_finite_values():
                                                        "goal": [0.1, -0.05]}))
     assert (s.object.mass, s.goal) == (2.0, [0.1, -0.05])
     assert ScenarioOverlay({}) == "{}"
+
+
+def test_the_training_grid_uses_the_same_shape_sizes():
+    # rl/env.py keeps its own table until it imports this one: they must not drift apart.
+    from dart_drake.rl.env import SHAPE_SIZES as TRAINING_SIZES
+    assert TRAINING_SIZES == SHAPE_SIZES
