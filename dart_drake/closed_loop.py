@@ -679,8 +679,10 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
         from pydrake.geometry import StartMeshcat
         mc = StartMeshcat()
         if meshcat:
+            after = ("it keeps serving afterwards" if keep_serving else
+                     "--keep-serving keeps it up afterwards")
             out(f"Meshcat: {mc.web_url()} (open it in a browser; the episode runs at real "
-                f"time)")
+                f"time; {after})")
         mc.StartRecording()
     loop = MakeClosedLoop(scenario, method, meshcat=mc, policy=policy)
     out(f"{describe_run(scenario, method)} -> {out_dir}")

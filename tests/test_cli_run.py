@@ -34,7 +34,7 @@ def test_run_says_what_it_runs_shows_progress_and_what_it_wrote(tmp_path, capsys
     # Progress on stderr: at each tenth of the episode (not a terminal), ending at 100 %.
     progress = [line for line in captured.err.splitlines() if line.startswith("run: [")]
     assert 5 <= len(progress) <= 11, progress
-    assert "0.6/0.6 s simulated (100 %)" in progress[-1]
+    assert "0.60/0.60 s simulated (100 %)" in progress[-1]
     assert "x real time, ETA" in progress[0]
     # The metrics with units; the gimbal's missing effort says why.
     text = captured.out

@@ -34,7 +34,8 @@ class EpisodeProgress:
         eta = (self.duration - t) / rate if rate and rate > 0 else math.inf
         filled = round(fraction * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
-        return (f"{self.label}: [{bar}] {t:5.1f}/{self.duration:.1f} s simulated "
+        digits = 1 if self.duration >= 10 else 2
+        return (f"{self.label}: [{bar}] {t:5.{digits}f}/{self.duration:.{digits}f} s simulated "
                 f"({100 * fraction:3.0f} %), {rate:.2f}x real time, ETA {_clock(eta)}")
 
     def __call__(self, t: float) -> None:

@@ -99,10 +99,10 @@ class MeshcatGoalView:
 
 def serve_until_interrupted(meshcat, out=print) -> None:
     """Keeps the process (and so `meshcat`'s server) alive until Ctrl-C."""
-    out(f"Meshcat keeps serving at {meshcat.web_url()} (the episode replays from its "
-        f"Animations panel); press Ctrl-C to exit")
-    sys.stdout.flush()  # A pipe (a script waiting for this line) sees it now.
-    try:
+    try:  # From before the line that invites Ctrl-C, so that no Ctrl-C escapes.
+        out(f"Meshcat keeps serving at {meshcat.web_url()} (the episode replays from its "
+            f"Animations panel); press Ctrl-C to exit")
+        sys.stdout.flush()  # A pipe (a script waiting for this line) sees it now.
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
