@@ -354,13 +354,18 @@ def scenarios_dir() -> Path:
 
 
 def ListPresets() -> dict[str, str]:
-    """The shipped presets (``assets/scenarios/*.yaml``): name -> the first line of the
-    file's opening comment (what the preset is for)."""
+    """The shipped presets (``assets/scenarios/*.yaml``): name -> what the preset is for
+    (the first clause of the file's opening comment)."""
     presets = {}
     for path in sorted(scenarios_dir().glob("*.yaml")):
-        lines = path.read_text().splitlines()
-        first = next((line for line in lines if line.startswith("#")), "#")
-        presets[path.stem] = first.lstrip("#").strip()
+        words = []
+        for line in path.read_text().splitlines():
+            if not line.startswith("#"):
+                break
+            words.append(line.lstrip("#").strip())
+        text = " ".join(words)
+        cuts = [i for i in (text.find(": ", 30), text.find(". ", 30)) if i > 0]
+        presets[path.stem] = text[:min(cuts)] if cuts else text
     # The default first: it is what every command uses.
     return dict(sorted(presets.items(), key=lambda item: item[0] != "default"))
 
