@@ -791,7 +791,9 @@ def main(argv=None) -> int:
         print(f"dart-drake: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM during a sweep: finished work is kept.
-        print("dart-drake: interrupted", file=sys.stderr)
+        # On a terminal a progress bar may hold the line.
+        print(f"{chr(10) if sys.stderr.isatty() else ''}dart-drake: interrupted",
+              file=sys.stderr)
         return 130
 
 
