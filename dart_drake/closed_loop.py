@@ -85,7 +85,7 @@ def mpc_config(scenario: Scenario):
     (`reachable_half_extents`) less ``edge_margin``, never below 1 mm."""
     from dart_drake.scenario import reachable_half_extents
     config = scenario.mpc
-    if config.position_limit or config.position_limit_penalty <= 0:
+    if config.position_limit or config.position_limit_weight <= 0:
         return config
     limit = [max(1e-3, h - config.edge_margin) for h in reachable_half_extents(scenario)]
     return dc.replace(config, position_limit=limit)
@@ -99,6 +99,9 @@ def MakeMpcModel(scenario: Scenario, method: str):
         return nominal
     if method == "rmpc":
         from dart_drake.dynamics.residual import ResidualObjectTrayModel
+        if scenario.rls_model.friction_law:
+            nominal = PhysicsObjectTrayModel(dc.replace(
+                nominal_model_config(scenario), friction_law=scenario.rls_model.friction_law))
         # The nominal part is fixed inside the residual model, so it gets the friction
         # smoothing the MPC step can integrate here, once (the MPC applies
         # parameters_for_step only to the parameter port, i.e. to z). The RLS then learns
@@ -362,18 +365,25 @@ class EpisodeLog:
         mpc_failures: failed MPC updates (solver failure, time limit, rejected input);
         mpc_fallbacks: updates that replayed the shifted previous plan (status 1);
         mpc_safe_holds: updates that commanded a level tray (status 2);
+        mpc_limit_stops: MPC solves that stopped at Ipopt's iteration or time limit (their
+            iterate is not applied; it warm-starts the next solve);
         qp_failures: dual_arm QP steps that held gravity compensation (status 1);
         qp_rejected_commands: dual_arm QP steps whose tilt command was non-finite (status 2).
         """
-        counts = {"mpc_failures": 0, "mpc_fallbacks": 0, "mpc_safe_holds": 0}
+        from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_SAFE, status_index
+        counts = {"mpc_failures": 0, "mpc_fallbacks": 0, "mpc_safe_holds": 0,
+                  "mpc_limit_stops": 0}
         status = self.mpc_status
         if status.size:
             # The status is held between updates: take each update (num_solves step) once.
-            updates = np.r_[True, np.diff(status[:, 4]) > 0] & (status[:, 4] > 0)
-            codes = status[updates, 0]
-            counts.update(mpc_failures=int(status[-1, 3]),
-                          mpc_fallbacks=int(np.sum(codes == 1)),
-                          mpc_safe_holds=int(np.sum(codes == 2)))
+            solves = status[:, status_index("num_solves")]
+            updates = np.r_[True, np.diff(solves) > 0] & (solves > 0)
+            codes = status[updates, status_index("status_code")]
+            counts.update(mpc_failures=int(status[-1, status_index("total_failures")]),
+                          mpc_fallbacks=int(np.sum(codes == STATUS_FALLBACK)),
+                          mpc_safe_holds=int(np.sum(codes == STATUS_SAFE)))
+            if status.shape[1] > status_index("limit_stops"):  # logs before the field
+                counts["mpc_limit_stops"] = int(status[-1, status_index("limit_stops")])
         if self.qp_status.size:
             steps = np.r_[True, np.diff(self.qp_status[:, 3]) > 0] & (self.qp_status[:, 3] > 0)
             codes = self.qp_status[steps, 0]
@@ -540,7 +550,7 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
         t=t, object_state=X,
         goal=goals[-1].copy() if n else np.asarray(scenario.goal, dtype=float),
         u=take("tilt_command", 2), tilt=tilt, tau=tau,
-        mpc_status=take("mpc_status", 5), parameters=take("parameters",
+        mpc_status=take("mpc_status", 7), parameters=take("parameters",
                                                           loop.model.num_parameters()),
         status=monitor.status, reason=monitor.reason, method=method,
         station=scenario.station, wall_time_s=wall, scenario_yaml=DumpScenario(scenario),
@@ -569,10 +579,12 @@ def episode_summary(log: EpisodeLog) -> dict:
         summary.update({k: v for k, v in last.items() if k not in ("goal", "t_start")})
         if len(segments) > 1:
             summary["goal_segments"] = segments
-    solve_ms = log.mpc_status[:, 1] if log.mpc_status.size else np.array([])
+    from dart_drake.systems.mpc import status_index
+    solve_ms = (log.mpc_status[:, status_index("solve_time_ms")] if log.mpc_status.size
+                else np.array([]))
     # The status port holds the last solve's time between solves: take each solve once.
     if log.mpc_status.size:
-        counts = log.mpc_status[:, 4]
+        counts = log.mpc_status[:, status_index("num_solves")]
         first = np.r_[True, np.diff(counts) > 0] & (counts > 0)
         solve_ms = solve_ms[first]
     summary["mpc_solve_ms_median"] = float(np.median(solve_ms)) if len(solve_ms) else math.nan

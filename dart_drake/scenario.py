@@ -115,8 +115,8 @@ class NominalModelConfig:
             model and the unadapted PMPC it is compared with.
         servo_natural_frequency: wn of the model's tilt servo (rad/s), fitted to the station.
         servo_damping_ratio: zeta of the model's tilt servo.
-        stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction:
-            Stribeck friction parameters of the model.
+        stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction,
+            friction_law: Stribeck friction parameters and law of the model.
     """
 
     friction_scale: float = 1.0
@@ -129,6 +129,7 @@ class NominalModelConfig:
     viscous_damping: float = PhysicsModelConfig.viscous_damping
     tanh_eps: float = PhysicsModelConfig.tanh_eps
     friction_direction: str = PhysicsModelConfig.friction_direction
+    friction_law: str = PhysicsModelConfig.friction_law
 
 
 @dc.dataclass

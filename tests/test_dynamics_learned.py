@@ -164,7 +164,8 @@ def test_nominal_psi_reproduces_physics_model(shape, direction):
 
 @pytest.mark.parametrize("shape", SHAPES)
 def test_per_axis_parameters_act_on_their_axis(shape):
-    model = LearnedObjectTrayModel(physics_config(shape))
+    model = LearnedObjectTrayModel(dataclasses.replace(physics_config(shape),
+                                                       friction_law="tanh"))
     i = model.parameter_index
     g, k = 9.81, model.nominal_parameters()[i("rolling_inertia")]
     # Static tilted tray (command = tilt, no rates), object at the centre and at rest: only

@@ -19,6 +19,8 @@ from dart_drake.dynamics import (
     tray_angular_acceleration,
     tray_angular_velocity,
 )
+from dart_drake.dynamics.base import inertial_acceleration
+from dart_drake.dynamics.physics import sliding_friction
 
 G = 9.81
 SHAPES = ("cube", "cylinder", "sphere")
@@ -105,12 +107,14 @@ class TestClosedForm:
     @pytest.mark.parametrize("direction", ["isotropic", "per_axis"])
     def test_sliding_cube_on_static_tilt(self, direction):
         mu, theta = 0.1, 0.3
-        model = make_model(shape="cube", friction=mu, friction_direction=direction)
+        model = make_model(shape="cube", friction=mu, friction_direction=direction,
+                           friction_law="tanh")
         # Well past break-away: v = 0.5 m/s >> eps = 0.02 and v_s = 0.01 m/s.
         down = accel(model, state(vx=0.5, pitch=theta))
         up = accel(model, state(vx=-0.5, pitch=theta))
-        # |v| is smoothed as sqrt(v^2 + delta^2): relative error <= delta^2 / (2 v^2) = 2e-6.
-        tol = 1e-5
+        # |v| is smoothed as sqrt(v^2 + delta^2): relative error <= delta^2 / (2 v^2) = 2e-6;
+        # the normal force's smooth positive part adds 0.1^2 / (4 n) ~ 2.6e-4 m/s^2 to n.
+        tol = 1e-4
         np.testing.assert_allclose(down, [G * math.sin(theta) - mu * G * math.cos(theta), 0.0],
                                    atol=tol)
         np.testing.assert_allclose(up, [G * math.sin(theta) + mu * G * math.cos(theta), 0.0],
@@ -133,21 +137,81 @@ class TestClosedForm:
     def test_stribeck_curve(self):
         mu, ratio, v_s, eps, B = 0.1, 2.0, 0.05, 0.001, 0.5
         model = make_model(shape="cube", friction=mu, stiction_ratio=ratio, stribeck_velocity=v_s,
-                           tanh_eps=eps, viscous_damping=B, friction_direction="per_axis")
+                           tanh_eps=eps, viscous_damping=B, friction_direction="per_axis",
+                           friction_law="tanh")
         F_c = mu * G
         for v in (0.003, 0.01, 0.05, 0.3):
             s = math.sqrt(v * v + model.config.speed_smoothing**2)
             expected = math.tanh(v / eps) * (F_c + (ratio - 1) * F_c * math.exp(-s / v_s)) + B * v
-            np.testing.assert_allclose(-accel(model, state(vx=v))[0], expected, rtol=1e-12)
+            # The normal force's smooth positive part: g (1 + 0.1^2 / (4 g^2)) = g (1 + 2.6e-5).
+            np.testing.assert_allclose(-accel(model, state(vx=v))[0], expected, rtol=3e-5)
         # The stiction peak: just past eps the friction is close to F_s, far past v_s it has
         # dropped to F_c (plus the viscous part).
         assert -accel(model, state(vx=0.005))[0] > 0.9 * ratio * F_c
-        np.testing.assert_allclose(-accel(model, state(vx=1.0))[0], F_c + B * 1.0, rtol=1e-6)
+        np.testing.assert_allclose(-accel(model, state(vx=1.0))[0], F_c + B * 1.0, rtol=3e-5)
+
+    def test_stiction_law_holds_below_the_limit_and_slides_above(self):
+        """Stiction law at rest: a drive q = tan(theta) / mu < 1 of the limit leaves only
+        g sin(theta) (1 - sigma(q)) ~ g sin(theta) q^8 / 8; a moving cube far past the limit
+        gets Coulomb's R opposite to its velocity."""
+        mu = 0.2
+        model = make_model(shape="cube", friction=mu)
+        for q in (0.3, 0.6, 0.9):
+            theta = math.atan(q * mu)
+            drive = G * math.sin(theta)
+            sigma = (1.0 + q ** 8) ** -0.125
+            n = G * math.cos(theta)
+            n_plus = 0.5 * (n + math.sqrt(n * n + 0.01))
+            q_exact = math.sqrt((drive / (mu * n_plus + 1e-9)) ** 2 + 1e-12)
+            sigma = (1.0 + q_exact ** 8) ** -0.125
+            np.testing.assert_allclose(accel(model, state(pitch=theta)),
+                                       [drive * (1.0 - sigma), 0.0], rtol=1e-12, atol=1e-15)
+            assert accel(model, state(pitch=theta))[0] < drive * q ** 8 / 8 * 1.01
+        # Sliding at 0.5 m/s on a level tray: |w| = R v / eps >> R, f -> R.
+        a = accel(model, state(vx=0.5))
+        np.testing.assert_allclose(a, [-mu * G, 0.0], rtol=1e-4, atol=1e-12)
+        # At rest on a slope past the limit the drive wins: a -> g (sin - mu cos).
+        theta = math.atan(3 * mu)
+        a = accel(model, state(pitch=theta))[0]
+        assert 0.9 * G * (math.sin(theta) - mu * math.cos(theta)) < a < G * math.sin(theta)
+
+    def test_stiction_law_stops_what_the_tanh_law_lets_creep(self):
+        """Simulated 1 s on a static tilt at 80 % of the friction angle, mu 0.1, the MPC's eps:
+        the stiction law holds the cube (well under a millimetre), the tanh law creeps
+        at eps atanh(0.8) ~ 5 cm/s; at 120 % the stiction law slides at g cos (tan - mu)
+        t^2 / 2 (the tanh law faster: its friction is below mu n until v >> eps)."""
+        mu, eps, T, dt = 0.1, 0.05, 1.0, 1e-3
+        moved = {}
+        for law in ("stiction", "tanh"):
+            model = make_model(shape="cube", friction=mu, tanh_eps=eps, friction_law=law)
+            for factor in (0.8, 1.2):
+                X = state(pitch=math.atan(factor * mu))
+                u = hold_command(model, X)
+                for _ in range(int(T / dt)):
+                    X = model.discrete_step(X, u, model.nominal_parameters(), dt)
+                moved[law, factor] = X[0]
+        assert moved["stiction", 0.8] < 1e-3
+        assert moved["tanh", 0.8] > 0.02
+        a = G * math.cos(math.atan(1.2 * mu)) * 0.2 * mu
+        np.testing.assert_allclose(moved["stiction", 1.2], 0.5 * a * T * T, rtol=0.1)
+        assert moved["tanh", 1.2] > moved["stiction", 1.2]
+
+    def test_no_negative_friction_when_the_tray_pulls(self):
+        """A tray accelerating down faster than gravity (n < 0): friction vanishes instead of
+        pushing the object along (both laws), and it is smooth in n."""
+        for law in ("stiction", "tanh"):
+            model = make_model(shape="cube", friction=0.5, friction_law=law)
+            X = state(x=0.2, vx=0.3)
+            u = command_for_tilt_acceleration(model, X, 0.0, 80.0)  # alpha_y x ~ 16 m/s^2 > g
+            ax = accel(model, X, u)[0]
+            frictionless = accel(make_model(shape="cube", friction=0.0), X, u)[0]
+            assert abs(ax - frictionless) < 1e-3 * abs(frictionless)
 
     def test_static_friction_threshold_by_simulation(self):
-        """Below the friction angle the cube only creeps at v* = eps atanh(tan/mu)."""
+        """tanh law: below the friction angle the cube only creeps at v* = eps atanh(tan/mu)."""
         mu, eps, T, dt = 0.1, 0.002, 1.0, 1e-3
-        model = make_model(shape="cube", friction=mu, tanh_eps=eps, speed_smoothing=1e-6)
+        model = make_model(shape="cube", friction=mu, tanh_eps=eps, speed_smoothing=1e-6,
+                           friction_law="tanh")
 
         def slide(theta):
             X = state(pitch=theta)
@@ -173,11 +237,12 @@ class TestClosedForm:
 
     def test_cylinder_rolls_across_and_slides_along_its_axis(self):
         mu, theta = 0.1, 0.2
-        model = make_model(shape="cylinder", friction=mu)
+        model = make_model(shape="cylinder", friction=mu, friction_law="tanh")
         np.testing.assert_allclose(accel(model, state(roll=theta)),
                                    [0, -2 / 3 * G * math.sin(theta)], atol=1e-12)
         np.testing.assert_allclose(accel(model, state(vx=0.5, pitch=theta)),
-                                   [G * math.sin(theta) - mu * G * math.cos(theta), 0.0], atol=1e-9)
+                                   [G * math.sin(theta) - mu * G * math.cos(theta), 0.0],
+                                   atol=5e-5)  # n's smooth positive part: 2.6e-5 relative
         # Rolling is frictionless in y whatever mu is.
         np.testing.assert_allclose(
             accel(make_model(shape="cylinder", friction=0.5), state(vy=0.3, roll=theta))[1],
@@ -204,11 +269,15 @@ class TestClosedForm:
         # The object sits above the rotation axis, so the same centrifugal term unloads it:
         # n = g - w^2 h; sliding across the axis adds the Coriolis term 2 w vy to n.
         mu, v = 0.2, 0.5
-        rough = make_model(shape="cube", friction=mu, speed_smoothing=1e-6)
+        rough = make_model(shape="cube", friction=mu, speed_smoothing=1e-6, friction_law="tanh")
+        def n_plus(n):
+            return 0.5 * (n + math.sqrt(n * n + 0.01))
+
         np.testing.assert_allclose(accel(rough, state(vx=v, roll_rate=w)),
-                                   [-mu * (G - w * w * h), 0.0], rtol=1e-9, atol=1e-12)
+                                   [-mu * n_plus(G - w * w * h), 0.0], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(accel(rough, state(vy=-v, roll_rate=w)),
-                                   [0.0, mu * (G - w * w * h - 2 * w * v)], rtol=1e-9, atol=1e-12)
+                                   [0.0, mu * n_plus(G - w * w * h - 2 * w * v)], rtol=1e-9,
+                                   atol=1e-12)
 
     def test_euler_acceleration_of_a_roll_acceleration(self):
         alpha = 40.0
@@ -233,7 +302,7 @@ class TestClosedForm:
     def test_cube_motion_is_consistent_with_newton_in_the_world_frame(self, mu):
         """Integrate in T, map to W, differentiate twice: the contact force (a_W - g_W) must
         be the model's normal force along Tz plus its friction force in the plane."""
-        model = make_model(shape="cube", friction=mu)
+        model = make_model(shape="cube", friction=mu, friction_law="tanh")
         params = model.nominal_parameters()
         h_com = model.config.com_height()
         dt, steps = 2e-4, 2500
@@ -260,17 +329,20 @@ class TestClosedForm:
             a_W = (p_W(states[i + 1])[0] - 2 * p_W(states[i])[0] + p_W(states[i - 1])[0]) / dt**2
             _, R = p_W(states[i])
             contact_T = R.T @ (a_W - np.array([0.0, 0.0, -G]))
-            recorded = {}
-
-            def recorder(name, value, lower, upper):
-                recorded[name] = value
-                return value
-
-            with model.lifting(recorder):
-                model.object_acceleration(states[i], u_mid, params)
-            friction = np.array([recorded["friction_x"], recorded["friction_y"]])
+            # The model's own contact force: normal force (positive part) and friction from
+            # the tray kinematics at this state.
+            x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = states[i]
+            roll_acc, pitch_acc = model.tilt_acceleration(states[i], u_mid)
+            w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
+            alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
+            g_eff = np.add(gravity_in_tray(roll, pitch, G),
+                           inertial_acceleration(w, alpha, (x, y, h_com), (vx, vy, 0.0)))
+            n = -g_eff[2]
+            friction = np.array(sliding_friction(
+                "tanh", "isotropic", g_eff[:2], (vx, vy), (mu, mu), n, 1.0, 0.01,
+                params[model.parameter_index("tanh_eps")], model.config.speed_smoothing))
             np.testing.assert_allclose(contact_T[:2], -friction, atol=1e-4)
-            np.testing.assert_allclose(contact_T[2], G * recorded["normal_over_g"], atol=1e-4)
+            np.testing.assert_allclose(contact_T[2], n, atol=1e-4)
             checked += 1
         assert checked >= 7
 
@@ -327,46 +399,6 @@ class TestScalarTypes:
         symbolic = np.array([e.Evaluate(env) for e in step])
         np.testing.assert_allclose(symbolic, model.discrete_step(X, u, p, 0.02, method),
                                    rtol=1e-12, atol=1e-14)
-
-    def test_lifting_is_transparent_on_floats(self):
-        model = make_model(shape="cube")
-        X = state(vx=0.1, vy=-0.05, roll=0.1, pitch=0.2, roll_rate=0.3)
-        names = []
-
-        def recorder(name, value, lower, upper):
-            names.append(name)
-            return value
-
-        plain = accel(model, X)
-        with model.lifting(recorder):
-            lifted = accel(model, X)
-        np.testing.assert_array_equal(plain, lifted)
-        assert names == ["normal_over_g", "friction_x", "friction_y"]
-        assert model.lift("anything", 3.0) == 3.0  # the recorder is gone again
-
-
-    def test_lifting_reaches_wrapped_models(self):
-        inner = make_model(shape="cylinder")
-
-        class Wrapped(type(inner).__mro__[1]):  # ObjectTrayModel
-            def parameter_specs(self):
-                return inner.parameter_specs()
-
-            def object_acceleration(self, X, u, params):
-                ax, ay = inner.object_acceleration(X, u, params)
-                return 2.0 * ax, 2.0 * ay
-
-        outer = Wrapped(inner.servo_natural_frequency, inner.servo_damping_ratio)
-        names = []
-
-        def recorder(name, value, lower, upper):
-            names.append(name)
-            return value
-
-        with outer.lifting(recorder):
-            outer.object_acceleration(state(vx=0.1, pitch=0.1), np.zeros(2),
-                                      outer.nominal_parameters())
-        assert names == ["normal_over_g", "friction_x"]
 
 
 class TestIntegrators:

@@ -1,12 +1,11 @@
 """Tests of dart_drake.systems.mpc: the program, closed-loop convergence and the LeafSystem."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.symbolic import Expression, Variable
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
@@ -17,17 +16,17 @@ from dart_drake.systems.mpc import (
     STATUS_FIELDS,
     STATUS_OK,
     STATUS_SAFE,
-    TRANSITION_DESCRIPTION,
     TrayTiltMpc,
     TrayTiltMpcConfig,
-    _BatchedTransitions,
+    status_index,
 )
 
 GOAL = np.array([0.1, 0.0])
 
 
 def make_model(shape="cube", **kwargs):
-    return PhysicsObjectTrayModel(PhysicsModelConfig(shape=shape, mass=1.0, friction=0.1, **kwargs))
+    kwargs.setdefault("friction", 0.1)
+    return PhysicsObjectTrayModel(PhysicsModelConfig(shape=shape, mass=1.0, **kwargs))
 
 
 def config_for_tests(**kwargs) -> TrayTiltMpcConfig:
@@ -70,9 +69,11 @@ class TestConfig:
     @pytest.mark.parametrize("field, value", [
         ("horizon", 0), ("time_step", 0.0), ("u_max", -0.1), ("Qp", -1.0), ("v_max", math.nan),
         ("integrator", "euler"), ("max_consecutive_failures", 0), ("period", -0.1),
-        ("ipopt_tol", 0.0), ("transcription", "lifted"), ("position_limit", [0.1]),
-        ("position_limit", [0.1, -0.1]), ("edge_margin", -0.01),
-        ("position_limit_penalty", math.inf),
+        ("ipopt_tol", 0.0), ("position_limit", [0.1]), ("position_limit", [0.1, -0.1]),
+        ("edge_margin", -0.01), ("position_limit_weight", math.inf), ("v_max_weight", -1.0),
+        ("cold_start_rounds", 0), ("ipopt_acceptable_iter", -1), ("breakaway_tilt", 0.7),
+        ("breakaway_steps", 17), ("breakaway_max_speed", math.nan),
+        ("ipopt_limited_memory_max_history", 0),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -101,6 +102,67 @@ class TestConfig:
         assert LoadScenario("default").mpc == TrayTiltMpcConfig()
 
 
+class TestObjective:
+    """The cost the MPC minimises, at known points and against finite differences."""
+
+    def test_value_at_rest_is_the_position_error_of_every_knot(self, cube_mpc):
+        c = cube_mpc.config
+        cube_mpc.solve(np.zeros(8), GOAL)  # sets the data (state, goal, parameters)
+        # Level tray, object at rest, no commands: only the position error counts, at
+        # knots 1..N (the last one Q_N_scale times).
+        J = cube_mpc.objective(np.zeros((c.horizon, 2)))
+        expected = c.Qp * (GOAL @ GOAL) * (c.horizon - 1 + c.Q_N_scale)
+        assert J == pytest.approx(expected, rel=1e-12)
+
+    def test_penalties_add_the_squared_excess(self):
+        c = config_for_tests(Qp=0.0, Qv=0.0, QR_u=0.0, QR_du=0.0, position_limit=[0.02, 0.3])
+        mpc = TrayTiltMpc(make_model("sphere"), c)
+        X0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+        mpc.solve(X0, np.array([0.0, 0.0]))
+        U = np.zeros((c.horizon, 2))
+        X = mpc._rollout.rollout(X0, U, mpc.effective_parameters())
+        v_excess = np.maximum(np.abs(X[1:, 2:4]) - c.v_max, 0.0)
+        p_excess = np.maximum(np.abs(X[1:, 0:2]) - [0.02, 0.3], 0.0)
+        assert v_excess.max() > 0.05 and p_excess.max() > 0.05  # both bounds active
+        expected = (c.v_max_weight * np.sum(v_excess ** 2)
+                    + c.position_limit_weight * np.sum(p_excess ** 2))
+        assert mpc.objective(U) == pytest.approx(expected, rel=1e-12)
+
+    @pytest.mark.parametrize("shape", ["cube", "cylinder"])
+    def test_gradient_is_the_derivative(self, shape):
+        mpc = TrayTiltMpc(make_model(shape, friction=0.2), config_for_tests(
+            position_limit=[0.05, 0.05], Q_tilt=1.0, Q_tilt_rate=0.1))
+        X0 = np.array([0.03, -0.02, 0.15, 0.1, 0.05, 0.0, 0.0, 0.2])
+        mpc.solve(X0, np.array([0.1, 0.05]), u_prev=np.array([0.05, -0.05]))
+        U = np.random.default_rng(3).uniform(-0.3, 0.4, 2 * mpc.horizon)
+        J, grad = mpc.objective(U, gradient=True)
+        h = 1e-6
+        fd = np.array([(mpc.objective(U + h * e) - mpc.objective(U - h * e)) / (2 * h)
+                       for e in np.eye(U.size)])
+        np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * np.abs(grad).max())
+
+    def test_known_optimum_without_tracking(self):
+        """With Qp = Qv = 0 the problem is min sum QR_u |u_k|^2 + QR_du |u_k - u_(k-1)|^2 from
+        u_prev: linear, its optimum solves a tridiagonal system. The MPC reaches it."""
+        c = config_for_tests(Qp=0.0, Qv=0.0, v_max_weight=0.0, ipopt_tol=1e-8,
+                             ipopt_acceptable_iter=0)
+        mpc = TrayTiltMpc(make_model("sphere"), c)
+        u_prev = np.array([0.1, -0.05])
+        n = c.horizon
+        D = np.eye(n) - np.eye(n, k=-1)
+        H = c.QR_u * np.eye(n) + c.QR_du * D.T @ D
+        b = np.zeros(n)
+        b[0] = c.QR_du
+        expected = np.outer(np.linalg.solve(H, b), u_prev)  # (n, 2)
+        J_star = (c.QR_u * np.sum(expected ** 2)
+                  + c.QR_du * np.sum(np.diff(np.vstack([u_prev, expected]), axis=0) ** 2))
+        sol = mpc.solve(np.zeros(8), np.zeros(2), u_prev=u_prev,
+                        initial_guess=np.zeros(2 * n))
+        assert sol.success, sol.solver_status
+        np.testing.assert_allclose(sol.U, expected, atol=1e-6)
+        assert sol.cost == pytest.approx(J_star, rel=1e-6)
+
+
 class TestSolve:
     def test_first_plan_from_rest(self, cube_mpc):
         mpc, model = cube_mpc, cube_mpc.model
@@ -112,40 +174,39 @@ class TestSolve:
         np.testing.assert_array_equal(sol.X[0], X0)
         # Toward +x: pitch up, no roll.
         assert sol.U[0, 1] > 0.05 and abs(sol.U[0, 0]) < 1e-3
-        assert np.all(np.abs(sol.U) <= c.u_max + 1e-6)
+        assert np.all(np.abs(sol.U) <= c.u_max + 1e-9)
         du = np.diff(np.vstack([np.zeros(2), sol.U]), axis=0)
-        assert np.all(np.abs(du) <= c.du_max + 1e-6)
-        # The plan obeys the model's own RK4 step, with the friction smoothing raised to what
-        # the step resolves, to Ipopt's acceptable-level constraint tolerance (1e-2; measured
-        # <= 1.3e-4).
-        p = model.parameters_for_step(model.nominal_parameters(), c.time_step, "rk4")
+        assert np.all(np.abs(du) <= c.du_max + 1e-9)
+        # The plan is the model's own RK4 rollout, with the friction smoothing raised to what
+        # the step resolves.
+        p = mpc.effective_parameters()
         assert p[model.parameter_index("tanh_eps")] > model.nominal_parameters()[4]
+        X = X0
         for k in range(c.horizon):
-            np.testing.assert_allclose(
-                model.discrete_step(sol.X[k], sol.U[k], p, c.time_step), sol.X[k + 1], atol=1e-3)
-        # It gets to the goal within the 0.8 s horizon.
+            X = model.discrete_step(X, sol.U[k], p, c.time_step)
+            np.testing.assert_allclose(sol.X[k + 1], X, atol=1e-14)
+        # It gets to the goal within the 0.8 s horizon, near the velocity bound.
         assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
+        assert 0.15 < np.abs(sol.X[:, 2]).max() < 1.05 * c.v_max
+        assert sol.rounds >= 1 and sol.evaluations > sol.rounds
 
     def test_position_limit_keeps_the_plan_off_the_edge_but_not_off_the_goal(self):
-        # Fast toward +x, 5 cm before a 0.1 m goal: the unbounded plan overshoots to 0.134 m.
+        # Fast toward +x, 5 cm before a 0.1 m goal: the unbounded plan overshoots.
         X0 = np.array([0.05, -0.02, 0.35, -0.1, 0.0, 0.1, 0.0, 0.5])
         free = TrayTiltMpc(make_model(), config_for_tests())
         bounded = TrayTiltMpc(make_model(), config_for_tests(position_limit=[0.11, 0.1]))
-        assert bounded.num_decision_variables() == free.num_decision_variables() + 2 * 16
+        assert bounded.num_decision_variables() == free.num_decision_variables()
         overshoot = {}
         for name, mpc in (("free", free), ("bounded", bounded)):
             sol = mpc.solve(X0, GOAL)
             assert sol.success, sol.solver_status
             overshoot[name] = sol.X[:, 0].max()
             assert np.linalg.norm(sol.X[-1, :2] - GOAL) < 0.01
-        assert overshoot["free"] > 0.13
-        # 0.11 m is out of reach from this state: the plan brakes as hard as it can instead.
-        assert overshoot["bounded"] < 0.117
-        # A goal beyond the limit widens it to the goal, which is then reached without
-        # overshoot (the free plan passes 0.1356 m).
+        assert overshoot["free"] > 0.125
+        assert overshoot["bounded"] < overshoot["free"] - 0.005
+        # A goal beyond the limit widens it to the goal.
         sol = bounded.solve(X0, np.array([0.13, 0.0]))
-        assert sol.success and abs(sol.X[-1, 0] - 0.13) < 1e-3
-        assert sol.X[:, 0].max() < 0.1305
+        assert sol.success and abs(sol.X[-1, 0] - 0.13) < 2e-3
         assert TrayTiltMpcConfig.paper().position_bounded() is False
 
     def test_semi_implicit_plan_obeys_the_model(self):
@@ -157,7 +218,7 @@ class TestSolve:
         for k in range(mpc.horizon):
             np.testing.assert_allclose(
                 model.discrete_step(sol.X[k], sol.U[k], model.nominal_parameters(), 0.02,
-                                    "semi_implicit_euler"), sol.X[k + 1], atol=1e-4)
+                                    "semi_implicit_euler"), sol.X[k + 1], atol=1e-14)
 
     def test_parameters_change_the_plan(self, cube_mpc):
         model = cube_mpc.model
@@ -169,31 +230,18 @@ class TestSolve:
         # More friction needs more tilt.
         assert b.U[:4, 1].sum() > a.U[:4, 1].sum() + 0.05
 
-    def test_solution_reports_the_time_inside_the_transition_constraint(self, cube_mpc):
-        """Every call Ipopt makes is counted: a solve evaluates the transitions at least
-        at its start point, the time is part of the solve's, and the counters restart
-        with each solve."""
-        transitions = cube_mpc._transitions
-        calls = []
-        original = transitions._evaluate
-
-        def spy(v):
-            calls.append(1)
-            return original(v)
-
-        transitions._evaluate = spy
-        try:
-            sol = cube_mpc.solve([0.05, 0, 0, 0, 0, 0, 0, 0], [0.1, 0.0])
-        finally:
-            del transitions._evaluate
-        assert sol.success
-        assert sol.transition_evaluations >= 2 and sol.transition_evaluations >= len(calls) / 2
-        assert sol.transition_evaluations <= len(calls)
-        assert 0.0 < sol.transitions_ms < sol.solve_time_ms
-        warm = cube_mpc.solve([0.05, 0, 0, 0, 0, 0, 0, 0], [0.1, 0.0],
-                              initial_guess=sol.decision_variables)
-        assert 1 <= warm.transition_evaluations < sol.transition_evaluations
-        assert 0.0 < warm.transitions_ms < warm.solve_time_ms
+    def test_warm_solve_is_cheaper_and_preconditioning_keeps_the_optimum(self, cube_mpc):
+        X0 = np.array([0.04, 0.0, 0.15, 0.0, 0.0, 0.1, 0.0, 0.3])
+        cold = cube_mpc.solve(X0, GOAL)
+        warm = cube_mpc.solve(X0, GOAL, initial_guess=cold.decision_variables)
+        assert cold.success and warm.success
+        assert warm.evaluations < cold.evaluations and warm.rounds == 1
+        plain = TrayTiltMpc(cube_mpc.model, config_for_tests(preconditioning=False))
+        other = plain.solve(X0, GOAL, initial_guess=cold.decision_variables)
+        assert other.success
+        # Both stop at Ipopt's acceptable level (objective change < 1e-5 relative).
+        assert abs(other.cost - warm.cost) <= 1e-3 * warm.cost
+        assert 0.0 < warm.model_ms < warm.solve_time_ms
 
     def test_non_finite_input_does_not_call_the_solver(self, cube_mpc):
         X0 = np.zeros(8)
@@ -203,143 +251,92 @@ class TestSolve:
         assert "non-finite" in sol.solver_status
 
     def test_shifted_guess(self, cube_mpc):
-        z = np.arange(cube_mpc.num_decision_variables(), dtype=float)
-        shifted = cube_mpc.shifted_guess(z, 1)
-        N = cube_mpc.horizon
-        X_of = lambda v: v[cube_mpc._X_indices].reshape(N + 1, 8)  # noqa: E731
-        U_of = lambda v: v[cube_mpc._U_indices].reshape(N, 2)  # noqa: E731
-        np.testing.assert_array_equal(U_of(shifted)[:-1], U_of(z)[1:])
-        np.testing.assert_array_equal(U_of(shifted)[-1], U_of(z)[-1])
-        np.testing.assert_array_equal(X_of(shifted)[1:-1], X_of(z)[2:])
-        np.testing.assert_array_equal(X_of(shifted)[0], X_of(z)[0])  # X0 is not a knot var
+        U = np.arange(cube_mpc.num_decision_variables(), dtype=float)
+        shifted = cube_mpc.shifted_guess(U, 1).reshape(-1, 2)
+        U = U.reshape(-1, 2)
+        np.testing.assert_array_equal(shifted[:-1], U[1:])
+        np.testing.assert_array_equal(shifted[-1], U[-1])
+        np.testing.assert_array_equal(cube_mpc.shifted_guess(U.reshape(-1), 3).reshape(-1, 2)[-4:],
+                                      np.tile(U[-1], (4, 1)))
+
+    def test_feasible_commands(self, cube_mpc):
+        c = cube_mpc.config
+        U = np.tile([0.6, -0.6], (c.horizon, 1))
+        U[5] = [-0.6, 0.6]
+        F = cube_mpc.feasible_commands(U, np.array([0.0, 0.0])).reshape(-1, 2)
+        du = np.diff(np.vstack([[0.0, 0.0], F]), axis=0)
+        assert np.all(np.abs(du) <= c.du_max + 1e-15) and np.all(np.abs(F) <= c.u_max)
+        np.testing.assert_allclose(F[:5, 0], [0.12, 0.24, 0.36, 0.48, 0.6])
+        np.testing.assert_allclose(F[5], [0.48, -0.48])
+
+    def test_breakaway_moves_an_object_held_by_stiction(self):
+        """mu 0.2 cube at rest 6 mm short of the goal, the tray level: every plan near
+        'hold level' leaves it there (a drive below the friction limit holds it), so the
+        warm-started solve keeps it there; the break-away guess finds a plan that moves it."""
+        model = make_model("cube", friction=0.2)
+        mpc = TrayTiltMpc(model, config_for_tests())
+        X0 = np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        stay = mpc.solve(X0, GOAL, initial_guess=np.zeros(2 * mpc.horizon))
+        assert stay.success and stay.breakaway == ""
+        assert np.abs(stay.X[-1, 0] - X0[0]) < 1e-4
+        moved = mpc.solve(X0, GOAL, initial_guess=np.zeros(2 * mpc.horizon), breakaway=True)
+        assert moved.success and moved.breakaway == "won"
+        assert moved.cost < 0.5 * stay.cost
+        assert abs(moved.X[-1, 0] - GOAL[0]) < 2e-3
+        assert mpc.breakaway_guess(X0, GOAL).reshape(-1, 2)[0] == pytest.approx([0.0, 0.3])
 
 
-def random_knots(model, N, seed=0):
-    """A decision vector [X, U, P] of the batched transitions at a random, moving state."""
-    rng = np.random.default_rng(seed)
-    X = rng.normal(size=(N + 1, 8)) * [0.05, 0.05, 0.1, 0.1, 0.2, 0.2, 1.0, 1.0]
-    U = rng.uniform(-0.3, 0.3, size=(N, 2))
-    P = model.parameters_for_step(model.nominal_parameters(), 0.05)
-    return X, U, P, np.concatenate([X.ravel(), U.ravel(), P])
+def test_cost_gaps_are_relative_excess():
+    from dart_drake.evaluation.benchmarks import cost_gaps
+    gaps = cost_gaps([1.1, math.nan, 2.0], [1.0, 2.0, 2.0])
+    np.testing.assert_allclose(gaps[[0, 2]], [0.1, 0.0], rtol=1e-12)
+    assert math.isnan(gaps[1])
 
 
-class TestBatchedTransitions:
-    """The numpy-evaluated transition constraint against the model's own step and AutoDiff."""
-
-    @pytest.mark.parametrize("shape", ["cube", "cylinder", "sphere"])
-    @pytest.mark.parametrize("method, dt", [("rk4", 0.05), ("semi_implicit_euler", 0.02)])
-    def test_residuals_and_jacobian_are_the_models(self, shape, method, dt):
-        model = make_model(shape)
-        N = 4
-        dut = _BatchedTransitions(model, N, dt, method)
-        X, U, P, v = random_knots(model, N)
-        expected = np.concatenate([X[k + 1] - model.discrete_step(X[k], U[k], P, dt, method)
-                                   for k in range(N)])
-        np.testing.assert_allclose(dut(v), expected, rtol=0, atol=1e-14)
-
-        # The reference Jacobian: AutoDiff through the model's discrete_step.
-        va = InitializeAutoDiff(v).reshape(-1)
-        Xa, Ua, Pa = va[:8 * (N + 1)].reshape(N + 1, 8), va[8 * (N + 1):-6].reshape(N, 2), va[-6:]
-        reference = ExtractGradient(np.concatenate(
-            [Xa[k + 1] - model.discrete_step(Xa[k], Ua[k], Pa, dt, method) for k in range(N)]))
-        result = dut(va)
-        np.testing.assert_allclose(ExtractValue(result).reshape(-1), expected, atol=1e-14)
-        # Central differences: ~1e-9 here.
-        np.testing.assert_allclose(ExtractGradient(result), reference, rtol=0, atol=1e-7)
-        # The declared sparsity holds every nonzero and much less than the dense block.
-        declared = np.zeros(reference.shape, dtype=bool)
-        rows, cols = zip(*dut.sparsity_pattern())
-        declared[list(rows), list(cols)] = True
-        assert not np.any(reference[~declared])
-        assert declared.sum() < 0.25 * declared.size
-
-    def test_input_gradient_is_chained(self):
-        model = make_model("cube")
-        dut = _BatchedTransitions(model, 3, 0.05, "rk4")
-        *_, v = random_knots(model, 3)
-        G = np.random.default_rng(1).normal(size=(v.size, 2))
-        result = dut(InitializeAutoDiff(v, G).reshape(-1))
-        np.testing.assert_allclose(ExtractGradient(result), dut.jacobian(v) @ G, atol=1e-12)
-
-    def test_symbolic_evaluation(self):
-        model = make_model("sphere")
-        dut = _BatchedTransitions(model, 2, 0.05, "rk4")
-        *_, v = random_knots(model, 2)
-        variables = [Variable(f"v{i}") for i in range(v.size)]
-        residuals = dut(np.array(variables))
-        assert all(isinstance(r, Expression) for r in residuals)
-        env = dict(zip(variables, v))
-        np.testing.assert_allclose([r.Evaluate(env) for r in residuals], dut(v), atol=1e-12)
-
-    def test_program_uses_one_sparse_transition_constraint(self, cube_mpc):
-        prog = cube_mpc.prog()
-        generic = prog.generic_constraints()
-        assert len(generic) == 1
-        assert generic[0].evaluator().get_description() == TRANSITION_DESCRIPTION
-        N = cube_mpc.horizon
-        # X, U, P, goal, u_prev, velocity slacks.
-        assert prog.num_vars() == (N + 1) * 8 + N * 2 + 6 + 2 + 2 + N * 2
-
-    def test_symbolic_transcription_plans_alike(self, cube_mpc):
-        """Both transcriptions solve the same problem, to Ipopt's loose tolerances: the first
-        command agrees (measured within 0.006 rad) and the batched plan is at least as good
-        (measured 0-3% cheaper: the lifted problem stops earlier); later commands can differ
-        by ~0.06 rad along directions the cost hardly sees."""
-        symbolic = TrayTiltMpc(cube_mpc.model, config_for_tests(transcription="symbolic"))
-        for X0 in (np.zeros(8), np.array([0.02, -0.01, 0.03, 0.0, 0.0, 0.02, 0.0, 0.0])):
-            a, b = cube_mpc.solve(X0, GOAL), symbolic.solve(X0, GOAL)
-            assert a.success and b.success
-            assert a.cost <= 1.02 * b.cost, (a.cost, b.cost)
-            np.testing.assert_allclose(a.U[0], b.U[0], atol=0.01)
-            np.testing.assert_allclose(a.X[-1, :2], b.X[-1, :2], atol=1e-3)
-        assert symbolic.num_decision_variables() > 4 * cube_mpc.num_decision_variables()
-
-
-def test_casadi_translation_solves_the_same_problem(cube_mpc):
-    pytest.importorskip("casadi")
-    from dart_drake.evaluation import casadi_mpc
-    mpc, model = cube_mpc, cube_mpc.model
-    params = model.parameters_for_step(model.nominal_parameters(), mpc.config.time_step)
-    X0 = np.array([0.01, 0.0, 0.05, 0.0, 0.0, 0.05, 0.0, 0.0])
-    guess = mpc.rollout_guess(X0, params, np.zeros((mpc.horizon, 2)))
-    drake = mpc.solve(X0, GOAL, initial_guess=guess)
-    assert drake.success
-    program = casadi_mpc.CasadiProgram(mpc.prog(), casadi_mpc.casadi_ipopt_options(mpc),
-                                       casadi_mpc.transition_translator(mpc))
-    x, success, _ = program.solve(guess)
-    assert success
-    cost = casadi_mpc._cost(mpc.prog(), x)
-    assert abs(cost - drake.cost) <= 0.02 * drake.cost
-    U = x[mpc._U_indices].reshape(-1, 2)
-    np.testing.assert_allclose(U[:4], drake.U[:4], atol=0.01)
-
-
-def test_bench_mpc_reports_the_keys():
-    pytest.importorskip("casadi")
-    from dart_drake.evaluation.benchmarks import bench_mpc
+def _gimbal(duration=0.6, **mpc):
     from dart_drake.scenario import LoadScenario
     scenario = LoadScenario("default")
     scenario.station = "gimbal"
-    result = bench_mpc(scenario, seconds=0.3)
-    for key in ("drake_ms_median", "drake_ms_p99", "casadi_ms_median", "ratio",
-                "loop_realtime_factor", "drake_transitions_ms_median", "drake_solver_ms_median",
-                "drake_transitions_share"):
-        assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
-    assert result["drake_transitions_share"] < 1.0
+    scenario.duration = duration
+    scenario.mpc = dataclasses.replace(scenario.mpc, **mpc)
+    return scenario
 
 
-def test_bench_mpc_rmpc_reports_the_rls_step_and_pmpc_beside_it():
+def test_bench_mpc_measures_plans_against_converged_references():
     pytest.importorskip("casadi")
-    from dart_drake.evaluation.benchmarks import bench_mpc
-    from dart_drake.scenario import LoadScenario
-    scenario = LoadScenario("default")
-    scenario.station = "gimbal"
-    result = bench_mpc(scenario, seconds=0.3, method="rmpc")
-    assert result["method"] == "rmpc" and result["rls_updates_timed"] == 151
-    for key in ("rls_update_us_median", "rls_update_us_p99", "pmpc_loop_realtime_factor",
-                "loop_realtime_factor", "loop_realtime_factor_vs_pmpc"):
-        assert isinstance(result[key], float) and result[key] > 0.0, (key, result)
-    assert result["rls_update_us_p99"] >= result["rls_update_us_median"]
+    from dart_drake.evaluation.benchmarks import CASADI_CONFIGS, bench_mpc
+    result = bench_mpc(_gimbal(), seconds=0.6, max_states=5)
+    n = result["compared_states"]
+    assert n == 4  # 12 solves in 0.6 s, the first (cold) one only seeds the chain
+    for key in ("drake_ms_median", "drake_ms_p99", "loop_realtime_factor",
+                "drake_replay_ms_median", "cost_gap_median", "cost_gap_p90"):
+        assert isinstance(result[key], float), (key, result)
+    assert result["drake_ms_p99"] >= result["drake_ms_median"] > 0.0
+    assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"]
+    # The references are converged: their own gaps are at rounding level, and the MPC's
+    # plans are within its tolerances of them.
+    assert result["drake_tight_cost_gap_median"] <= 1e-8
+    assert result["casadi_exact_mumps_tight_cost_gap_median"] <= 1e-8
+    assert result["cost_gap_p90"] <= 0.01
+    for name, *_ in CASADI_CONFIGS:
+        assert 0 <= result[f"{name}_failures"] <= n
+        assert result[f"ratio_drake_replay_to_{name}"] == pytest.approx(
+            result["drake_replay_ms_median"] / result[f"{name}_ms_median"])
+
+
+def test_plan_quality_counts_failures_and_leaves_their_costs_out():
+    """With one Ipopt iteration allowed, the MPC's replayed solves fail (counted) and their
+    cost is not a gap; the tight reference still converges."""
+    from dart_drake.closed_loop import run_episode
+    from dart_drake.evaluation.benchmarks import mpc_plan_quality
+    scenario = _gimbal()
+    log = run_episode(scenario, "pmpc")
+    starved = _gimbal(ipopt_max_iter=1, cold_start_rounds=1)
+    result = mpc_plan_quality(starved, log, max_states=5, casadi=False)
+    assert not any(key.startswith("casadi") for key in result)
+    assert result["compared_states"] == 4
+    assert result["drake_replay_failures"] == 4 and result["cost_gap_median"] is None
+    assert result["drake_tight_failures"] == 0
 
 
 def closed_loop(mpc, plant_model, goal, T, substeps=10):
@@ -377,13 +374,15 @@ class TestClosedLoop:
         assert fails <= 3
 
     def test_rough_cube(self):
-        """mu 0.2 needs the step-regularised friction (measured: 1.9-2.1 s to 1 mm, 0.3 mm
-        left over because the MPC's model creeps where the plant's sticks)."""
+        """mu 0.2: stiction holds the cube once it is near the goal (measured 1.5 mm: a
+        break-away pulse to close the rest would cost more tilt than the error it removes
+        at these weights; solve() without ``breakaway``)."""
         model = PhysicsObjectTrayModel(PhysicsModelConfig(shape="cube", mass=1.0, friction=0.2))
         mpc = TrayTiltMpc(model, config_for_tests())
         errors, fails = closed_loop(mpc, model, GOAL, T=3.5)
         steps_per_s = int(round(1.0 / mpc.config.time_step))
-        assert np.all(errors[int(2.5 * steps_per_s) - 1:] < 1e-3), errors[::steps_per_s // 4]
+        assert np.all(errors[int(1.5 * steps_per_s) - 1:] < 2e-3), errors[::steps_per_s // 4]
+        assert np.ptp(errors[int(2.5 * steps_per_s):]) < 1e-5  # at rest: held by stiction
         assert fails <= 3
 
 
@@ -395,8 +394,10 @@ class TestLeafSystem:
         outputs = {cube_mpc.get_output_port(i).get_name(): cube_mpc.get_output_port(i).size()
                    for i in range(cube_mpc.num_output_ports())}
         assert inputs == {"object_state": 8, "goal": 2, "parameters": 6}
-        assert outputs == {"tilt_command": 2, "planned_trajectory": (N + 1) * 8, "status": 5}
-        assert len(STATUS_FIELDS) == 5
+        assert outputs == {"tilt_command": 2, "planned_trajectory": (N + 1) * 8, "status": 7}
+        assert STATUS_FIELDS[:5] == ("status_code", "solve_time_ms", "consecutive_failures",
+                                     "total_failures", "num_solves")
+        assert status_index("limit_stops") == 5 and status_index("evaluations") == 6
 
     def test_outputs_hold_the_last_solve(self, cube_mpc):
         mpc = cube_mpc
@@ -407,7 +408,7 @@ class TestLeafSystem:
         mpc.GetInputPort("goal").FixValue(context, GOAL)
         out = lambda name: mpc.GetOutputPort(name).Eval(context)  # noqa: E731
         np.testing.assert_array_equal(out("tilt_command"), [0.0, 0.0])
-        np.testing.assert_array_equal(out("status"), np.zeros(5))
+        np.testing.assert_array_equal(out("status"), np.zeros(7))
 
         simulator = Simulator(mpc, context)
         simulator.AdvanceTo(0.5 * period)  # the update at t = 0
@@ -417,7 +418,8 @@ class TestLeafSystem:
         np.testing.assert_allclose(out("planned_trajectory"), first.X.reshape(-1), atol=1e-12)
         status = out("status")
         assert status[0] == STATUS_OK and status[1] > 0.0
-        np.testing.assert_array_equal(status[2:], [0, 0, 1])
+        np.testing.assert_array_equal(status[2:6], [0, 0, 1, 0])
+        assert status[6] == first.evaluations
 
         # Held: a new input changes nothing until the next update.
         X1 = X0 + np.array([0.002, 0, 0.01, 0, 0, 0.01, 0, 0])
@@ -448,11 +450,11 @@ class TestLeafSystem:
         bad[0] = math.nan
         state_port.FixValue(context, bad)
         expected = [
-            # status, solve_ms, consecutive, total, solves; command
-            ([STATUS_FALLBACK, 0.0, 1, 1, 2], good.U[1]),
-            ([STATUS_FALLBACK, 0.0, 2, 2, 3], good.U[2]),
-            ([STATUS_SAFE, 0.0, 3, 3, 4], np.zeros(2)),
-            ([STATUS_SAFE, 0.0, 4, 4, 5], np.zeros(2)),
+            # status, solve_ms, consecutive, total, solves, limit stops, evaluations; command
+            ([STATUS_FALLBACK, 0.0, 1, 1, 2, 0, 0], good.U[1]),
+            ([STATUS_FALLBACK, 0.0, 2, 2, 3, 0, 0], good.U[2]),
+            ([STATUS_SAFE, 0.0, 3, 3, 4, 0, 0], np.zeros(2)),
+            ([STATUS_SAFE, 0.0, 4, 4, 5, 0, 0], np.zeros(2)),
         ]
         for i, (status, u) in enumerate(expected):
             simulator.AdvanceTo((i + 1.5) * period)

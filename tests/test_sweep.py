@@ -306,7 +306,8 @@ def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them
     assert float(row["pmpc_steady_command_rate_rms_mean"]) == pytest.approx(rate, rel=1e-12)
     assert thin_log.tau.shape == (6, 0) and thin_log.object_state.dtype == np.float32
     sizes = {r: (path.parent / f"{path.name}.npz").stat().st_size for r, path in runs.items()}
-    assert sizes[10.0] < sizes[0.0] / 5
+    # The arrays shrink 50x; both files carry the same scenario text.
+    assert sizes[10.0] < sizes[0.0] / 5 + len(full_log.scenario_yaml)
     for f in FIGURES:
         assert (tmp_path / "rate10" / "figures" / f).stat().st_size > 1000, f
     with pytest.raises(ConfigError, match="--log-rate"):

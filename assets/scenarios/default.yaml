@@ -41,6 +41,10 @@ rls_model:
   # friction error of tests/test_rmpc_loop.py is still learned (a tighter memory or an
   # innovation clip was not: both lose the cube or the cylinder there).
   z_bound: 2.0
+  # The residual's features correct the paper's tanh friction law (its Coulomb level); they
+  # cannot move the stiction law's break-away threshold (measured: 2x-friction cube on the
+  # gimbal, tests/test_rmpc_loop.py, 12 mm in one replica with the stiction law).
+  friction_law: tanh
 ppo_adapter:
   # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
   # steps: updates between two solves never reach the plan. The step bound is raised so
@@ -57,3 +61,7 @@ ppo_adapter:
   prediction_error: true
   adapted: [mu_x, mu_y]
   leak: 0.1
+learned_model:
+  # The shipped LMPC policy (v9) was trained on the paper's tanh friction law; the physics
+  # and residual models use the stiction law (dart_drake.dynamics.physics.sliding_friction).
+  friction_law: tanh

@@ -33,4 +33,4 @@ mpc:                               # Table I (TrayTiltMpcConfig.paper())
   u_max: 0.6                       # |u| <= 0.6 rad
   du_max: 0.06                     # |du| <= 0.06 rad per step (RMPC code)
   v_max: 0.2                       # |v| <= 0.2 m/s (RMPC code)
-  position_limit_penalty: 0.0      # the paper bounds no position (no tray-edge bound)
+  position_limit_weight: 0.0       # the paper bounds no position (no tray-edge bound)

@@ -34,11 +34,9 @@ so a positive pitch pushes the object toward +x and a positive roll toward -y.
 from __future__ import annotations
 
 import abc
-import contextlib
-import contextvars
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.math import cos, sin
@@ -50,9 +48,6 @@ INPUT_NAMES = ("roll_cmd", "pitch_cmd")
 NUM_INPUTS = len(INPUT_NAMES)
 INTEGRATORS = ("rk4", "semi_implicit_euler")
 
-# The lifter installed by ObjectTrayModel.lifting(); shared by all models so that a model
-# wrapping another (e.g. a nominal model plus a learned residual) is lifted throughout.
-_ACTIVE_LIFTER = contextvars.ContextVar("dart_drake_active_lifter", default=None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,6 +166,43 @@ def inertial_acceleration(w_T, alpha_T, p_TO, v_TO) -> tuple:
     centripetal = cross(w_T, w_x_p)
     coriolis = cross(w_T, v_TO)
     return tuple(-euler[i] - centripetal[i] - 2.0 * coriolis[i] for i in range(3))
+
+
+def integrate(f, X, U, dt: float, method: str, stack=stack):
+    """One step of length ``dt`` of Xdot = f(X, U) with ``U`` held: the project's only
+    integrator formulas (every model's `ObjectTrayModel.discrete_step`, the MPC's rollout and
+    its sensitivities, the CasADi benchmark all call this).
+
+    Written on sequences of 8 rows so that floats, Drake scalars, numpy arrays whose first
+    axis is the state (a batch, or a block of derivatives) and CasADi columns all work.
+
+    Args:
+        f: ``f(X, U) -> Xdot`` on the same row type.
+        X: State (8 rows).
+        U: Command, passed through to ``f``.
+        dt: Step, s.
+        method: "rk4" (classical Runge-Kutta) or "semi_implicit_euler" (velocities first,
+            then positions and angles with the new velocities).
+        stack: Builds the result from a list of 8 rows.
+
+    Raises:
+        ValueError: for an unknown ``method``.
+    """
+    n = NUM_STATES
+    if method == "rk4":
+        k1 = f(X, U)
+        k2 = f(stack([X[i] + (0.5 * dt) * k1[i] for i in range(n)]), U)
+        k3 = f(stack([X[i] + (0.5 * dt) * k2[i] for i in range(n)]), U)
+        k4 = f(stack([X[i] + dt * k3[i] for i in range(n)]), U)
+        return stack([X[i] + (dt / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+                      for i in range(n)])
+    if method == "semi_implicit_euler":
+        Xdot = f(X, U)
+        vx, vy = X[2] + dt * Xdot[2], X[3] + dt * Xdot[3]
+        wr, wp = X[6] + dt * Xdot[6], X[7] + dt * Xdot[7]
+        return stack([X[0] + dt * vx, X[1] + dt * vy, vx, vy,
+                      X[4] + dt * wr, X[5] + dt * wp, wr, wp])
+    raise ValueError(f"method must be one of {INTEGRATORS}, got {method!r}")
 
 
 class ObjectTrayModel(abc.ABC):
@@ -292,65 +324,14 @@ class ObjectTrayModel(abc.ABC):
 
         Args:
             method: ``"rk4"`` (classical Runge-Kutta) or ``"semi_implicit_euler"`` (velocities
-                first, then positions with the new velocities).
+                first, then positions with the new velocities); see `integrate`.
 
         Raises:
             ValueError: for an unknown ``method``.
         """
         X = as_scalars(X, NUM_STATES, "X")
-        dt = float(dt)
-        if method == "rk4":
-            k1 = self.continuous_dynamics(X, u, params)
-            k2 = self.continuous_dynamics([X[i] + 0.5 * dt * k1[i] for i in range(8)], u, params)
-            k3 = self.continuous_dynamics([X[i] + 0.5 * dt * k2[i] for i in range(8)], u, params)
-            k4 = self.continuous_dynamics([X[i] + dt * k3[i] for i in range(8)], u, params)
-            return stack(
-                [X[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(8)]
-            )
-        if method == "semi_implicit_euler":
-            Xdot = self.continuous_dynamics(X, u, params)
-            vx, vy = X[2] + dt * Xdot[2], X[3] + dt * Xdot[3]
-            wr, wp = X[6] + dt * Xdot[6], X[7] + dt * Xdot[7]
-            return stack([X[0] + dt * vx, X[1] + dt * vy, vx, vy,
-                          X[4] + dt * wr, X[5] + dt * wp, wr, wp])
-        raise ValueError(f"method must be one of {INTEGRATORS}, got {method!r}")
-
-    # ---- lifting ----------------------------------------------------------------------
-    @contextlib.contextmanager
-    def lifting(self, lifter: Callable):
-        """Installs ``lifter`` for the duration of a ``with`` block (see :meth:`lift`).
-
-        ``lifter(name, value, lower, upper)`` returns the scalar to use in place of ``value``.
-        An optimiser uses it to replace large shared subexpressions by new decision variables
-        (plus an equality constraint), which keeps each symbolic constraint, and the symbolic
-        Jacobian Drake derives from it, small; a recorder uses it to log the values of those
-        subexpressions on floats. The lifter applies to every model evaluated inside the
-        block, so lifts of a wrapped model are routed to it too.
-        """
-        token = _ACTIVE_LIFTER.set(lifter)
-        try:
-            yield
-        finally:
-            _ACTIVE_LIFTER.reset(token)
-
-    def lift(self, name: str, value, lower: float = -math.inf, upper: float = math.inf):
-        """Marks ``value`` as a shared intermediate quantity; identity unless lifting is active.
-
-        Lift quantities of order one (e.g. n/g rather than n, a force rather than a force
-        over a speed that can be tiny): Ipopt's steps in a lifted variable scale with it, and
-        a badly scaled one cost 5-10x more iterations when it was tried.
-
-        Args:
-            name: Short label of the quantity (for variable names and diagnostics).
-            value: The scalar.
-            lower: A bound the quantity satisfies by construction (e.g. a speed >= delta),
-                used to keep an optimiser's iterates inside the model's domain.
-            upper: Likewise.
-        """
-        lifter = _ACTIVE_LIFTER.get()
-        if lifter is None:
-            return value
-        return lifter(name, value, lower, upper)
+        return integrate(lambda x, _: self.continuous_dynamics(x, u, params), X, u, float(dt),
+                         method, stack)
 
     def _params(self, params) -> list:
         return as_scalars(params, self.num_parameters(), "params")

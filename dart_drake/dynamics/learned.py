@@ -59,7 +59,6 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.math import exp, sqrt, tanh
 
 from dart_drake.dynamics.base import (
     ObjectTrayModel,
@@ -71,9 +70,11 @@ from dart_drake.dynamics.base import (
     tray_angular_velocity,
 )
 from dart_drake.dynamics.physics import (
+    FRICTION_LAWS,
     SOLID_ROLLING_INERTIA,
     PhysicsModelConfig,
     PhysicsObjectTrayModel,
+    sliding_friction,
 )
 
 #: psi names, in vector order (identical for every shape).
@@ -110,6 +111,9 @@ class LearnedModelConfig:
         rolling_inertia_max: psi_max of ``rolling_inertia``.
         r_min: r = psi / psi_max is clipped into [r_min, 1 - r_min] before the logit, so
             eta stays within +-logit(1 - r_min) (6.9 for 1e-3); 0 < r_min < 0.5.
+        friction_law: The friction law of this model ("stiction" or "tanh", see
+            `sliding_friction`); "" = the physics config's. A policy adapts psi for the law
+            it was trained with.
     """
 
     drive_scale_max: float = 2.0
@@ -120,6 +124,7 @@ class LearnedModelConfig:
     tanh_eps_max: float = 0.5
     rolling_inertia_max: float = 1.0
     r_min: float = 1e-3
+    friction_law: str = ""
 
     def __post_init__(self):
         self.validate()
@@ -130,8 +135,13 @@ class LearnedModelConfig:
         Raises:
             ValueError: naming the offending field and its value.
         """
+        if self.friction_law not in ("",) + FRICTION_LAWS:
+            raise ValueError(f"LearnedModelConfig.friction_law must be '' or one of "
+                             f"{FRICTION_LAWS}, got {self.friction_law!r}")
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
+            if field.name == "friction_law":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"LearnedModelConfig.{field.name} must be a number, got {value!r}")
             if not math.isfinite(value) or value <= 0:
@@ -219,6 +229,9 @@ class LearnedObjectTrayModel(ObjectTrayModel):
         self._physics.validate()
         self._config = dataclasses.replace(config) if config is not None else LearnedModelConfig()
         self._config.validate()
+        if self._config.friction_law:
+            self._physics = dataclasses.replace(self._physics,
+                                                friction_law=self._config.friction_law)
         super().__init__(self._physics.servo_natural_frequency,
                          self._physics.servo_damping_ratio)
         self._psi_max = self.parameter_upper_bounds()
@@ -335,35 +348,17 @@ class LearnedObjectTrayModel(ObjectTrayModel):
         n = -g_eff[2]
         drive_x, drive_y = s_x * g_eff[0], s_y * g_eff[1]
         rho = c.contact_radius()
-        delta2 = c.speed_smoothing**2
-
-        def stribeck(F_c, speed):
-            # Coulomb level plus the decaying stiction excess, per unit mass.
-            return F_c + (ratio - 1.0) * F_c * exp(-speed / v_s)
-
-        def sliding_friction(v, mu, axis):
-            return self.lift(f"friction_{axis}",
-                             tanh(v / eps) * stribeck(mu * n, sqrt(v * v + delta2)))
-
         if c.shape == "sphere":
             ax = (drive_x - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B_x * vx
             ay = (drive_y + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B_y * vy
             return ax, ay
-        # The same lifts as the physics model (normal force, friction forces), which keep
-        # each transcribed constraint and its symbolic Jacobian small in the MPC.
-        n = c.gravity * self.lift("normal_over_g", n / c.gravity)
         if c.shape == "cylinder":
-            ax = drive_x - sliding_friction(vx, mu_x, "x") - B_x * vx
+            (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (drive_x,), (vx,),
+                                      (mu_x,), n, ratio, v_s, eps, c.speed_smoothing)
+            ax = drive_x - f_x - B_x * vx
             ay = (drive_y + k * rho * alpha[0]) / (1.0 + k) - B_y * vy
             return ax, ay
-        if c.friction_direction == "per_axis":
-            ax = drive_x - sliding_friction(vx, mu_x, "x") - B_x * vx
-            ay = drive_y - sliding_friction(vy, mu_y, "y") - B_y * vy
-            return ax, ay
-        # Isotropic cube: the friction magnitude acts along the velocity direction v / s.
-        speed = sqrt(vx * vx + vy * vy + delta2)
-        ax = drive_x - self.lift("friction_x", tanh(speed / eps) * stribeck(mu_x * n, speed)
-                                 / speed * vx) - B_x * vx
-        ay = drive_y - self.lift("friction_y", tanh(speed / eps) * stribeck(mu_y * n, speed)
-                                 / speed * vy) - B_y * vy
-        return ax, ay
+        f_x, f_y = sliding_friction(c.friction_law, c.friction_direction, (drive_x, drive_y),
+                                    (vx, vy), (mu_x, mu_y), n, ratio, v_s, eps,
+                                    c.speed_smoothing)
+        return drive_x - f_x - B_x * vx, drive_y - f_y - B_y * vy

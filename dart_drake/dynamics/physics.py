@@ -17,19 +17,16 @@ acceleration (see base.py), r = p_TO = (x, y, h), v = (vx, vy, 0):
     n     = -g_eff_z                                            (normal force / m; > 0 in contact)
     g_t   = (g_eff_x, g_eff_y)                                  (tangential drive)
 
-Sliding (cube on both axes, cylinder along its axis x): Stribeck friction (Armstrong-Helouvry)
-
-    f(v) = tanh(s/eps) [F_c + (F_s - F_c) exp(-s/v_s)] + B v,   F_c = mu n,  F_s = r_s F_c,
-    a    = g_t - f
-
-with s = sqrt(v^2 + delta^2) a smooth |v| (delta = ``speed_smoothing``) so Ipopt sees a C-inf
-function. ``friction_direction = "isotropic"`` (the default) applies f along the velocity,
-f_vec = (v / s) tanh(s/eps)[...] + B v with s = sqrt(vx^2 + vy^2 + delta^2): Coulomb friction
-as Drake's contact solvers model it, so a diagonal slide is not braked sqrt(2) times harder
-than an axial one. ``"per_axis"`` applies the scalar law to vx and vy separately, as the paper
-writes it. The cylinder slides along one axis only, so the choice does not matter for it.
-With the tanh smoothing the friction vanishes at v = 0: an object on a tilt below the friction
-angle creeps at v* = eps atanh(tan(theta) / mu) (r_s = 1, B = 0) instead of sticking.
+Sliding (cube on both axes, cylinder along its axis x): a = g_t - f - B v with the friction
+f of `sliding_friction`: Coulomb friction with a Stribeck curve (Armstrong-Helouvry), limit
+R = mu n [1 + (r_s - 1) exp(-s / v_s)] with s = sqrt(v^2 + delta^2) a smooth |v| (delta =
+``speed_smoothing``), along the velocity (``friction_direction = "isotropic"``, as Drake's
+contact solvers model it, so a diagonal slide is not braked sqrt(2) times harder than an
+axial one) or per axis as the paper writes it (``"per_axis"``). ``friction_law`` picks how
+it is regularised at rest: "stiction" (the default) holds an object whose drive is below
+the limit; "tanh" (the paper's, R tanh(v / eps)) vanishes at v = 0, so such an object creeps
+at v* = eps atanh(tan(theta) / mu) instead of sticking, and an MPC planning on it expects a
+small tilt to finish a move that stiction stops (measured in docs/mpc.md).
 
 Rolling without slipping, I = k m rho^2 about the contact line/point, rho = h - 0.005 the
 distance from the CoM to the contact (k = 2/5 solid sphere, 1/2 solid cylinder). Combining the
@@ -42,12 +39,6 @@ v = rho (w_OT) x Tz gives
 (on a static tray: 5/7 g sin(theta) for the sphere, 2/3 g sin(theta) for the cylinder). The
 sphere assumes no spin about the tray normal relative to the tray; both assume the contact
 never slips, i.e. k/(1+k) |g_t| <= mu n; B acts as a viscous rolling resistance.
-
-Lifted intermediates: the normal force (as n/g) and the friction forces go through
-``ObjectTrayModel.lift``, so an optimiser can make them decision variables (``TrayTiltMpc``
-does), which keeps Drake's symbolic Jacobians small. They are chosen O(1) in size: lifting
-quantities such as the friction magnitude over the speed (~ mu n / eps at rest) made Ipopt
-take steps of ~50 in them and need 5-10x more iterations.
 
 Parameter vector (same names and order for every shape, so adapters and regressors can be
 shape-agnostic; an entry a shape does not use has zero sensitivity and is documented so):
@@ -78,6 +69,9 @@ from dart_drake.dynamics.base import (
 
 SHAPES = ("cube", "cylinder", "sphere")
 FRICTION_DIRECTIONS = ("isotropic", "per_axis")
+FRICTION_LAWS = ("stiction", "tanh")
+#: Width over which `sliding_friction` takes the positive part of the normal force, m/s^2.
+NORMAL_FORCE_SMOOTHING = 0.1
 #: Height of the tray's top face above the T origin (half of the 0.01 m thickness).
 TRAY_HALF_THICKNESS = 0.005
 #: Rolling inertia factor k (I = k m rho^2) of a solid body of each shape.
@@ -106,6 +100,9 @@ class PhysicsModelConfig:
         tanh_eps: Nominal tanh smoothing velocity eps, m/s. Friction rises over ~eps, so its
             slope ~ mu g / eps must stay integrable by the MPC step (see ``TrayTiltMpc``).
         friction_direction: "isotropic" or "per_axis" (see the module docstring).
+        friction_law: "stiction" (the default: regularised so that a drive below the
+            friction limit holds the object) or "tanh" (the paper's tanh(v / eps)); see
+            `sliding_friction`.
         speed_smoothing: delta in s = sqrt(v^2 + delta^2), m/s.
     """
 
@@ -124,6 +121,7 @@ class PhysicsModelConfig:
     viscous_damping: float = 0.0
     tanh_eps: float = 0.02
     friction_direction: str = "isotropic"
+    friction_law: str = "stiction"
     speed_smoothing: float = 1e-3
 
     def __post_init__(self):
@@ -138,6 +136,9 @@ class PhysicsModelConfig:
         if self.shape not in SHAPES:
             raise ValueError(
                 f"PhysicsModelConfig.shape must be one of {SHAPES}, got {self.shape!r}")
+        if self.friction_law not in FRICTION_LAWS:
+            raise ValueError(f"PhysicsModelConfig.friction_law must be one of {FRICTION_LAWS}, "
+                             f"got {self.friction_law!r}")
         if self.friction_direction not in FRICTION_DIRECTIONS:
             raise ValueError(
                 "PhysicsModelConfig.friction_direction must be one of "
@@ -179,6 +180,65 @@ class PhysicsModelConfig:
     def com_height(self) -> float:
         """Height h of the object's CoM above the T origin, m."""
         return TRAY_HALF_THICKNESS + self.contact_radius()
+
+
+def sliding_friction(law: str, direction: str, drive, v, mu, n, stiction_ratio,
+                     stribeck_velocity, eps, delta) -> tuple:
+    """Friction per unit mass on the sliding axes (one or two), opposing the motion.
+
+    The limit on axis j is the Stribeck curve R_j = mu_j n [1 + (r_s - 1) exp(-s / v_s)],
+    with s the (smoothed) speed: |v| for "isotropic" (the friction of a body sliding in a
+    plane, as Drake's contact models have it), each axis's own for "per_axis".
+
+    * "tanh" (the paper's): f_j = R_j tanh(v_j / eps) ("per_axis") or R_j (v_j / s)
+      tanh(s / eps) ("isotropic"). It vanishes at v = 0, so an object under a drive below
+      its limit creeps at about eps atanh(drive / R) instead of sticking.
+    * "stiction": f = sigma(q) w with w_j = drive_j + R_j v_j / eps, q = |w / R| and
+      sigma(q) = (1 + q^8)^(-1/8) ~ min(1, 1 / q). A drive below the limit is held
+      (a = -R v / eps decays the velocity), one above it slides with |f| -> R. Its slope at
+      rest, R / eps, is the tanh law's, so the same eps is integrable by the same step.
+
+    Args:
+        law: "stiction" or "tanh".
+        direction: "isotropic" or "per_axis" (ignored for one axis).
+        drive: Tangential specific force on each sliding axis (gravity and fictitious
+            forces, without friction), m/s^2.
+        v: Velocity on each sliding axis, m/s.
+        mu: Friction coefficient per axis.
+        n: Normal specific force (> 0 in contact), m/s^2; its positive part counts.
+        stiction_ratio, stribeck_velocity, eps, delta: r_s, v_s, eps (m/s) and the speed
+            smoothing delta (m/s).
+    """
+    axes = range(len(v))
+    isotropic = direction == "isotropic" and len(v) > 1
+    # The normal force enters as its smooth positive part: a state in which the tray pulls
+    # on the object (n < 0, lift-off) has no friction rather than a negative one, and the
+    # friction stays differentiable where n crosses zero (an optimiser finds such points).
+    n = 0.5 * (n + sqrt(n * n + NORMAL_FORCE_SMOOTHING**2))
+    if isotropic:
+        speed = sqrt(sum(v[j] * v[j] for j in axes) + delta * delta)
+        speeds = [speed for _ in axes]
+    else:
+        speeds = [sqrt(v[j] * v[j] + delta * delta) for j in axes]
+    limit = [mu[j] * n * (1.0 + (stiction_ratio - 1.0) * exp(-speeds[j] / stribeck_velocity))
+             for j in axes]
+    if law == "tanh":
+        if isotropic:
+            scale = tanh(speeds[0] / eps) / speeds[0]
+            return tuple(limit[j] * scale * v[j] for j in axes)
+        return tuple(limit[j] * tanh(v[j] / eps) for j in axes)
+    w = [drive[j] + limit[j] * v[j] / eps for j in axes]
+    # 1e-9 m/s^2 keeps w / R finite for mu = 0 (the friction then vanishes).
+    ratio = [w[j] / (limit[j] + 1e-9) for j in axes]
+    groups = [list(axes)] if isotropic else [[j] for j in axes]
+    friction = [None] * len(v)
+    for group in groups:
+        q2 = sum(ratio[j] * ratio[j] for j in group) + 1e-12
+        q8 = (q2 * q2) * (q2 * q2)
+        sigma = (1.0 + q8) ** (-0.125)
+        for j in group:
+            friction[j] = sigma * w[j]
+    return tuple(friction)
 
 
 class PhysicsObjectTrayModel(ObjectTrayModel):
@@ -255,14 +315,6 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         adjusted[i] = max(adjusted[i], ratio * mu * self._config.gravity * dt / slope_step)
         return adjusted
 
-    def _friction(self, v, n, p, axis: str):
-        """Per-axis Stribeck friction per unit mass (without the viscous term)."""
-        mu, ratio, v_s, _, eps, _ = p
-        delta = self._config.speed_smoothing
-        s = sqrt(v * v + delta * delta)
-        return self.lift(f"friction_{axis}",
-                         tanh(v / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)))
-
     def object_acceleration(self, X, u, params):
         c = self._config
         X = as_scalars(X, 8, "X")
@@ -282,21 +334,14 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
             ax = (g_eff[0] - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B * vx
             ay = (g_eff[1] + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B * vy
             return ax, ay
+        mu, ratio, v_s, _, eps, _ = p
         if c.shape == "cylinder":
-            n = c.gravity * self.lift("normal_over_g", n / c.gravity)
-            ax = g_eff[0] - self._friction(vx, n, p, "x") - B * vx
+            (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (g_eff[0],), (vx,),
+                                      (mu,), n, ratio, v_s, eps, c.speed_smoothing)
+            ax = g_eff[0] - f_x - B * vx
             ay = (g_eff[1] + k * rho * alpha[0]) / (1.0 + k) - B * vy
             return ax, ay
         # Cube.
-        n = c.gravity * self.lift("normal_over_g", n / c.gravity)
-        if c.friction_direction == "per_axis":
-            ax = g_eff[0] - self._friction(vx, n, p, "x") - B * vx
-            ay = g_eff[1] - self._friction(vy, n, p, "y") - B * vy
-            return ax, ay
-        mu, ratio, v_s, _, eps, _ = p
-        delta = c.speed_smoothing
-        s = sqrt(vx * vx + vy * vy + delta * delta)
-        magnitude_over_s = tanh(s / eps) * mu * n * (1.0 + (ratio - 1.0) * exp(-s / v_s)) / s
-        ax = g_eff[0] - self.lift("friction_x", magnitude_over_s * vx) - B * vx
-        ay = g_eff[1] - self.lift("friction_y", magnitude_over_s * vy) - B * vy
-        return ax, ay
+        f_x, f_y = sliding_friction(c.friction_law, c.friction_direction, g_eff[:2], (vx, vy),
+                                    (mu, mu), n, ratio, v_s, eps, c.speed_smoothing)
+        return g_eff[0] - f_x - B * vx, g_eff[1] - f_y - B * vy

@@ -68,12 +68,17 @@ class ResidualModelConfig:
             exciting. Measured without it (gimbal cube, model friction 2x): the estimate
             of z_v reached +6 1/s during the first slide, and the MPC then planned on an
             unstable model and lost the object.
+        friction_law: The friction law of the nominal model the residual corrects
+            ("stiction" or "tanh", see `sliding_friction`); "" = the scenario's. The
+            "paper" features correct a Coulomb-level error of the tanh law (its tanh(v/eps)
+            feature); they cannot move the break-away threshold of the stiction law.
     """
 
     features: str = "paper"
     eps: float = 0.1
     z_bound: float = 50.0
     damping_only: bool = True
+    friction_law: str = ""
 
     def __post_init__(self):
         self.validate()
@@ -87,6 +92,9 @@ class ResidualModelConfig:
         if not isinstance(self.damping_only, bool):
             raise ValueError(f"ResidualModelConfig.damping_only must be a bool, "
                              f"got {self.damping_only!r}")
+        if self.friction_law not in ("", "stiction", "tanh"):
+            raise ValueError(f"ResidualModelConfig.friction_law must be '', 'stiction' or "
+                             f"'tanh', got {self.friction_law!r}")
         if self.features not in FEATURE_SETS:
             raise ValueError(
                 f"ResidualModelConfig.features must be one of {FEATURE_SETS}, "

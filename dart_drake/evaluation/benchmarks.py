@@ -1,6 +1,7 @@
 """Benchmarks that print figures (`dart-drake bench ...`). Not tests: they measure."""
 
 import dataclasses as dc
+import math
 import time
 
 import numpy as np
@@ -64,18 +65,19 @@ def bench_station(scenario: Scenario, seconds: float = 5.0) -> dict:
     }
 
 
-def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc") -> dict:
-    """MPC solve times inside a closed-loop episode, the loop's real-time factor, and the
-    same optimal-control problem in CasADi + Ipopt on the same states (if installed).
+def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
+              max_states: int = 100, casadi: bool = True) -> dict:
+    """MPC solve times inside a closed-loop episode, the loop's real-time factor, the plans'
+    distance from the optimum, and the same program in CasADi + Ipopt on the same states.
 
     Keys: ``drake_ms_median``, ``drake_ms_p99`` (the episode's own solves, wall ms),
-    ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop on
-    ``scenario.station``), and from `casadi_mpc.compare_on_log` ``casadi_ms_median``,
-    ``ratio`` (Drake / CasADi, same start points) and more. An episode shorter than a few
-    seconds measures mostly the expensive first solves.
+    ``mpc_limit_stops`` (its solves that stopped at Ipopt's iteration or time limit),
+    ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop), and from
+    `mpc_plan_quality` (its first ``max_states`` solve instants replayed) the cost gaps
+    and, with CasADi installed and ``casadi``, each CasADi configuration's figures. An
+    episode shorter than a few seconds measures mostly the expensive first solves.
     """
     from dart_drake.closed_loop import episode_summary, run_episode
-    from dart_drake.evaluation import casadi_mpc
     s = dc.replace(scenario, duration=seconds)
     log = run_episode(s, method)
     summary = episode_summary(log)
@@ -84,11 +86,11 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc") ->
         "station": s.station,
         "drake_ms_median": summary["mpc_solve_ms_median"],
         "drake_ms_p99": summary["mpc_solve_ms_p99"],
+        "mpc_limit_stops": summary.get("mpc_limit_stops"),
         "loop_realtime_factor": summary["realtime_factor"],
         "sim_seconds": seconds,
     }
-    comparison = casadi_mpc.compare_on_log(s, log, method)
-    result.update(comparison)
+    result.update(mpc_plan_quality(s, log, method, max_states, casadi))
     if method == "rmpc":
         result.update(_bench_rls_updates(s, log))
     if method != "pmpc":
@@ -98,6 +100,117 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc") ->
         result["pmpc_loop_realtime_factor"] = pmpc["realtime_factor"]
         result["loop_realtime_factor_vs_pmpc"] = (
             result["loop_realtime_factor"] / pmpc["realtime_factor"])
+    return result
+
+
+#: The CasADi configurations `mpc_plan_quality` runs: (name, Hessian, linear solver, tight).
+#: "mpc" options are the MPC's own (tolerances, iteration cap); "tight" are
+#: `casadi_mpc.TIGHT_OPTIONS`. exact_mumps_tight is what a CasADi user would run for the
+#: best plan; lbfgs_spral_mpc is Drake's algorithm (quasi-Newton, SPRAL, the MPC's
+#: tolerances) without the preconditioning.
+CASADI_CONFIGS = (
+    ("casadi_exact_spral_mpc", "exact", "spral", False),
+    ("casadi_exact_mumps_mpc", "exact", "mumps", False),
+    ("casadi_exact_mumps_tight", "exact", "mumps", True),
+    ("casadi_lbfgs_spral_mpc", "limited-memory", "spral", False),
+    ("casadi_lbfgs_mumps_tight", "limited-memory", "mumps", True),
+)
+
+
+def cost_gaps(costs, reference) -> np.ndarray:
+    """Relative excess (J - J_ref) / J_ref of each cost over its reference (nan where a
+    cost is missing, i.e. its solve failed)."""
+    costs, reference = np.asarray(costs, float), np.asarray(reference, float)
+    return (costs - reference) / reference
+
+
+def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: int = 100,
+                     casadi: bool = True) -> dict:
+    """Replays the MPC's solves at the first ``max_states`` solve instants of an episode
+    and measures how far its plans are from the optimum, and what CasADi takes.
+
+    Each instant (state, goal, parameters, previous command from the log) is solved as in
+    the loop, warm-started from the previous replayed plan shifted by one period (the first,
+    cold, instant only seeds the chain). The reference cost J_ref of an instant is the
+    lowest cost any solver reached there, including a tight Drake solve from the MPC's
+    plan and the tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
+    MPC's own plans. Every CasADi configuration (`CASADI_CONFIGS`) starts from the MPC's
+    start point of the instant; a solve that does not report success counts as a failure
+    for every solver alike, and its cost is left out of the gaps.
+    """
+    from pydrake.solvers import IpoptSolver, SolverOptions
+
+    from dart_drake.closed_loop import MakeMpcModel, mpc_config
+    from dart_drake.evaluation import casadi_mpc
+    from dart_drake.systems.mpc import TrayTiltMpc, status_index
+    mpc = TrayTiltMpc(MakeMpcModel(scenario, method), mpc_config(scenario))
+    shift = max(1, int(round(mpc.config.resolved_period() / mpc.config.time_step)))
+    tight = SolverOptions()
+    for key, value in {**mpc.ipopt_option_values(), **casadi_mpc.TIGHT_OPTIONS,
+                       "limited_memory_max_history": 2 * mpc.horizon}.items():
+        tight.SetOption(IpoptSolver.id(), key, value)
+    programs = {}
+    if casadi:
+        try:
+            casadi_mpc._casadi()
+        except ImportError:
+            programs = None
+        else:
+            programs = {name: casadi_mpc.CasadiMpc(
+                mpc, casadi_mpc.casadi_ipopt_options(mpc, solver, tight_options), hessian)
+                for name, hessian, solver, tight_options in CASADI_CONFIGS}
+    counts = log.mpc_status[:, status_index("num_solves")]
+    picks = np.nonzero(np.r_[True, np.diff(counts) > 0] & (counts > 0))[0][:max_states]
+    goals = log.goal_per_sample
+    rows = []
+    previous = None
+    for i in picks:
+        X0, goal = log.object_state[i], goals[i]
+        u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
+        params = log.parameters[i] if log.parameters.size else None
+        guess = None if previous is None else mpc.shifted_guess(previous, shift)
+        sol = mpc.solve(X0, goal, params, u_prev, initial_guess=guess)
+        previous = sol.decision_variables if (sol.success or sol.stopped_by_limit) else None
+        if guess is None:
+            continue
+        row = {"drake": (sol.cost if sol.success else math.nan, sol.solve_time_ms)}
+        ref = mpc.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
+                        options=tight)
+        row["drake_tight"] = (ref.cost if ref.success else math.nan, ref.solve_time_ms)
+        for name, program in (programs or {}).items():
+            U, success, ms = program.solve(X0, goal, params, u_prev, guess)
+            U = mpc.feasible_commands(U, u_prev)
+            row[name] = (mpc.objective(U) if success else math.nan, ms)
+        rows.append(row)
+    if not rows:
+        return {"compared_states": 0}
+    names = list(rows[0])
+    cost = {n: np.array([r[n][0] for r in rows]) for n in names}
+    ms = {n: np.array([r[n][1] for r in rows]) for n in names}
+    reference = np.nanmin(np.vstack(list(cost.values())), axis=0)
+    result = {"compared_states": len(rows)}
+
+    def figures(prefix, name):
+        gaps = cost_gaps(cost[name], reference)
+        ok = np.isfinite(gaps)
+        return {f"{prefix}_ms_median": float(np.median(ms[name])),
+                f"{prefix}_ms_p99": float(np.percentile(ms[name], 99)),
+                f"{prefix}_failures": int(np.sum(~ok)),
+                f"{prefix}_cost_gap_median": float(np.median(gaps[ok])) if ok.any() else None,
+                f"{prefix}_cost_gap_p90": float(np.percentile(gaps[ok], 90))
+                if ok.any() else None}
+
+    mine = figures("drake_replay", "drake")
+    result.update(mine)
+    result["cost_gap_median"] = mine["drake_replay_cost_gap_median"]
+    result["cost_gap_p90"] = mine["drake_replay_cost_gap_p90"]
+    result.update(figures("drake_tight", "drake_tight"))
+    if programs is None:
+        result["casadi"] = "not installed"
+    for name in programs or {}:
+        result.update(figures(name, name))
+        result[f"ratio_drake_replay_to_{name}"] = float(
+            np.median(ms["drake"]) / np.median(ms[name]))
     return result
 
 

@@ -110,12 +110,13 @@ class FaultInjectingTrayTiltMpc(TrayTiltMpc):
         finally:
             self._inject = False
 
-    def solve(self, X0, goal, params=None, u_prev=None, initial_guess=None) -> MpcSolution:
+    def solve(self, X0, goal, params=None, u_prev=None, initial_guess=None,
+              **kwargs) -> MpcSolution:
         """`TrayTiltMpc.solve`, failing as configured when called from a faulty update."""
         if not self._inject:
-            return super().solve(X0, goal, params, u_prev, initial_guess)
+            return super().solve(X0, goal, params, u_prev, initial_guess, **kwargs)
         if self._faults.mode == "timeout":
-            solution = super().solve(X0, goal, params, u_prev, initial_guess)
+            solution = super().solve(X0, goal, params, u_prev, initial_guess, **kwargs)
             # The iterate warm-starts the next solve only if it is usable, as after a real
             # time limit.
             usable = solution.success or solution.stopped_by_limit

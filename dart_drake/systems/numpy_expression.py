@@ -63,6 +63,7 @@ class NumpyFunction:
         self._function = namespace["_compiled"]
         self.num_inputs = len(self._inputs)
         self.num_outputs = len(results)
+        self._scalar_function = None
 
     @property
     def num_operations(self) -> int:
@@ -86,6 +87,28 @@ class NumpyFunction:
             out = np.empty((self.num_outputs, z.shape[1]))
         self._function(z, out)
         return out
+
+    def scalar_function(self):
+        """The same outputs as a plain-Python function of one point, for sequential work
+        (an MPC rollout): ``g(z, out)`` fills the list ``out`` from the sequence ``z``.
+
+        It runs the generated source with ``math`` in place of numpy: on one point a float
+        operation costs ~40 ns where a numpy call costs ~1 us. A domain or overflow error
+        (``math`` raises where numpy returns nan or inf) fills ``out`` with nan.
+        """
+        if self._scalar_function is None:
+            namespace = {"np": _ScalarMath, "inf": math.inf, "nan": math.nan}
+            exec(compile(self.source, "<NumpyFunction scalar>", "exec"), namespace)  # noqa: S102
+            compiled, n = namespace["_compiled"], self.num_outputs
+
+            def evaluate(z, out):
+                try:
+                    compiled(z, out)
+                except (ValueError, OverflowError, ZeroDivisionError):
+                    out[:n] = [math.nan] * n
+
+            self._scalar_function = evaluate
+        return self._scalar_function
 
     # ---- code generation ----------------------------------------------------------------
     def _emit(self, key, code: str) -> str:
@@ -160,6 +183,17 @@ class NumpyFunction:
         else:  # ExpressionKind.Pow
             code = _power(sub[0], sub[1], args[1])
         return self._emit(key, code)
+
+
+class _ScalarMath:
+    """The numpy names the generated source uses, bound to their ``math`` counterparts."""
+
+    sin, cos, tan = math.sin, math.cos, math.tan
+    arcsin, arccos, arctan, arctan2 = math.asin, math.acos, math.atan, math.atan2
+    sinh, cosh, tanh = math.sinh, math.cosh, math.tanh
+    exp, log, sqrt, power = math.exp, math.log, math.sqrt, math.pow
+    ceil, floor = math.ceil, math.floor
+    abs, minimum, maximum = abs, min, max
 
 
 def _power(base: str, exponent_code: str, exponent: Expression) -> str:
