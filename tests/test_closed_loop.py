@@ -6,9 +6,10 @@ import re
 
 import numpy as np
 import pytest
+from replicas import check_bound, ess, run_replicas
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import EpisodeLog, MakeClosedLoop, episode_summary, run_episode
+from dart_drake.closed_loop import EpisodeLog, MakeClosedLoop, run_episode
 from dart_drake.scenario import LoadScenario
 
 RUN_KEYS = {"status", "settling_time_s", "steady_state_error_m", "final_error_m",
@@ -51,11 +52,10 @@ def test_graphviz_shows_plant_estimator_mpc_qp_plant():
 
 @pytest.mark.parametrize("shape", ["cube", "cylinder", "sphere"])
 def test_gimbal_pmpc_brings_each_shape_to_the_goal(shape):
-    log = run_episode(_scenario("gimbal", shape, duration=8.0), "pmpc")
-    summary = episode_summary(log)
-    assert log.status == "ok", log.reason
-    assert summary["steady_state_error_m"] <= 5e-3, summary
-    assert summary["mpc_failures"] <= 0.05 * log.mpc_status[-1, 4]
+    runs = run_replicas(_scenario("gimbal", shape, duration=8.0), "pmpc")
+    check_bound(runs, ess, 5e-3, "e_ss")
+    check_bound(runs, lambda r: r.summary["mpc_failures"] / r.log.mpc_status[-1, 4], 0.05,
+                "failed MPC solves / solves", scale=100, unit="%")
 
 
 def test_episode_log_round_trips(tmp_path):
@@ -110,11 +110,11 @@ def test_run_json_has_the_keys(tmp_path):
 
 
 def test_dual_arm_pmpc_brings_the_cube_to_the_goal():
-    log = run_episode(_scenario("dual_arm", "cube", duration=8.0), "pmpc")
-    summary = episode_summary(log)
-    assert log.status == "ok", log.reason
-    assert summary["steady_state_error_m"] <= 5e-3, summary
-    assert np.all(np.abs(log.tau) <= np.tile([50, 50, 30, 30, 30, 20, 20], 2) + 1e-6)
+    runs = run_replicas(_scenario("dual_arm", "cube", duration=8.0), "pmpc")
+    check_bound(runs, ess, 5e-3, "e_ss")
+    tau_max = np.tile([50, 50, 30, 30, 30, 20, 20], 2)
+    check_bound(runs, lambda r: np.max(np.abs(r.log.tau) - tau_max), 1e-6,
+                "largest joint torque over its limit", scale=1.0, unit="N m")
 
 
 def test_mpc_config_bounds_the_plan_to_the_reachable_area_less_the_edge_margin():
@@ -127,7 +127,7 @@ def test_mpc_config_bounds_the_plan_to_the_reachable_area_less_the_edge_margin()
     assert mpc_config(s).position_limit == pytest.approx([0.155, 0.105])
     s.mpc = dc.replace(s.mpc, position_limit=[0.05, 0.04])
     assert mpc_config(s).position_limit == [0.05, 0.04]
-    s.mpc = dc.replace(s.mpc, position_limit=[], position_limit_weight=0.0)
+    s.mpc = dc.replace(s.mpc, position_limit=[], position_limit_penalty=0.0)
     assert mpc_config(s).position_limit == [] and not mpc_config(s).position_bounded()
-    s.mpc = dc.replace(s.mpc, position_limit_weight=1e4, edge_margin=1.0)
+    s.mpc = dc.replace(s.mpc, position_limit_penalty=1000.0, edge_margin=1.0)
     assert mpc_config(s).position_limit == [1e-3, 1e-3]

@@ -7,6 +7,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
+from replicas import check_bound, check_each, ess, final_error, run_replicas
 
 from dart_drake.closed_loop import (
     EpisodeLog,
@@ -60,17 +61,21 @@ def test_closed_loop_uses_the_faulty_mpc_only_when_asked():
 def test_cube_reaches_the_goal_with_20_percent_of_solves_failing():
     s = _scenario(faults=MpcFaultConfig(failure_fraction=0.2, mode="error", seed=1))
     s.object.mass, s.object.friction, s.goal = 1.0, 0.1, [0.1, 0.0]
-    log = run_episode(s)
-    summary = episode_summary(log)
-    assert log.status == "ok", log.reason
-    assert summary["final_error_m"] <= 0.01 and summary["steady_state_error_m"] <= 0.01
-    codes = log.mpc_status[_updates(log), 0]
-    injected = [s.faults.fails(k, 0.0) for k in range(len(codes))]
-    # Every injected failure shows on the status port (a real one may add to them).
-    assert np.all(codes[np.array(injected)] != STATUS_OK)
-    assert 0.1 * len(codes) <= summary["mpc_fallbacks"] <= 0.35 * len(codes)
-    assert summary["mpc_fallbacks"] == int(np.sum(codes == STATUS_FALLBACK))
-    assert summary["mpc_failures"] == summary["mpc_fallbacks"] + summary["mpc_safe_holds"]
+    runs = run_replicas(s)
+    check_bound(runs, final_error, 0.01, "final error")
+    check_bound(runs, ess, 0.01, "e_ss")
+
+    def faults_show(run):
+        log, summary = run.log, run.summary
+        codes = log.mpc_status[_updates(log), 0]
+        injected = [s.faults.fails(k, 0.0) for k in range(len(codes))]
+        # Every injected failure shows on the status port (a real one may add to them).
+        assert np.all(codes[np.array(injected)] != STATUS_OK)
+        assert 0.1 * len(codes) <= summary["mpc_fallbacks"] <= 0.35 * len(codes)
+        assert summary["mpc_fallbacks"] == int(np.sum(codes == STATUS_FALLBACK))
+        assert summary["mpc_failures"] == summary["mpc_fallbacks"] + summary["mpc_safe_holds"]
+
+    check_each(runs, faults_show)
 
 
 @pytest.mark.parametrize("mode", ["error", "timeout"])
@@ -288,12 +293,18 @@ def test_same_scenario_and_seed_give_the_same_episode_log():
 
 # --------------------------------------------------------------------------- dual arm
 def test_dual_arm_logs_the_weld_gap_and_qp_status():
-    log = run_episode(_scenario("dual_arm", duration=1.0))
-    assert log.status == "ok", log.reason
-    assert log.weld_gap.shape == (len(log.t), 2) and log.qp_status.shape == (len(log.t), 4)
-    summary = episode_summary(log)
-    assert 0 < summary["weld_gap_max_m"] < 1e-3
-    assert summary["qp_failures"] == 0 and summary["qp_rejected_commands"] == 0
+    runs = run_replicas(_scenario("dual_arm", duration=1.0))
+
+    def logged(run):
+        log, summary = run.log, run.summary
+        assert log.status == "ok", log.reason
+        assert log.weld_gap.shape == (len(log.t), 2) and log.qp_status.shape == (len(log.t), 4)
+        assert summary["weld_gap_max_m"] > 0
+        assert summary["qp_failures"] == 0 and summary["qp_rejected_commands"] == 0
+
+    check_bound(runs, lambda r: r.summary["weld_gap_max_m"], 1e-3, "largest weld gap",
+                strict=True)
+    check_each(runs, logged)
 
 
 # --------------------------------------------------------------------------- long run
@@ -304,19 +315,35 @@ LONG_RUN_GOALS = [[0.0, 0.1, 0.0], [25.0, -0.08, 0.05], [45.0, 0.05, -0.08],
 @pytest.mark.slow
 def test_gimbal_120_s_with_changing_goals_stays_bounded_and_reaches_each_goal():
     s = _scenario(duration=120.0, goal=[0.1, 0.0], goals=LONG_RUN_GOALS)
-    log = run_episode(s)
-    assert log.status == "ok", log.reason
-    assert log.sim_time_s == pytest.approx(120.0)
-    for name, value in log.reproducible_arrays().items():
-        assert np.all(np.isfinite(value)), name
-    assert np.all(np.abs(log.u) <= s.mpc.u_max + 1e-12)
-    assert np.all(np.abs(log.tilt) <= s.tilt_shaper.max_tilt + 0.05)
-    segments = episode_summary(log)["goal_segments"]
-    assert [g["goal"] for g in segments] == [row[1:] for row in LONG_RUN_GOALS]
+    runs = run_replicas(s)
+
+    def bounded(run):
+        log = run.log
+        assert log.status == "ok", log.reason
+        assert log.sim_time_s == pytest.approx(120.0)
+        for name, value in log.reproducible_arrays().items():
+            assert np.all(np.isfinite(value)), name
+        assert np.all(np.abs(log.u) <= s.mpc.u_max + 1e-12)
+        assert np.all(np.abs(log.tilt) <= s.tilt_shaper.max_tilt + 0.05)
+        segments = run.summary["goal_segments"]
+        assert [g["goal"] for g in segments] == [row[1:] for row in LONG_RUN_GOALS]
+
     # Each goal is reached: within 1 cm for good, less than 10 s after it was set.
     ends = [row[0] for row in LONG_RUN_GOALS[1:]] + [120.0 + 1.0]
-    for g, end in zip(segments, ends, strict=True):
-        inside = (log.t >= g["t_start"]) & (log.t < end)
-        err = np.linalg.norm(log.p_TO_true[inside] - g["goal"], axis=1)
-        assert settling_time(log.t[inside], err, 0.01) <= 10.0, g
-        assert g["final_error_m"] <= 0.01, g
+
+    def per_goal(run):
+        """(settling time into 1 cm, final error) of each goal; inf if the episode ended
+        early."""
+        log, out = run.log, []
+        if log.status != "ok":
+            return [(np.inf, np.inf)]
+        for g, end in zip(run.summary["goal_segments"], ends, strict=True):
+            inside = (log.t >= g["t_start"]) & (log.t < end)
+            err = np.linalg.norm(log.p_TO_true[inside] - g["goal"], axis=1)
+            out.append((settling_time(log.t[inside], err, 0.01), g["final_error_m"]))
+        return out
+
+    check_bound(runs, lambda r: max(ts for ts, _ in per_goal(r)), 10.0,
+                "longest settling time into 1 cm", scale=1.0, unit="s")
+    check_bound(runs, lambda r: max(e for _, e in per_goal(r)), 0.01, "largest final error")
+    check_each(runs, bounded)

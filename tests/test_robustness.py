@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from replicas import check_each, run_replicas
 
 from dart_drake.cli import main
 from dart_drake.evaluation.robustness import (
@@ -13,6 +14,7 @@ from dart_drake.evaluation.robustness import (
     RobustnessDurations,
     condition_scenario,
     default_conditions,
+    evaluate,
     lmpc_available,
 )
 from dart_drake.objects import ConfigError
@@ -76,3 +78,20 @@ def test_quick_bench_prints_the_table_and_writes_json(tmp_path, capsys):
     else:
         assert lmpc["status"] == "n/a" and "n/a" in printed[3]
     assert data["table"].splitlines()[:6] == printed[:6]
+
+
+def test_the_quick_push_keeps_the_object_on_the_tray_on_every_replica():
+    """The outcome the quick bench above asserts (PMPC keeps the object on the tray through
+    the push: a push row with status ok), on each replica of its scenario."""
+    base = LoadScenario("default")
+    base.station = "gimbal"
+    durations = RobustnessDurations(single=1.0, sequence=2.5, long_run=10.0)
+    s = condition_scenario(base, "push", durations)
+    runs = run_replicas(s, "pmpc")
+
+    def kept(run):
+        row = evaluate(run.scenario, "push", run.log)
+        assert row["status"] == "ok", row
+        assert row["peak_error_m"] >= row["final_error_m"], row
+
+    check_each(runs, kept)
