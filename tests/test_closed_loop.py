@@ -127,7 +127,7 @@ def test_mpc_config_bounds_the_plan_to_the_reachable_area_less_the_edge_margin()
     assert mpc_config(s).position_limit == pytest.approx([0.155, 0.105])
     s.mpc = dc.replace(s.mpc, position_limit=[0.05, 0.04])
     assert mpc_config(s).position_limit == [0.05, 0.04]
-    s.mpc = dc.replace(s.mpc, position_limit=[], position_limit_penalty=0.0)
+    s.mpc = dc.replace(s.mpc, position_limit=[], position_limit_weight=0.0)
     assert mpc_config(s).position_limit == [] and not mpc_config(s).position_bounded()
-    s.mpc = dc.replace(s.mpc, position_limit_penalty=1000.0, edge_margin=1.0)
+    s.mpc = dc.replace(s.mpc, position_limit_weight=1e4, edge_margin=1.0)
     assert mpc_config(s).position_limit == [1e-3, 1e-3]
