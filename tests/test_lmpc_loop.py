@@ -3,8 +3,9 @@
 
 import numpy as np
 import pytest
+from replicas import check_bound, check_each, ess, run_replicas
 
-from dart_drake.closed_loop import episode_summary, run_episode
+from dart_drake.closed_loop import run_episode
 from dart_drake.rl.policy import default_policy_path, load_policy
 from dart_drake.scenario import LoadScenario
 
@@ -28,23 +29,26 @@ def test_the_shipped_policy_loads_and_fits_the_default_adapter():
 
 
 def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
-    log = run_episode(_scenario("dual_arm", 6.0), "lmpc")
-    summary = episode_summary(log)
-    assert log.status == "ok", log.reason
-    assert summary["steady_state_error_m"] <= 5e-3, summary
-    # The adapter ran and psi stayed strictly inside its bounds.
-    psi = log.parameters
-    assert psi.shape[1] == 10 and np.all(np.isfinite(psi))
-    upper = np.array([2.0, 2.0, 1.0, 1.0, 3.0, 0.5, 20.0, 20.0, 0.5, 1.0])
-    assert np.all(psi >= 0.0) and np.all(psi < upper)
-    # The default adapter's leak (0.1, step bound 0.1) keeps the adapted friction within one
-    # logit unit of the nominal mu 0.1 (0.039-0.232); the other entries never move.
+    runs = run_replicas(_scenario("dual_arm", 6.0), "lmpc")
+    check_bound(runs, ess, 5e-3, "e_ss")
     config = LoadScenario("default").ppo_adapter
     assert config.leak == 0.1 and config.step_bound == 0.1
-    eta = np.log(psi[:, 2:4] / (1.0 - psi[:, 2:4]))
-    assert np.all(np.abs(eta - np.log(0.1 / 0.9)) <= 1.0 + 1e-9)
-    np.testing.assert_array_equal(np.delete(psi, [2, 3], axis=1),
-                                  np.delete(np.repeat(psi[:1], len(psi), 0), [2, 3], axis=1))
+
+    def adapted_within_bounds(run):
+        # The adapter ran and psi stayed strictly inside its bounds.
+        psi = run.log.parameters
+        assert psi.shape[1] == 10 and np.all(np.isfinite(psi))
+        upper = np.array([2.0, 2.0, 1.0, 1.0, 3.0, 0.5, 20.0, 20.0, 0.5, 1.0])
+        assert np.all(psi >= 0.0) and np.all(psi < upper)
+        # The default adapter's leak (0.1, step bound 0.1) keeps the adapted friction within
+        # one logit unit of the nominal mu 0.1 (0.039-0.232); the other entries never move.
+        eta = np.log(psi[:, 2:4] / (1.0 - psi[:, 2:4]))
+        assert np.all(np.abs(eta - np.log(0.1 / 0.9)) <= 1.0 + 1e-9)
+        np.testing.assert_array_equal(
+            np.delete(psi, [2, 3], axis=1),
+            np.delete(np.repeat(psi[:1], len(psi), 0), [2, 3], axis=1))
+
+    check_each(runs, adapted_within_bounds)
 
 
 def test_lmpc_is_deterministic_with_a_fixed_seed():

@@ -12,8 +12,8 @@ model and RMPC must only not be worse than PMPC by more than a millimetre.
 
 import numpy as np
 import pytest
+from replicas import check_bound, check_each, ess, run_replicas
 
-from dart_drake.closed_loop import episode_summary, run_episode
 from dart_drake.scenario import LoadScenario
 
 
@@ -28,25 +28,25 @@ def _scenario(shape, friction_scale=2.0, duration=6.0):
     return s
 
 
-def _ess(log):
-    """Steady-state error, infinite for an episode that lost the object."""
-    if log.status != "ok":
-        return np.inf
-    return episode_summary(log)["steady_state_error_m"]
-
-
 @pytest.mark.parametrize("shape", ["cube", "cylinder", "sphere"])
 def test_rmpc_with_friction_wrong_by_2x_reaches_the_goal_and_beats_pmpc(shape):
     scenario = _scenario(shape)
-    rmpc = run_episode(scenario, "rmpc")
-    assert rmpc.status == "ok", rmpc.reason
-    rmpc_ess = _ess(rmpc)
-    assert rmpc_ess <= 5e-3, episode_summary(rmpc)
-    # The RLS actually identified something (z moved off its nominal 0) and stayed bounded.
-    z = rmpc.parameters[-1]
-    assert np.all(np.isfinite(z)) and np.any(np.abs(z) > 1e-3)
-    pmpc_ess = _ess(run_episode(scenario, "pmpc"))
+    rmpc = run_replicas(scenario, "rmpc")
+    check_bound(rmpc, ess, 5e-3, "RMPC e_ss")
+
+    def identified(run):
+        # The RLS actually identified something (z moved off its nominal 0), stayed bounded.
+        z = run.log.parameters[-1]
+        assert np.all(np.isfinite(z)) and np.any(np.abs(z) > 1e-3), z
+
+    check_each(rmpc, identified)
+    # Against PMPC on the same replica (a lost object counts as infinite error).
+    pmpc = {run.replica: ess(run) for run in run_replicas(scenario, "pmpc")}
+
+    def margin(run):
+        return ess(run) - pmpc[run.replica]
+
     if shape == "sphere":
-        assert rmpc_ess <= pmpc_ess + 1e-3
+        check_bound(rmpc, margin, 1e-3, "RMPC e_ss - PMPC e_ss")
     else:
-        assert rmpc_ess < pmpc_ess
+        check_bound(rmpc, margin, 0.0, "RMPC e_ss - PMPC e_ss", strict=True)
