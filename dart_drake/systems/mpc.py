@@ -20,6 +20,7 @@ measurements behind these choices and the commands that reproduce them.
 """
 
 import dataclasses
+import logging
 import math
 import time
 
@@ -37,6 +38,18 @@ STATUS_FIELDS = ("status_code", "solve_time_ms", "consecutive_failures", "total_
 STATUS_OK = 0
 STATUS_FALLBACK = 1
 STATUS_SAFE = 2
+
+
+class _IterationLimitFilter(logging.Filter):
+    """Drops Drake's warning for an Ipopt run that stopped at its iteration limit: the MPC
+    stops there on purpose (cold-start rounds, a real-time budget) and counts it in its
+    ``status`` (limit_stops)."""
+
+    def filter(self, record):
+        return "exceeding the maximum iteration limit" not in record.getMessage()
+
+
+logging.getLogger("drake").addFilter(_IterationLimitFilter())
 
 
 def status_index(field: str) -> int:
@@ -150,7 +163,7 @@ class TrayTiltMpcConfig:
     ipopt_max_iter: int = 50
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
-    ipopt_acceptable_iter: int = 2
+    ipopt_acceptable_iter: int = 1
     ipopt_acceptable_obj_change_tol: float = 1e-5
     ipopt_limited_memory_max_history: int = 20
     ipopt_max_cpu_time: float = 10.0
@@ -593,10 +606,11 @@ class TrayTiltMpc(LeafSystem):
         if breakaway and not cold:
             best = self._evaluate(U, False, False)[0] if success else math.inf
             options = self._breakaway_solver_options
-            U2, success2, text2, _, _ = self._run_ipopt(
-                self.feasible_commands(self.breakaway_guess(X0, goal), u_prev), options, 1)
+            U2, success2, text2, limited2, _ = self._run_ipopt(
+                self.feasible_commands(self.breakaway_guess(X0, goal), u_prev), options,
+                c.cold_start_rounds)
             outcome = "lost"
-            if success2 and self._evaluate(U2, False, False)[0] < best:
+            if (success2 or limited2) and self._evaluate(U2, False, False)[0] < best:
                 U, success, status_text, limited, outcome = U2, True, text2, False, "won"
         # Ipopt meets linear constraints to its tolerance (~1e-8 here): clip to exact bounds.
         U = self.feasible_commands(U, u_prev)

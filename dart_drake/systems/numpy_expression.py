@@ -14,6 +14,7 @@ evaluation.
 """
 
 import math
+import re
 
 import numpy as np
 from pydrake.symbolic import Expression, ExpressionKind, Variable
@@ -54,6 +55,7 @@ class NumpyFunction:
         self._memo: dict = {}
         self._lines: list = []
         results = [self._node(_as_expression(e)) for e in outputs]
+        self._results = results
         body = [f"    {line}" for line in self._lines]
         body += [f"    out[{i}] = {name}" for i, name in enumerate(results)]
         self.source = "def _compiled(z, out):\n" + "\n".join(body or ["    pass"]) + "\n"
@@ -97,7 +99,7 @@ class NumpyFunction:
         (``math`` raises where numpy returns nan or inf) fills ``out`` with nan.
         """
         if self._scalar_function is None:
-            namespace = {"np": _ScalarMath, "inf": math.inf, "nan": math.nan}
+            namespace = {"np": ScalarMath, "inf": math.inf, "nan": math.nan}
             exec(compile(self.source, "<NumpyFunction scalar>", "exec"), namespace)  # noqa: S102
             compiled, n = namespace["_compiled"], self.num_outputs
 
@@ -109,6 +111,21 @@ class NumpyFunction:
 
             self._scalar_function = evaluate
         return self._scalar_function
+
+    def inline(self, inputs, prefix: str) -> tuple[list, list]:
+        """The generated statements with the inputs renamed, for pasting into other
+        generated code (the MPC's step function evaluates the dynamics 4 times per step):
+        ``z[i]`` becomes ``inputs[i]`` and each temporary ``tK`` becomes ``prefix`` + K.
+
+        Returns:
+            (statements, output expressions), both as source text; the statements use the
+            ``np`` names of the generated source.
+        """
+        def rename(text):
+            text = _INPUT.sub(lambda m: inputs[int(m.group(1))], text)
+            return _TEMPORARY.sub(lambda m: f"{prefix}{m.group(1)}", text)
+
+        return [rename(line) for line in self._lines], [rename(r) for r in self._results]
 
     # ---- code generation ----------------------------------------------------------------
     def _emit(self, key, code: str) -> str:
@@ -185,7 +202,11 @@ class NumpyFunction:
         return self._emit(key, code)
 
 
-class _ScalarMath:
+_INPUT = re.compile(r"\bz\[(\d+)\]")
+_TEMPORARY = re.compile(r"\bt(\d+)\b")
+
+
+class ScalarMath:
     """The numpy names the generated source uses, bound to their ``math`` counterparts."""
 
     sin, cos, tan = math.sin, math.cos, math.tan

@@ -16,11 +16,13 @@ project's one integrator, `dart_drake.dynamics.base.integrate`:
 The derivatives are exact (to rounding): no finite differences.
 """
 
+import math
+
 import numpy as np
 from pydrake.symbolic import Jacobian, MakeVectorVariable
 
 from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES, ObjectTrayModel, integrate
-from dart_drake.systems.numpy_expression import NumpyFunction
+from dart_drake.systems.numpy_expression import NumpyFunction, ScalarMath
 
 
 class _Code:
@@ -54,30 +56,30 @@ class _Code:
         return self._emit(f"{self._text(other)} * {self.name}")
 
 
-def _generate_step(dt: float, method: str):
-    """``step(x, u_and_p, f, buffer) -> (x_next, stage_inputs)`` on lists of floats.
-
-    ``f(z, out)`` is the compiled dynamics on z = x + u + p; ``stage_inputs`` are the states
-    at which the integrator evaluated f, in order.
-    """
-    lines: list = []
-    X = [_Code(f"x[{i}]", lines) for i in range(NUM_STATES)]
+def _generate_step(dynamics: NumpyFunction, num_parameters: int, dt: float, method: str):
+    """``step(x, up) -> (x_next, stage_inputs)`` on lists of floats (up = u + p), with the
+    compiled dynamics inlined at every stage and the integrator's formulas generated from
+    `integrate` itself; ``stage_inputs`` are the states at which the dynamics were
+    evaluated, in order."""
+    nx, nu = NUM_STATES, NUM_INPUTS
+    lines = [f"{', '.join(f'x{i}' for i in range(nx))}, = x",
+             f"{', '.join(f'q{j}' for j in range(nu + num_parameters))}, = up"]
+    X = [_Code(f"x{i}", lines) for i in range(nx)]
     stages: list = []
 
     def f(xs, _):
         stages.append([v.name for v in xs])
-        k = len(stages)
-        lines.append(f"f([{', '.join(v.name for v in xs)}] + up, buf)")
-        names = [f"k{k}_{i}" for i in range(NUM_STATES)]
-        lines.append(f"{', '.join(names)} = buf")
-        return [_Code(n, lines) for n in names]
+        inputs = [v.name for v in xs] + [f"q{j}" for j in range(nu + num_parameters)]
+        body, outputs = dynamics.inline(inputs, f"k{len(stages)}_")
+        lines.extend(body)
+        return [_Code(name, lines) for name in outputs]
 
     result = integrate(f, X, None, dt, method, list)
     body = [f"    {line}" for line in lines]
     body.append(f"    return [{', '.join(v.name for v in result)}], "
                 f"[{', '.join('[' + ', '.join(s) + ']' for s in stages)}]")
-    source = "def _step(x, up, f, buf):\n" + "\n".join(body) + "\n"
-    namespace: dict = {}
+    source = "def _step(x, up):\n" + "\n".join(body) + "\n"
+    namespace = {"np": ScalarMath, "inf": math.inf, "nan": math.nan}
     exec(compile(source, "<ShootingRollout step>", "exec"), namespace)  # noqa: S102
     return namespace["_step"], len(stages)
 
@@ -99,10 +101,10 @@ class ShootingRollout:
                    MakeVectorVariable(n_p, "p"))
         xdot = model.continuous_dynamics(x, u, p)
         inputs = list(x) + list(u) + list(p)
-        self._f = NumpyFunction(list(xdot), inputs).scalar_function()
         self._jacobian = NumpyFunction(
             list(Jacobian(xdot, list(x) + list(u)).reshape(-1)), inputs)
-        self._step, self._num_stages = _generate_step(self._dt, method)
+        self._step, self._num_stages = _generate_step(NumpyFunction(list(xdot), inputs), n_p,
+                                                      self._dt, method)
         self._num_parameters = n_p
         self._stage_inputs = None
 
@@ -120,11 +122,16 @@ class ShootingRollout:
         stage_inputs = np.empty((N, self._num_stages, nz))
         x = [float(v) for v in np.asarray(X0).reshape(-1)]
         X[0] = x
-        buf = [0.0] * NUM_STATES
-        step, f = self._step, self._f
+        step = self._step
         for k in range(N):
             u = U[k].tolist()
-            x, stages = step(x, u + P, f, buf)
+            try:
+                x, stages = step(x, u + P)
+            except (ValueError, OverflowError, ZeroDivisionError):
+                # math raises where numpy gives nan or inf: the rest of the rollout is nan.
+                X[k + 1:] = math.nan
+                stage_inputs[k:] = math.nan
+                break
             X[k + 1] = x
             stage_inputs[k, :, :NUM_STATES] = stages
             stage_inputs[k, :, NUM_STATES:] = u
@@ -147,11 +154,12 @@ class ShootingRollout:
         calls = iter(range(S))
 
         def f(T, _):
-            # d(stage derivative)/dz = J_x dX_stage/dz + J_u dU/dz, with dU/dz = [0 I].
+            # d(stage derivative)/dz = J_x dX_stage/dz + J_u dU/dz, with dU/dz = [0 I];
+            # T is (8, N, 10) (state rows first, as integrate indexes them).
             s = next(calls)
-            out = np.einsum("nrs,snc->rnc", J[:, s, :, :nx], T)
-            out[:, :, nx:] += J[:, s, :, nx:].transpose(1, 0, 2)
-            return out
+            out = J[:, s, :, :nx] @ T.transpose(1, 0, 2)  # (N, 8, 10)
+            out[:, :, nx:] += J[:, s, :, nx:]
+            return out.transpose(1, 0, 2)
 
         identity = np.zeros((nx, N, nz))
         identity[np.arange(nx), :, np.arange(nx)] = 1.0
