@@ -154,7 +154,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         # Before anything is built: a missing or corrupt file is reported at once.
         from dart_drake.rl.policy import load_policy
         policy_handle = load_policy(policy)
-    from dart_drake.evaluation.faults import MakeMpc
+    from dart_drake.systems.faults import MakeMpc
     builder = DiagramBuilder()
     station, info = MakeTrayStation(scenario, meshcat, return_info=True)
     builder.AddNamedSystem("station", station)

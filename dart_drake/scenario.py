@@ -25,9 +25,9 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
-from dart_drake.evaluation.faults import MpcFaultConfig
 from dart_drake.objects import ConfigError, ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
+from dart_drake.systems.faults import MpcFaultConfig
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
 from dart_drake.systems.mpc import TrayTiltMpcConfig
 from dart_drake.systems.object_push import ObjectPushConfig

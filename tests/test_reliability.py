@@ -16,9 +16,9 @@ from dart_drake.closed_loop import (
     episode_summary,
     run_episode,
 )
-from dart_drake.evaluation.faults import FaultInjectingTrayTiltMpc, MpcFaultConfig
 from dart_drake.evaluation.metrics import settling_time
 from dart_drake.scenario import LoadScenario
+from dart_drake.systems.faults import FaultInjectingTrayTiltMpc, MpcFaultConfig
 from dart_drake.systems.goal_schedule import GoalSchedule, goal_at
 from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_OK, STATUS_SAFE
 from dart_drake.systems.object_push import ObjectPush, ObjectPushConfig

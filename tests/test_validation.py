@@ -22,9 +22,9 @@ import pytest
 
 from dart_drake.cli import main
 from dart_drake.closed_loop import MakeClosedLoop, run_and_report
-from dart_drake.evaluation.faults import MpcFaultConfig
 from dart_drake.objects import ConfigError, ObjectConfig
 from dart_drake.scenario import LoadScenario, Scenario
+from dart_drake.systems.faults import MpcFaultConfig
 
 
 def _gimbal(**object_fields) -> Scenario:

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from dart_drake.systems.mpc import MpcSolution, TrayTiltMpc
+from dart_drake.systems.mpc import MpcSolution, TrayTiltMpc, status_index
 
 FAULT_MODES = ("error", "timeout")
 
@@ -102,9 +102,10 @@ class FaultInjectingTrayTiltMpc(TrayTiltMpc):
 
     def _discrete_update(self, context, discrete_state):
         """`TrayTiltMpc`'s update, with this update's fault decided first."""
-        # status[4] counts the updates so far: this one is update number status[4].
+        # num_solves counts the updates so far: this one is update number num_solves.
         status = self.GetOutputPort("status").Eval(context)
-        self._inject = self._faults.fails(int(status[4]), context.get_time())
+        self._inject = self._faults.fails(int(status[status_index("num_solves")]),
+                                          context.get_time())
         try:
             return super()._discrete_update(context, discrete_state)
         finally:
