@@ -782,7 +782,7 @@ def main(argv=None) -> int:
     except ConfigError as e:  # The default preset itself is broken.
         print(f"dart-drake: error: {e}", file=sys.stderr)
         return 2
-    from dart_drake.rl.policy import PolicyError
+    from dart_drake.systems.policy import PolicyError
     try:
         return args.func(args)
     except (ConfigError, PolicyError) as e:

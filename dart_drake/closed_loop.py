@@ -152,7 +152,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     policy_handle = None
     if method == "lmpc" and not external_action:
         # Before anything is built: a missing or corrupt file is reported at once.
-        from dart_drake.rl.policy import load_policy
+        from dart_drake.systems.policy import load_policy
         policy_handle = load_policy(policy)
     from dart_drake.systems.faults import MakeMpc
     builder = DiagramBuilder()

@@ -1,4 +1,4 @@
-"""Tests for dart_drake.systems.ppo_adapter and dart_drake.rl.policy."""
+"""Tests for dart_drake.systems.ppo_adapter and dart_drake.systems.policy."""
 
 import dataclasses
 import json
@@ -14,12 +14,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from dart_drake.dynamics.learned import LearnedObjectTrayModel
 from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
-from dart_drake.rl import policy as policy_module
-from dart_drake.rl.policy import (
+from dart_drake.rl.train import from_sb3
+from dart_drake.systems import policy as policy_module
+from dart_drake.systems.policy import (
     PolicyError,
     PolicyHandle,
     PolicyNetwork,
-    from_sb3,
     load_policy,
     save_policy,
 )

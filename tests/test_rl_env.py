@@ -86,7 +86,7 @@ def test_env_passes_gymnasium_check_env():
 def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     pytest.importorskip("stable_baselines3")
     from dart_drake.cli import main
-    from dart_drake.rl.policy import load_policy
+    from dart_drake.systems.policy import load_policy
     assert main(["train", "--smoke", "--out", str(tmp_path)]) == 0
     policy = load_policy(tmp_path / "policy.pt")
     # default.yaml's adapter moves the 2 friction entries of the 10; the observation holds

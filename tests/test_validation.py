@@ -204,7 +204,7 @@ def test_corrupt_policy_file_on_the_command_line(tmp_path, capsys):
 
 
 def test_missing_policy_through_the_api_is_reported_before_building(tmp_path):
-    from dart_drake.rl.policy import PolicyError
+    from dart_drake.systems.policy import PolicyError
     missing = tmp_path / "nope.pt"
     with pytest.raises(PolicyError, match=f"{missing}.*not found"):
         MakeClosedLoop(_gimbal(), "lmpc", policy=missing)

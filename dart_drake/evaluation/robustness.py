@@ -118,7 +118,7 @@ def lmpc_available(policy=None) -> bool:
     """Whether LMPC can run: a policy file was given or the shipped one exists."""
     if policy is not None:
         return True
-    from dart_drake.rl.policy import default_policy_path
+    from dart_drake.systems.policy import default_policy_path
     return default_policy_path().is_file()
 
 

@@ -737,8 +737,8 @@ def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
     as early in a full run), averaged, times `FULL_SWEEP_EPISODES`, divided by the measured
     speed-up of each worker count over the first.
     """
-    from dart_drake.rl.policy import default_policy_path
     from dart_drake.scenario import DumpScenario
+    from dart_drake.systems.policy import default_policy_path
     if seconds <= 0 or episodes < 1:
         raise ConfigError(f"bench sweep needs --seconds > 0 and --episodes >= 1, got "
                           f"{seconds!r}, {episodes!r}")

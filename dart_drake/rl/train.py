@@ -3,14 +3,17 @@
 Vectorised envs run in subprocesses (each builds its own Drake diagrams); the run writes
 ``DIR/progress.csv`` (SB3's CSV logger), ``DIR/learning_curve.png``, periodic checkpoints
 ``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the final SB3 model
-``DIR/ppo_final.zip`` and the exported policy ``DIR/policy.pt`` in dart_drake's safe format
-(`dart_drake.rl.policy`), which ``dart-drake run --method lmpc --policy DIR/policy.pt`` uses.
+``DIR/ppo_final.zip`` and the actor exported (`from_sb3`) as ``DIR/policy.pt`` in
+dart_drake's safe format (`dart_drake.systems.policy`), which ``dart-drake run --method lmpc
+--policy DIR/policy.pt`` uses.
 """
 
 import dataclasses as dc
 import json
 import time
 from pathlib import Path
+
+import numpy as np
 
 from dart_drake.objects import ConfigError
 
@@ -61,6 +64,83 @@ def smoke_config() -> TrainConfig:
     return TrainConfig(timesteps=256, workers=1, n_steps=128, batch_size=64, n_epochs=2,
                        checkpoint_every=128, eval_every=128, eval_episodes=1,
                        episode_seconds=0.8, progress_bar=False)
+
+
+def from_sb3(model, metadata: dict, vec_normalize=None, backend: str = "numpy"
+             ):
+    """A :class:`PolicyHandle` with the actor of a stable-baselines3 PPO model.
+
+    Copies ``policy.mlp_extractor.policy_net`` and ``policy.action_net`` (the Gaussian
+    mean); the value network and log_std are dropped. ``stable_baselines3`` itself is not
+    imported, so this works wherever the model object exists.
+
+    Args:
+        model: An SB3 ``PPO`` (or its ``ActorCriticPolicy``) with a flat Box observation, the
+            default ``FlattenExtractor``, a diagonal Gaussian without squashing and a Box
+            action space of [-1, 1] (the adapter clips actions to it).
+        metadata: At least ``parameter_names``; architecture entries are filled in.
+        vec_normalize: Optional SB3 ``VecNormalize`` used in training: its observation
+            statistics become ``obs_mean``, ``obs_std`` = sqrt(var + epsilon), ``obs_clip``.
+        backend: See :class:`PolicyHandle`.
+
+    Raises:
+        PolicyError: for an unsupported policy structure.
+    """
+    from torch import nn
+
+    from dart_drake.systems.policy import PolicyError, PolicyHandle, PolicyNetwork
+
+    policy = getattr(model, "policy", model)
+    where = f"from SB3 {type(policy).__name__}"
+
+    def _fail(where, message):
+        raise PolicyError(f"policy {where}: {message}")
+
+    extractor = getattr(getattr(policy, "mlp_extractor", None), "policy_net", None)
+    action_net = getattr(policy, "action_net", None)
+    if not isinstance(extractor, nn.Sequential) or not isinstance(action_net, nn.Linear):
+        _fail(where, "expected an ActorCriticPolicy with mlp_extractor.policy_net "
+                     "(nn.Sequential) and action_net (nn.Linear)")
+    features = getattr(policy, "pi_features_extractor", None) or getattr(
+        policy, "features_extractor", None)
+    if type(features).__name__ != "FlattenExtractor":
+        _fail(where, f"only the default FlattenExtractor is supported, got "
+                     f"{type(features).__name__}")
+    obs_space = getattr(policy, "observation_space", None)
+    if obs_space is None or len(getattr(obs_space, "shape", ()) or ()) != 1:
+        _fail(where, f"needs a flat Box observation space, got {obs_space!r}")
+    if getattr(policy, "squash_output", False):
+        _fail(where, "squashed (tanh) action outputs are not supported")
+    dist = type(getattr(policy, "action_dist", None)).__name__
+    if dist != "DiagGaussianDistribution":
+        _fail(where, f"needs a DiagGaussianDistribution, got {dist}")
+    act_space = getattr(policy, "action_space", None)
+    low, high = getattr(act_space, "low", None), getattr(act_space, "high", None)
+    if low is None or not (np.all(np.asarray(low) == -1.0) and np.all(np.asarray(high) == 1.0)):
+        _fail(where, f"needs a Box(-1, 1) action space, got {act_space!r}")
+    linears = [m for m in extractor if isinstance(m, nn.Linear)]
+    acts = [m for m in extractor if not isinstance(m, nn.Linear)]
+    names = {nn.Tanh: "tanh", nn.ReLU: "relu"}
+    kinds = {names.get(type(m)) for m in acts}
+    if len(acts) != len(linears) or len(kinds) > 1 or None in kinds:
+        _fail(where, f"policy_net must alternate Linear and one of Tanh/ReLU, got {extractor}")
+    activation = kinds.pop() if kinds else "tanh"
+    network = PolicyNetwork(int(obs_space.shape[0]), action_net.out_features,
+                            [m.out_features for m in linears], activation)
+    state = {f"policy_net.{k}": v for k, v in extractor.state_dict().items()}
+    state.update({f"action_net.{k}": v for k, v in action_net.state_dict().items()})
+    try:
+        network.load_state_dict({k: v.detach().cpu().float() for k, v in state.items()})
+    except RuntimeError as e:
+        _fail(where, f"weights do not fit a {network.architecture()} network: {e}")
+    meta = dict(metadata)
+    if vec_normalize is not None and getattr(vec_normalize, "norm_obs", False):
+        rms = vec_normalize.obs_rms
+        meta["obs_mean"] = np.asarray(rms.mean, dtype=float).tolist()
+        meta["obs_std"] = np.sqrt(np.asarray(rms.var, dtype=float)
+                                  + float(vec_normalize.epsilon)).tolist()
+        meta["obs_clip"] = float(vec_normalize.clip_obs)
+    return PolicyHandle(network, meta, backend=backend)
 
 
 def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
@@ -134,7 +214,7 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
                           "(pip install dart_drake[train])") from e
     import torch
 
-    from dart_drake.rl.policy import from_sb3, save_policy
+    from dart_drake.systems.policy import save_policy
     out_dir = Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -213,12 +293,11 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
         {"env_steps_per_s_1_worker", "env_steps_per_s_2_workers", "speedup_2_workers",
          "env_step_sim_s", "lmpc_loop_realtime_factor", "lmpc_policy"}.
     """
-    import numpy as np
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from dart_drake.closed_loop import run_episode
-    from dart_drake.rl.policy import default_policy_path
     from dart_drake.scenario import LoadScenario
+    from dart_drake.systems.policy import default_policy_path
 
     def rate(workers: int) -> float:
         fns = [_make_env_fn(i, 0, 1e3, scenario_file) for i in range(workers)]

@@ -57,10 +57,6 @@ from pydrake.systems.framework import LeafSystem
 
 from dart_drake.dynamics.base import INPUT_NAMES, NUM_INPUTS, NUM_STATES, STATE_NAMES
 from dart_drake.dynamics.learned import LearnedObjectTrayModel
-from dart_drake.rl.policy import PolicyError, PolicyHandle, load_policy
-
-__all__ = ["OBSERVATION_LAYOUT", "PpoAdapterConfig", "PpoParameterAdapter", "PolicyError",
-           "load_policy"]
 
 #: Identifies the observation definition above (stored in policy metadata).
 OBSERVATION_LAYOUT = "dart_drake.ppo_adapter.v1"
@@ -256,13 +252,14 @@ class PpoParameterAdapter(LeafSystem):
         elif policy is None:
             raise ValueError("PpoParameterAdapter needs a policy unless "
                              "config.use_external_action is set")
-        elif isinstance(policy, PolicyHandle):
-            self._check_policy(policy)
-            self._policy = policy
-        elif callable(policy):
-            self._policy = policy
         else:
-            raise ValueError(f"policy must be callable, got {type(policy).__name__}")
+            # Here, not at the top: a scenario loads this module's config without torch.
+            from dart_drake.systems.policy import PolicyHandle
+            if isinstance(policy, PolicyHandle):
+                self._check_policy(policy)
+            elif not callable(policy):
+                raise ValueError(f"policy must be callable, got {type(policy).__name__}")
+            self._policy = policy
 
         self._psi_index = self.DeclareDiscreteState(model.nominal_parameters())
         self._history_index = self.DeclareDiscreteState(self._frame_size * c.history)
@@ -315,7 +312,7 @@ class PpoParameterAdapter(LeafSystem):
 
     def policy_metadata(self, **info) -> dict:
         """Metadata to save with a policy trained on this adapter (``info`` goes under
-        "info"); see :func:`dart_drake.rl.policy.save_policy`."""
+        "info"); see :func:`dart_drake.systems.policy.save_policy`."""
         c = self._config
         return {"obs_dim": self._obs_dim, "act_dim": self._n_act,
                 "parameter_names": list(self._act_names),
@@ -336,7 +333,8 @@ class PpoParameterAdapter(LeafSystem):
         """DiscreteStateIndex of [num_updates, num_skipped]."""
         return self._counters_index
 
-    def _check_policy(self, policy: PolicyHandle) -> None:
+    def _check_policy(self, policy) -> None:
+        from dart_drake.systems.policy import PolicyError
         where = f"policy {policy.describe()}"
         if policy.obs_dim != self._obs_dim:
             raise PolicyError(
