@@ -21,7 +21,7 @@ except _metadata.PackageNotFoundError:  # A source tree that was never installed
 
 # Public name -> the module that defines it.
 _EXPORTS = {
-    "ConfigError": "dart_drake.objects",
+    "ConfigError": "dart_drake.scenario",
     "Scenario": "dart_drake.scenario",
     "LoadScenario": "dart_drake.scenario",
     "DumpScenario": "dart_drake.scenario",

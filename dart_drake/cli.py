@@ -16,7 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dart_drake.objects import SHAPES, ConfigError
+from dart_drake.objects import SHAPES
+from dart_drake.scenario import ConfigError
 
 DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to a goal, with a "
                "learning-enhanced MPC. Simulating commands take the scenario as --scenario "

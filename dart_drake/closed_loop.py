@@ -24,8 +24,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, Scenario
+from dart_drake.scenario import ConfigError, DumpScenario, Scenario
 from dart_drake.station import MakeTrayStation
 from dart_drake.systems.goal_schedule import GoalSchedule
 from dart_drake.systems.object_push import ObjectPush

@@ -27,15 +27,12 @@ from pydrake.multibody.tree import ModelInstanceIndex, RigidBody, SpatialInertia
 SHAPES = ("cube", "cylinder", "sphere")
 
 
-class ConfigError(ValueError):
-    """A configuration value is invalid; the message names the field and the value."""
-
-
 def check_finite(name: str, value) -> None:
-    """Raises ConfigError if any entry of `value` is not a finite number."""
+    """Raises ValueError if any entry of `value` is not a finite number (the scenario
+    reports it as a `ConfigError`)."""
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {value!r}")
 
 
 @dc.dataclass
@@ -63,19 +60,19 @@ class ObjectConfig:
     corner_sphere_radius: float = 0.001
 
     def validate(self) -> None:
-        """Raises ConfigError naming the first bad field."""
+        """Raises ValueError naming the first bad field."""
         if self.shape not in SHAPES:
-            raise ConfigError(f"object.shape must be one of {SHAPES}, got {self.shape!r}")
+            raise ValueError(f"object.shape must be one of {SHAPES}, got {self.shape!r}")
         for name in ("mass", "size", "length", "corner_sphere_radius"):
             value = getattr(self, name)
             check_finite(f"object.{name}", value)
             if value <= 0:
-                raise ConfigError(f"object.{name} must be > 0, got {value!r}")
+                raise ValueError(f"object.{name} must be > 0, got {value!r}")
         check_finite("object.friction", self.friction)
         if self.friction < 0:
-            raise ConfigError(f"object.friction must be >= 0, got {self.friction!r}")
+            raise ValueError(f"object.friction must be >= 0, got {self.friction!r}")
         if len(self.initial_position) != 2:
-            raise ConfigError(
+            raise ValueError(
                 f"object.initial_position must have 2 entries, got {self.initial_position!r}")
         check_finite("object.initial_position", self.initial_position)
         check_finite("object.initial_yaw", self.initial_yaw)

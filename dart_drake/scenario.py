@@ -25,7 +25,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
-from dart_drake.objects import ConfigError, ObjectConfig, check_finite
+from dart_drake.objects import ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.faults import MpcFaultConfig
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
@@ -37,6 +37,12 @@ from dart_drake.systems.rls import RlsEstimatorConfig
 from dart_drake.systems.tilt_reference import TiltShaperConfig
 
 STATIONS = ("dual_arm", "gimbal")
+
+
+class ConfigError(ValueError):
+    """A scenario or command-line value is invalid; the message names the field and the
+    value. The lower layers' configs raise ValueError, which `Scenario.validate` reports
+    as a ConfigError."""
 
 # Each shape's (size, length) in the paper's experiments: cube edge 5 cm, cylinder radius
 # 2.5 cm and length 5 cm, sphere radius 2.5 cm (length unused). What a scenario layer or a
@@ -214,6 +220,14 @@ class Scenario:
     def validate(self) -> None:
         """Raises ConfigError naming the first invalid field and its value, or the first
         attribute that is not a field (``s.object.mas = 3.0``, a typo YAML would reject)."""
+        try:
+            self._validate()
+        except ConfigError:
+            raise
+        except ValueError as error:  # From a lower layer's check (object, finite numbers).
+            raise ConfigError(str(error)) from error
+
+    def _validate(self) -> None:
         check_known_attributes(self)
         if self.station not in STATIONS:
             raise ConfigError(f"station must be one of {STATIONS}, got {self.station!r}")

@@ -49,9 +49,9 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
-from dart_drake.objects import AddObject, ConfigError
+from dart_drake.objects import AddObject
 from dart_drake.parser import TRAY_URL, XARM7_URL, ConfigureParser
-from dart_drake.scenario import Scenario
+from dart_drake.scenario import ConfigError, Scenario
 from dart_drake.systems.tilt_reference import TiltShaper
 
 ARM_NAMES = ("left_arm", "right_arm")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dart_drake.closed_loop import EpisodeLog
-from dart_drake.objects import ConfigError
+from dart_drake.scenario import ConfigError
 
 
 def _log(n: int, dt: float = 0.002) -> EpisodeLog:

@@ -9,8 +9,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 
 from dart_drake import xarm7_description as xd
-from dart_drake.objects import AddObject, ConfigError, ObjectConfig
+from dart_drake.objects import AddObject, ObjectConfig
 from dart_drake.parser import TRAY_URL, XARM7_URL, ConfigureParser, models_dir
+from dart_drake.scenario import ConfigError, Scenario
 
 
 def _arm_plant():
@@ -127,5 +128,9 @@ def test_object_inertias_are_exact(shape, size, expected_diag):
 def test_object_config_errors_name_the_field(field, value, needle):
     config = ObjectConfig()
     setattr(config, field, value)
-    with pytest.raises(ConfigError, match=needle):
+    with pytest.raises(ValueError, match=needle):
         config.validate()
+    scenario = Scenario()  # The scenario reports it as a ConfigError.
+    scenario.object = config
+    with pytest.raises(ConfigError, match=needle):
+        scenario.validate()

@@ -13,7 +13,7 @@ from dart_drake.closed_loop import EpisodeLog
 from dart_drake.evaluation.paper_table import TABLE_II, paper_cell
 from dart_drake.evaluation.report import build_report, figure_config, load_summaries
 from dart_drake.evaluation.sweep import EpisodeResult, episode_id, write_result
-from dart_drake.objects import ConfigError
+from dart_drake.scenario import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_TEX = ROOT.parent / "shared" / "spec" / "dart_paper.tex"

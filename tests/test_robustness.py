@@ -17,8 +17,7 @@ from dart_drake.evaluation.robustness import (
     evaluate,
     lmpc_available,
 )
-from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, LoadScenario
+from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario
 
 
 def test_each_condition_changes_only_what_it_names():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dart_drake.objects import ConfigError
 from dart_drake.scenario import (
+    ConfigError,
     DumpScenario,
     LoadScenario,
     Scenario,

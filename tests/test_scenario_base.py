@@ -2,8 +2,7 @@
 
 import pytest
 
-from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, LoadScenario
+from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario
 
 
 def test_unknown_friction_is_default_with_the_models_friction_fixed():

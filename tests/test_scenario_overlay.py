@@ -5,10 +5,10 @@ import dataclasses as dc
 
 import pytest
 
-from dart_drake.objects import ConfigError
 from dart_drake.scenario import (
     SHAPE_SIZES,
     ApplyScenarioText,
+    ConfigError,
     DumpScenario,
     ListPresets,
     LoadScenario,

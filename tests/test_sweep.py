@@ -24,8 +24,7 @@ from dart_drake.evaluation.sweep import (
     run_sweep,
     run_sweep_episode,
 )
-from dart_drake.objects import ConfigError
-from dart_drake.scenario import LoadScenario, reachable_half_extents
+from dart_drake.scenario import ConfigError, LoadScenario, reachable_half_extents
 
 FIGURES = ("fig3_error_tilt.png", "fig4_paths.png", "overview_settling_time_s.png",
            "overview_steady_state_error_m.png", "overview_control_effort.png",

@@ -22,8 +22,8 @@ import pytest
 
 from dart_drake.cli import main
 from dart_drake.closed_loop import MakeClosedLoop, run_and_report
-from dart_drake.objects import ConfigError, ObjectConfig
-from dart_drake.scenario import LoadScenario, Scenario
+from dart_drake.objects import ObjectConfig
+from dart_drake.scenario import ConfigError, LoadScenario, Scenario
 from dart_drake.systems.faults import MpcFaultConfig
 
 
@@ -49,8 +49,8 @@ def _yaml_file(tmp_path, text):
 
 # ------------------------------------------------------------------ unknown object / method
 def test_unknown_object():
-    with pytest.raises(ConfigError, match=r"object\.shape .*'pyramid'"):
-        ObjectConfig(shape="pyramid").validate()
+    with pytest.raises(ValueError, match=r"object\.shape .*'pyramid'"):
+        ObjectConfig(shape="pyramid").validate()  # below the scenario: a ValueError
     with pytest.raises(ConfigError, match=r"object\.shape .*'pyramid'"):
         MakeClosedLoop(_gimbal(shape="pyramid"))
 

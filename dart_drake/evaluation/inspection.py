@@ -4,7 +4,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from dart_drake.objects import ConfigError
+from dart_drake.scenario import ConfigError
 
 TEXT_SUFFIXES = (".dot", ".gv")
 RENDERED_SUFFIXES = (".svg", ".png", ".pdf")

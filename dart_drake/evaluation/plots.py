@@ -18,7 +18,7 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from dart_drake.evaluation.console import describe_object  # noqa: E402
 from dart_drake.evaluation.metrics import SUCCESS_RADIUS  # noqa: E402
-from dart_drake.objects import ConfigError  # noqa: E402
+from dart_drake.scenario import ConfigError  # noqa: E402
 
 # Below this the error axis shows no detail worth a decade (mm).
 _ERROR_FLOOR_MM = 1e-2

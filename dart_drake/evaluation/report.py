@@ -34,7 +34,8 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
-from dart_drake.objects import SHAPES, ConfigError  # noqa: E402
+from dart_drake.objects import SHAPES  # noqa: E402
+from dart_drake.scenario import ConfigError  # noqa: E402
 
 METHODS = ("pmpc", "rmpc", "lmpc")
 METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2"}

@@ -36,8 +36,7 @@ from dart_drake.closed_loop import (
     run_episode,
 )
 from dart_drake.evaluation.metrics import compute_metrics
-from dart_drake.objects import ConfigError
-from dart_drake.scenario import DumpScenario, LoadScenario, Scenario
+from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario, Scenario
 
 CONDITIONS = ("nominal", "noise_1mm", "delay_20ms", "push", "mass_x0.5", "mass_x1.5",
               "friction_x0.5", "friction_x1.5", "goal_sequence", "long_run")

@@ -59,7 +59,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dart_drake.objects import SHAPES, ConfigError
+from dart_drake.objects import SHAPES
+from dart_drake.scenario import ConfigError
 
 METHODS = ("pmpc", "rmpc", "lmpc")
 BACKENDS = ("local", "ray")

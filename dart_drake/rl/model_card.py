@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dart_drake.objects import ConfigError
 from dart_drake.parser import assets_dir
+from dart_drake.scenario import ConfigError
 
 
 def _episode_figures(summary: dict) -> tuple[float, float, bool, float]:

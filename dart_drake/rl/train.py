@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dart_drake.objects import ConfigError
+from dart_drake.scenario import ConfigError
 
 
 @dc.dataclass
