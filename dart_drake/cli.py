@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dart_drake.objects import SHAPES
+from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
 DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to a goal, with a "
@@ -39,10 +39,8 @@ examples:
 
 
 class _Lazy:
-    """A value computed on first use. The method and station names, the presets and the
-    default preset's values live in modules that take seconds to import (torch); as
-    argparse choices and help-text parameters they load only when a command needs them,
-    so `dart-drake --help`, `plot` and `report` start at once."""
+    """A value computed on first use: the presets and the default preset's values, as
+    help-text parameters, load only when the help is printed."""
 
     def __init__(self, compute):
         self._compute, self._value, self._done = compute, None, False
@@ -66,20 +64,6 @@ class _Lazy:
 
     def __getitem__(self, index):
         return self.get()[index]
-
-
-def _methods():
-    from dart_drake.closed_loop import METHODS
-    return METHODS
-
-
-def _stations():
-    from dart_drake.scenario import STATIONS
-    return STATIONS
-
-
-METHODS = _Lazy(_methods)
-STATIONS = _Lazy(_stations)
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -675,7 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     diagram = sub.add_parser("diagram", formatter_class=_Formatter,
                              help="write the closed loop's Graphviz diagram")
     diagram.add_argument("--method", default="pmpc", metavar="METHOD",
-                         choices=_Lazy(lambda: (*METHODS, "none")),
+                         choices=(*METHODS, "none"),
                          help="the closed loop of this method, or 'none' for the station "
                               "alone (default: pmpc)")
     diagram.add_argument("--max-depth", type=int, default=1, metavar="N",

@@ -24,6 +24,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from dart_drake.names import METHODS
 from dart_drake.scenario import ConfigError, DumpScenario, Scenario
 from dart_drake.station import MakeTrayStation
 from dart_drake.systems.goal_schedule import GoalSchedule
@@ -33,8 +34,6 @@ from dart_drake.systems.object_state import (
     ObjectStateEstimatorConfig,
 )
 from dart_drake.systems.weld_gap import WeldGapSensor
-
-METHODS = ("pmpc", "rmpc", "lmpc")
 
 
 def noise_seed(scenario: Scenario) -> int:

@@ -24,7 +24,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, RigidBody, SpatialInertia, UnitInertia
 
-SHAPES = ("cube", "cylinder", "sphere")
+from dart_drake.names import SHAPES
 
 
 def check_finite(name: str, value) -> None:

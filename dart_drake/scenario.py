@@ -25,6 +25,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
+from dart_drake.names import STATIONS
 from dart_drake.objects import ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.faults import MpcFaultConfig
@@ -35,8 +36,6 @@ from dart_drake.systems.object_state import ObjectStateEstimatorConfig
 from dart_drake.systems.ppo_adapter import PpoAdapterConfig
 from dart_drake.systems.rls import RlsEstimatorConfig
 from dart_drake.systems.tilt_reference import TiltShaperConfig
-
-STATIONS = ("dual_arm", "gimbal")
 
 
 class ConfigError(ValueError):

@@ -18,15 +18,16 @@ from pydrake.geometry import StartMeshcat
 from dart_drake import LoadScenario, episode_summary, run_episode
 from dart_drake.evaluation.console import summary_lines
 from dart_drake.evaluation.viewer import CAMERA_POSES
+from dart_drake.names import SHAPES, STATIONS
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--object", default="cube", choices=("cube", "cylinder", "sphere"))
+    parser.add_argument("--object", default="cube", choices=SHAPES)
     parser.add_argument("--goal", type=float, nargs=2, default=[0.1, 0.0], metavar=("X", "Y"),
                         help="goal in the tray frame, m (default: 0.1 0)")
     parser.add_argument("--duration", type=float, default=8.0, help="simulated seconds")
-    parser.add_argument("--station", default="dual_arm", choices=("dual_arm", "gimbal"))
+    parser.add_argument("--station", default="dual_arm", choices=STATIONS)
     parser.add_argument("--no-wait", action="store_true",
                         help="exit at the end instead of waiting for Enter")
     args = parser.parse_args(argv)

@@ -22,7 +22,8 @@ from dart_drake.dynamics.learned import (
     psi_to_eta,
     sigmoid,
 )
-from dart_drake.dynamics.physics import SHAPES, PhysicsModelConfig, PhysicsObjectTrayModel
+from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
+from dart_drake.names import SHAPES
 
 # Shape/friction-direction combinations of the physics model (cube has two friction laws).
 VARIANTS = [("cube", "isotropic"), ("cube", "per_axis"), ("cylinder", "isotropic"),

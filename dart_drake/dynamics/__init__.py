@@ -15,7 +15,6 @@ from dart_drake.dynamics.base import (
 )
 from dart_drake.dynamics.physics import (
     FRICTION_DIRECTIONS,
-    SHAPES,
     SOLID_ROLLING_INERTIA,
     TRAY_HALF_THICKNESS,
     PhysicsModelConfig,
@@ -28,7 +27,6 @@ __all__ = [
     "INTEGRATORS",
     "NUM_INPUTS",
     "NUM_STATES",
-    "SHAPES",
     "SOLID_ROLLING_INERTIA",
     "STATE_NAMES",
     "TRAY_HALF_THICKNESS",

@@ -66,8 +66,8 @@ from dart_drake.dynamics.base import (
     tray_angular_acceleration,
     tray_angular_velocity,
 )
+from dart_drake.names import SHAPES
 
-SHAPES = ("cube", "cylinder", "sphere")
 FRICTION_DIRECTIONS = ("isotropic", "per_axis")
 FRICTION_LAWS = ("stiction", "tanh")
 #: Width over which `sliding_friction` takes the positive part of the normal force, m/s^2.

@@ -13,6 +13,8 @@ transcribed as printed.
 
 import dataclasses as dc
 
+from dart_drake.names import METHODS
+
 
 @dc.dataclass(frozen=True)
 class PaperCell:
@@ -68,12 +70,11 @@ _ROWS = {
     ("sphere", 2.0, 0.2): ((5.76, 12.80, 0.82), (0.0137, 0.027, 0.0262),
                            (2107.73, 3515.69, 2182.49)),
 }
-_METHODS = ("pmpc", "rmpc", "lmpc")
 
 TABLE_II = {
     (shape, mass, friction, method): PaperCell(settling[i], error[i], effort[i])
     for (shape, mass, friction), (settling, error, effort) in _ROWS.items()
-    for i, method in enumerate(_METHODS)
+    for i, method in enumerate(METHODS)
 }
 
 

@@ -34,10 +34,9 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
-from dart_drake.objects import SHAPES  # noqa: E402
+from dart_drake.names import METHODS, SHAPES  # noqa: E402
 from dart_drake.scenario import ConfigError  # noqa: E402
 
-METHODS = ("pmpc", "rmpc", "lmpc")
 METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2"}
 # (summary key, title, number format, PaperCell attribute)
 METRICS = (

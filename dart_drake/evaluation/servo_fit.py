@@ -14,6 +14,7 @@ import numpy as np
 from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from dart_drake.names import STATIONS
 from dart_drake.scenario import Scenario
 
 
@@ -85,7 +86,7 @@ def measure_tilt_step(scenario: Scenario, axis: int = 0, amplitude: float = 0.1,
 def main():  # pragma: no cover - a measurement script
     from dart_drake.scenario import LoadScenario
     base = LoadScenario("default")
-    for station in ("dual_arm", "gimbal"):
+    for station in STATIONS:
         for axis, name in ((0, "roll"), (1, "pitch")):
             s = dc.replace(base, station=station)
             t, y = measure_tilt_step(s, axis)

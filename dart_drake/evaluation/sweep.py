@@ -59,12 +59,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dart_drake.objects import SHAPES
+from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
-METHODS = ("pmpc", "rmpc", "lmpc")
 BACKENDS = ("local", "ray")
-STATIONS = ("dual_arm", "gimbal")
 # The paper's evaluation: 3 methods x 18 configurations x 20 goals, 20 s each.
 FULL_SWEEP_EPISODES = 3 * 18 * 20
 FULL_SWEEP_SECONDS = 20.0

@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from dart_drake.dynamics.learned import psi_to_eta
+from dart_drake.names import SHAPES
 from dart_drake.scenario import Scenario
 
 SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
@@ -169,7 +170,7 @@ class TrainingEnvConfig:
     station: str = "gimbal"
     episode_seconds: float = 6.0
     goal_radius: list[float] = dc.field(default_factory=lambda: [0.08, 0.12])
-    shapes: list[str] = dc.field(default_factory=lambda: ["cube", "cylinder", "sphere"])
+    shapes: list[str] = dc.field(default_factory=lambda: list(SHAPES))
     masses: list[float] = dc.field(default_factory=lambda: list(MASSES))
     frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
     nominal_friction: float = 0.1
