@@ -29,9 +29,9 @@ _EXPORTS = {
     "ListPresets": "dart_drake.scenario",
     "MakeTrayStation": "dart_drake.station",
     "MakeClosedLoop": "dart_drake.closed_loop",
-    "run_episode": "dart_drake.closed_loop",
-    "EpisodeLog": "dart_drake.closed_loop",
-    "episode_summary": "dart_drake.closed_loop",
+    "run_episode": "dart_drake.episode",
+    "EpisodeLog": "dart_drake.episode",
+    "episode_summary": "dart_drake.episode",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -270,7 +270,7 @@ def _check_policy(policy, methods) -> None:
 
 # ------------------------------------------------------------------------------ run
 def cmd_run(args) -> int:
-    from dart_drake.closed_loop import run_and_report
+    from dart_drake.evaluation.run_report import run_and_report
     _check_policy(args.policy, [args.method])
     scenario = _load(args)
     _check_writable(args.json)
@@ -332,7 +332,7 @@ def cmd_diagram(args) -> int:
 
 # ------------------------------------------------------------------------------ plot
 def cmd_plot(args) -> int:
-    from dart_drake.closed_loop import EpisodeLog
+    from dart_drake.episode import EpisodeLog
     from dart_drake.evaluation.plots import plot_episode
     path = Path(args.episode)
     if not path.is_file():

@@ -18,7 +18,7 @@ import dataclasses as dc
 import math
 from collections.abc import Callable
 
-from dart_drake.closed_loop import EpisodeLog, episode_summary, run_episode
+from dart_drake.episode import EpisodeLog, episode_summary, run_episode
 from dart_drake.scenario import Scenario
 
 

@@ -9,10 +9,10 @@ import pytest
 def test_the_everyday_names_import_from_the_package():
     from dart_drake import LoadScenario, MakeClosedLoop, run_episode
     from dart_drake.closed_loop import MakeClosedLoop as closed_loop_factory
-    from dart_drake.closed_loop import run_episode as closed_loop_run
+    from dart_drake.episode import run_episode as episode_run
     from dart_drake.scenario import LoadScenario as scenario_loader
     assert (LoadScenario, MakeClosedLoop, run_episode) == (
-        scenario_loader, closed_loop_factory, closed_loop_run)
+        scenario_loader, closed_loop_factory, episode_run)
     import dart_drake
     for name in dart_drake.__all__:
         assert getattr(dart_drake, name) is not None, name

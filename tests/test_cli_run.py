@@ -12,7 +12,8 @@ import sys
 import numpy as np
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import EpisodeLog, run_and_report, run_episode
+from dart_drake.episode import EpisodeLog, run_episode
+from dart_drake.evaluation.run_report import run_and_report
 from dart_drake.scenario import LoadScenario
 
 

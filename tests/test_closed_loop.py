@@ -9,7 +9,8 @@ import pytest
 from replicas import check_bound, ess, run_replicas
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import EpisodeLog, MakeClosedLoop, run_episode
+from dart_drake.closed_loop import MakeClosedLoop
+from dart_drake.episode import EpisodeLog, run_episode
 from dart_drake.scenario import LoadScenario
 
 RUN_KEYS = {"status", "settling_time_s", "steady_state_error_m", "final_error_m",
@@ -75,12 +76,12 @@ def test_monitor_ends_episodes_when_dropped_or_non_finite():
     from pydrake.math import RigidTransform
     from pydrake.systems.analysis import Simulator
 
-    from dart_drake.closed_loop import _EpisodeMonitor
+    from dart_drake.episode import EpisodeMonitor
     loop = MakeClosedLoop(_scenario(duration=1.0), "pmpc")
     simulator = Simulator(loop.diagram)
     root = simulator.get_mutable_context()
     simulator.Initialize()
-    monitor = _EpisodeMonitor(loop, root)
+    monitor = EpisodeMonitor(loop, root)
     from pydrake.systems.framework import EventStatus
     assert monitor(root).severity() == EventStatus.Severity.kSucceeded
     assert monitor.status == "ok"
@@ -118,7 +119,7 @@ def test_dual_arm_pmpc_brings_the_cube_to_the_goal():
 
 
 def test_mpc_config_bounds_the_plan_to_the_reachable_area_less_the_edge_margin():
-    from dart_drake.closed_loop import mpc_config
+    from dart_drake.controllers import mpc_config
     from dart_drake.scenario import LoadScenario, reachable_half_extents
     s = LoadScenario("default")
     assert s.mpc.position_limit == [] and s.mpc.edge_margin == 0.02

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dart_drake.closed_loop import EpisodeLog
+from dart_drake.episode import EpisodeLog
 from dart_drake.scenario import ConfigError
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from replicas import check_bound, check_each, ess, run_replicas
 
-from dart_drake.closed_loop import run_episode
+from dart_drake.episode import run_episode
 from dart_drake.scenario import LoadScenario
 from dart_drake.systems.policy import default_policy_path, load_policy
 
@@ -75,7 +75,7 @@ def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim,
                                                         moved):
     """assets/policies/lmpc_v1/ and lmpc_v4/ load into the adapters of their presets, and
     not into the default adapter (v1: observation layout v1; v4: trained without the leak)."""
-    from dart_drake.closed_loop import MakeMpcModel
+    from dart_drake.controllers import MakeMpcModel
     from dart_drake.systems.policy import PolicyError
     from dart_drake.systems.ppo_adapter import PpoParameterAdapter
     path = default_policy_path().parent / version / "lmpc_policy.pt"

@@ -6,7 +6,7 @@ from dataclasses import replace as dc_replace
 import numpy as np
 import pytest
 
-from dart_drake.evaluation.metrics import (
+from dart_drake.metrics import (
     EFFORT_WEIGHTS,
     command_rate_rms,
     compute_metrics,
@@ -144,7 +144,7 @@ def test_command_rate_edge_cases_and_compute_metrics():
 def test_episode_summary_and_goal_segments_carry_the_command_rate():
     """On a synthetic log: the MPC period comes from the log's scenario, each goal segment
     gets its own window, the summary the last one's."""
-    from dart_drake.closed_loop import EpisodeLog, episode_summary
+    from dart_drake.episode import EpisodeLog, episode_summary
     from dart_drake.scenario import DumpScenario, LoadScenario
     scenario = LoadScenario("default")
     assert scenario.mpc.resolved_period() == T

@@ -37,7 +37,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from dart_drake.closed_loop import MakeMpcModel
+from dart_drake.controllers import MakeMpcModel
 from dart_drake.scenario import LoadScenario
 from dart_drake.station import MakeTrayStation
 from dart_drake.systems.object_state import ObjectStateEstimator, ObjectStateEstimatorConfig

@@ -9,14 +9,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 from replicas import check_bound, check_each, ess, final_error, run_replicas
 
-from dart_drake.closed_loop import (
-    EpisodeLog,
-    MakeClosedLoop,
-    _EpisodeMonitor,
-    episode_summary,
-    run_episode,
-)
-from dart_drake.evaluation.metrics import settling_time
+from dart_drake.closed_loop import MakeClosedLoop
+from dart_drake.episode import EpisodeLog, EpisodeMonitor, episode_summary, run_episode
+from dart_drake.metrics import settling_time
 from dart_drake.scenario import LoadScenario
 from dart_drake.systems.faults import FaultInjectingTrayTiltMpc, MpcFaultConfig
 from dart_drake.systems.goal_schedule import GoalSchedule, goal_at
@@ -155,7 +150,7 @@ def _monitored(scenario):
     simulator = Simulator(loop.diagram)
     root = simulator.get_mutable_context()
     simulator.Initialize()
-    return loop, root, _EpisodeMonitor(loop, root)
+    return loop, root, EpisodeMonitor(loop, root)
 
 
 def _move_object(loop, root, X_WO):
@@ -235,9 +230,11 @@ def test_goal_schedule_holds_each_goal_from_its_time():
 
 
 def test_mpc_adapter_and_reward_see_the_same_goal_source():
-    from dart_drake.rl.env import RewardConfig
+    from dart_drake.rl.env import reward_wiring
+    from dart_drake.systems.reward import RewardConfig
     s = _scenario(goals=[[0.5, 0.0, 0.05]])
-    loop = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(), 0.016))
+    loop = MakeClosedLoop(s, "lmpc", external_action=True,
+                          prebuild_callback=reward_wiring(RewardConfig(), 0.016, s))
     goal = loop.diagram.GetSubsystemByName("goal")
     assert isinstance(goal, GoalSchedule)
     for name in ("mpc", "ppo_adapter", "reward"):

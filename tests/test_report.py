@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import EpisodeLog
+from dart_drake.episode import EpisodeLog
 from dart_drake.evaluation.paper_table import TABLE_II, paper_cell
 from dart_drake.evaluation.report import build_report, figure_config, load_summaries
 from dart_drake.evaluation.sweep import EpisodeResult, episode_id, write_result

@@ -8,13 +8,13 @@ import pytest
 from dart_drake.rl.env import (
     FRICTIONS,
     MASSES,
-    RewardConfig,
     TrainingEnvConfig,
-    TrayReward,
     randomized_scenario,
+    reward_wiring,
     sample_goal,
 )
 from dart_drake.scenario import Scenario, reachable_half_extents
+from dart_drake.systems.reward import RewardConfig, TrayReward
 
 
 def test_reward_by_hand():
@@ -185,10 +185,12 @@ def test_closed_loop_wires_the_adapter_into_the_psi_term():
     from dart_drake.scenario import LoadScenario
     s = LoadScenario("default")
     s.station = "gimbal"
-    loop = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(w_psi=0.5), 0.05))
+    loop = MakeClosedLoop(s, "lmpc", external_action=True,
+                          prebuild_callback=reward_wiring(RewardConfig(w_psi=0.5), 0.05, s))
     reward = loop.diagram.GetSubsystemByName("reward")
     assert reward.HasInputPort("parameters")
-    loop0 = MakeClosedLoop(s, "lmpc", external_action=True, reward=(RewardConfig(), 0.05))
+    loop0 = MakeClosedLoop(s, "lmpc", external_action=True,
+                          prebuild_callback=reward_wiring(RewardConfig(), 0.05, s))
     assert not loop0.diagram.GetSubsystemByName("reward").HasInputPort("parameters")
 
 
@@ -198,7 +200,8 @@ def test_reward_fit_term_charges_the_adapted_models_one_step_prediction_error():
     s = LoadScenario("default")
     s.station = "gimbal"
     config = RewardConfig(w_fit=300.0)
-    loop = MakeClosedLoop(s, "lmpc", external_action=True, reward=(config, 0.05))
+    loop = MakeClosedLoop(s, "lmpc", external_action=True,
+                          prebuild_callback=reward_wiring(config, 0.05, s))
     adapter = loop.diagram.GetSubsystemByName("ppo_adapter")
     dut = loop.diagram.GetSubsystemByName("reward")
     assert dut.HasInputPort("parameters")  # wired to the adapter's psi

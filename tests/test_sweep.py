@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import EpisodeLog
-from dart_drake.evaluation.metrics import command_rate_rms
+from dart_drake.episode import EpisodeLog
 from dart_drake.evaluation.sweep import (
     TIMING_KEYS,
     SweepConfig,
@@ -24,6 +23,7 @@ from dart_drake.evaluation.sweep import (
     run_sweep,
     run_sweep_episode,
 )
+from dart_drake.metrics import command_rate_rms
 from dart_drake.scenario import ConfigError, LoadScenario, reachable_half_extents
 
 FIGURES = ("fig3_error_tilt.png", "fig4_paths.png", "overview_settling_time_s.png",

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from dart_drake.cli import main
-from dart_drake.closed_loop import MakeClosedLoop, run_and_report
+from dart_drake.closed_loop import MakeClosedLoop
+from dart_drake.evaluation.run_report import run_and_report
 from dart_drake.objects import ObjectConfig
 from dart_drake.scenario import ConfigError, LoadScenario, Scenario
 from dart_drake.systems.faults import MpcFaultConfig

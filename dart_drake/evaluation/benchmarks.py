@@ -77,7 +77,7 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
     and, with CasADi installed and ``casadi``, each CasADi configuration's figures. An
     episode shorter than a few seconds measures mostly the expensive first solves.
     """
-    from dart_drake.closed_loop import episode_summary, run_episode
+    from dart_drake.episode import episode_summary, run_episode
     s = dc.replace(scenario, duration=seconds)
     log = run_episode(s, method)
     summary = episode_summary(log)
@@ -140,7 +140,7 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     """
     from pydrake.solvers import IpoptSolver, SolverOptions
 
-    from dart_drake.closed_loop import MakeMpcModel, mpc_config
+    from dart_drake.controllers import MakeMpcModel, mpc_config
     from dart_drake.evaluation import casadi_mpc
     from dart_drake.systems.mpc import TrayTiltMpc, status_index
     mpc = TrayTiltMpc(MakeMpcModel(scenario, method), mpc_config(scenario))
@@ -218,7 +218,7 @@ def _bench_rls_updates(scenario: Scenario, log, samples: int = 2000) -> dict:
     """RLS step time: the `RlsEstimator`'s discrete update replayed on the episode's
     logged states (consecutive pairs, so every update differences real data and runs the
     excitation gate and covariance guards as in the loop)."""
-    from dart_drake.closed_loop import MakeMpcModel, rls_config
+    from dart_drake.controllers import MakeMpcModel, rls_config
     from dart_drake.systems.rls import RlsEstimator
     rls = RlsEstimator(MakeMpcModel(scenario, "rmpc"), rls_config(scenario))
     context = rls.CreateDefaultContext()

@@ -17,7 +17,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from dart_drake.evaluation.console import describe_object  # noqa: E402
-from dart_drake.evaluation.metrics import SUCCESS_RADIUS  # noqa: E402
+from dart_drake.metrics import SUCCESS_RADIUS  # noqa: E402
 from dart_drake.scenario import ConfigError  # noqa: E402
 
 # Below this the error axis shows no detail worth a decade (mm).

@@ -269,7 +269,7 @@ def _episodes_of(summaries, shape, config, method):
 
 
 def _load_log(out_dir: Path, summary: dict):
-    from dart_drake.closed_loop import EpisodeLog
+    from dart_drake.episode import EpisodeLog
     try:
         return EpisodeLog.load(out_dir / "episodes" / summary["npz"])
     except (OSError, ValueError, KeyError):

@@ -29,13 +29,9 @@ import math
 
 import numpy as np
 
-from dart_drake.closed_loop import (
-    METHODS,
-    episode_summary,
-    goal_segment_metrics,
-    run_episode,
-)
-from dart_drake.evaluation.metrics import compute_metrics
+from dart_drake.episode import episode_summary, goal_segment_metrics, run_episode
+from dart_drake.metrics import compute_metrics
+from dart_drake.names import METHODS
 from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario, Scenario
 
 CONDITIONS = ("nominal", "noise_1mm", "delay_20ms", "push", "mass_x0.5", "mass_x1.5",

@@ -331,7 +331,8 @@ def run_sweep_episode(task: EpisodeTask) -> EpisodeResult:
     _quiet_drake()
     started = time.perf_counter()
     try:
-        from dart_drake.closed_loop import MakeClosedLoop, episode_summary, run_episode
+        from dart_drake.closed_loop import MakeClosedLoop
+        from dart_drake.episode import episode_summary, run_episode
         from dart_drake.scenario import LoadScenario
         scenario = LoadScenario(data=task.scenario_yaml)
         loop = MakeClosedLoop(scenario, task.method, policy=task.policy or None)

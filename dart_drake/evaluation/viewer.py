@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.geometry import Cylinder, Rgba
 from pydrake.math import RigidTransform
 
-from dart_drake.evaluation.metrics import SUCCESS_RADIUS
+from dart_drake.metrics import SUCCESS_RADIUS
 
 # (camera, target) in the world, m, with a 45 degree field of view: the two arms and the
 # tray, or the gimbal's tray alone, filling most of a 16:10 browser window.

@@ -148,8 +148,9 @@ def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
     def _init():
         from stable_baselines3.common.monitor import Monitor
 
-        from dart_drake.rl.env import RewardConfig, TrainingEnvConfig, make_training_env
+        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
         from dart_drake.scenario import LoadScenario
+        from dart_drake.systems.reward import RewardConfig
         base = LoadScenario(scenario_file)
         env = make_training_env(base, TrainingEnvConfig(
             episode_seconds=episode_seconds,
@@ -295,7 +296,7 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    from dart_drake.closed_loop import run_episode
+    from dart_drake.episode import run_episode
     from dart_drake.scenario import LoadScenario
     from dart_drake.systems.policy import default_policy_path
 

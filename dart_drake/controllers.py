@@ -1,0 +1,91 @@
+"""What each controller of the closed loop is given, derived from the scenario.
+
+`MakeMpcModel` is the object model the MPC of a method optimises over (physics for PMPC,
+physics plus the RLS residual for RMPC, the learned psi model for LMPC); `mpc_config`,
+`rls_config` and `noise_seed` are the MPC, RLS and estimator settings at the loop's timing.
+`MakeClosedLoop` builds the loop from these; benchmarks and tests use them to build one
+controller alone.
+"""
+
+import dataclasses as dc
+
+import numpy as np
+
+from dart_drake.dynamics.learned import LearnedObjectTrayModel
+from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
+from dart_drake.dynamics.residual import ResidualObjectTrayModel
+from dart_drake.names import METHODS
+from dart_drake.scenario import ConfigError, Scenario, reachable_half_extents
+
+
+def noise_seed(scenario: Scenario) -> int:
+    """The estimator's noise seed for this episode: from (scenario.seed, estimator.seed)."""
+    state = np.random.SeedSequence([int(scenario.seed), int(scenario.estimator.seed)])
+    return int(state.generate_state(1)[0])
+
+
+def estimate_is_inexact(scenario: Scenario) -> bool:
+    """Whether the estimator adds noise or delay (the loop then also logs the true state)."""
+    e = scenario.estimator
+    return e.position_noise > 0 or e.velocity_noise > 0 or e.delay_steps > 0
+
+
+def nominal_model_config(scenario: Scenario):
+    """The MPC's physics model configuration: the object's spec with the scenario's model
+    settings and mismatch factors applied (``scenario.model``)."""
+    obj = scenario.object
+    m = scenario.model
+    fields = {f.name for f in dc.fields(PhysicsModelConfig)}
+    base = {k: v for k, v in dc.asdict(m).items() if k in fields}
+    friction = obj.friction if m.friction is None else m.friction
+    base.update(shape=obj.shape, mass=obj.mass * m.mass_scale,
+                friction=friction * m.friction_scale)
+    if obj.shape == "cube":
+        base["cube_edge"] = obj.size
+    elif obj.shape == "sphere":
+        base["sphere_radius"] = obj.size
+    else:
+        base.update(cylinder_radius=obj.size, cylinder_length=obj.length)
+    return PhysicsModelConfig(**base)
+
+
+def rls_config(scenario: Scenario):
+    """The RMPC estimator's configuration in the closed loop: ``scenario.rls`` at the plant
+    rate, with the command lag of the loop's timing. The RLS differences the estimator's
+    samples; the estimator is itself a sampled system, so the state it publishes lags the
+    command that drove it by one period more than a direct plant output would, plus its
+    ``delay_steps``."""
+    return dc.replace(scenario.rls, period=scenario.plant_config.time_step,
+                      command_lag=2 + scenario.estimator.delay_steps)
+
+
+def mpc_config(scenario: Scenario):
+    """The MPC's configuration in the closed loop: ``scenario.mpc`` with an empty
+    ``position_limit`` filled in from the area the object can occupy on the tray
+    (`reachable_half_extents`) less ``edge_margin``, never below 1 mm."""
+    config = scenario.mpc
+    if config.position_limit or config.position_limit_weight <= 0:
+        return config
+    limit = [max(1e-3, h - config.edge_margin) for h in reachable_half_extents(scenario)]
+    return dc.replace(config, position_limit=limit)
+
+
+def MakeMpcModel(scenario: Scenario, method: str):
+    """The object model the MPC optimizes over, for `method`."""
+    nominal = PhysicsObjectTrayModel(nominal_model_config(scenario))
+    if method == "pmpc":
+        return nominal
+    if method == "rmpc":
+        if scenario.rls_model.friction_law:
+            nominal = PhysicsObjectTrayModel(dc.replace(
+                nominal_model_config(scenario), friction_law=scenario.rls_model.friction_law))
+        # The nominal part is fixed inside the residual model, so it gets the friction
+        # smoothing the MPC step can integrate here, once (the MPC applies
+        # parameters_for_step only to the parameter port, i.e. to z). The RLS then learns
+        # the residual of exactly the model the MPC predicts with.
+        theta = nominal.parameters_for_step(nominal.nominal_parameters(),
+                                            scenario.mpc.time_step, scenario.mpc.integrator)
+        return ResidualObjectTrayModel(nominal, scenario.rls_model, nominal_parameters=theta)
+    if method == "lmpc":
+        return LearnedObjectTrayModel(nominal_model_config(scenario), scenario.learned_model)
+    raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
