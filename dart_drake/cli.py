@@ -16,6 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from dart_drake.files import check_writable, write_json, write_text
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
@@ -215,39 +216,16 @@ def _scenario_file_for_workers(args, scenario, folder: Path) -> str:
     if not getattr(args, "scenario_text", None):
         return args.scenario
     from dart_drake.scenario import DumpScenario
-    path = Path(folder) / "base_scenario.yaml"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(DumpScenario(scenario))
-    except OSError as e:
-        raise ConfigError(f"cannot write the effective scenario {str(path)!r}: {e}") from e
+    path = write_text(Path(folder) / "base_scenario.yaml", DumpScenario(scenario),
+                      "the effective scenario")
     print(f"wrote {path} (the scenario with --scenario-text)")
     return str(path)
 
 
-def _check_writable(path, what="--json") -> None:
-    """Raises ConfigError unless a file can be written at `path` (checked before long runs)."""
-    if not path:
-        return
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        probe = path.parent / f".{path.name}.write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"{what} file {str(path)!r} is not writable: {e}") from e
-
-
 def _write_json(path, data) -> None:
+    """The --json file, when one was asked for."""
     if path:
-        path = Path(path)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        except OSError as e:
-            raise ConfigError(f"--json file {str(path)!r} is not writable: {e}") from e
-        print(f"wrote {path}")
+        print(f"wrote {write_json(path, data, '--json file')}")
 
 
 def _check_policy(policy, methods) -> None:
@@ -273,8 +251,8 @@ def cmd_run(args) -> int:
     from dart_drake.evaluation.run_report import run_and_report
     _check_policy(args.policy, [args.method])
     scenario = _load(args)
-    _check_writable(args.json)
-    _check_writable(args.record, "--record")
+    check_writable(args.json, "--json file")
+    check_writable(args.record, "--record file")
     summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
                              meshcat=args.meshcat, record=args.record, policy=args.policy,
                              keep_serving=args.keep_serving)
@@ -295,12 +273,7 @@ def cmd_scenario_show(args) -> int:
             f"# (every value explicit: `base: ''`; load it with --scenario FILE)\n"
             f"{DumpScenario(scenario)}")
     if args.out:
-        try:
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.out).write_text(text)
-        except OSError as e:
-            raise ConfigError(f"--out file {args.out!r} is not writable: {e}") from e
-        print(f"wrote {args.out}")
+        print(f"wrote {write_text(args.out, text, '--out file')}")
     else:
         print(text, end="")
     return 0
@@ -362,7 +335,7 @@ def _print_figures(result: dict) -> None:
 
 def cmd_bench_station(args) -> int:
     from dart_drake.evaluation import benchmarks
-    _check_writable(args.json)
+    check_writable(args.json, "--json file")
     result = benchmarks.bench_station(_load(args), seconds=args.seconds)
     _print_figures(result)
     _write_json(args.json, result)
@@ -371,7 +344,7 @@ def cmd_bench_station(args) -> int:
 
 def cmd_bench_mpc(args) -> int:
     from dart_drake.evaluation import benchmarks
-    _check_writable(args.json)
+    check_writable(args.json, "--json file")
     result = benchmarks.bench_mpc(_load(args), seconds=args.seconds, method=args.method)
     _print_figures(result)
     _write_json(args.json, result)
@@ -380,7 +353,7 @@ def cmd_bench_mpc(args) -> int:
 
 def cmd_bench_sweep(args) -> int:
     from dart_drake.evaluation.sweep import bench_sweep
-    _check_writable(args.json)
+    check_writable(args.json, "--json file")
     result = bench_sweep(_load(args), seconds=args.seconds, episodes=args.episodes)
     _print_figures(result)
     _write_json(args.json, result)
@@ -389,7 +362,7 @@ def cmd_bench_sweep(args) -> int:
 
 def cmd_bench_train(args) -> int:
     from dart_drake.rl.train import bench_train
-    _check_writable(args.json)
+    check_writable(args.json, "--json file")
     _check_policy(args.policy, ["lmpc"])
     scenario = _load(args)
     with tempfile.TemporaryDirectory(prefix="dart_drake_bench_") as tmp:
@@ -411,7 +384,7 @@ def cmd_bench_robustness(args) -> int:
         format_table,
         run_robustness,
     )
-    _check_writable(args.json)
+    check_writable(args.json, "--json file")
     _check_policy(args.policy, args.methods or METHODS)
     # The cheap station unless asked for (the suite is long), whatever the scenario says.
     scenario = _load(args, station_default="gimbal")

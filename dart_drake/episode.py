@@ -20,6 +20,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from dart_drake.closed_loop import ClosedLoop, MakeClosedLoop
+from dart_drake.files import json_safe
 from dart_drake.metrics import compute_metrics
 from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario, Scenario
 from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_SAFE, status_index
@@ -342,17 +343,7 @@ def episode_summary(log: EpisodeLog) -> dict:
     summary.update(log.fault_counts())
     if log.weld_gap.size:
         summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
-    return _json_safe(summary)
-
-
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return value
+    return json_safe(summary)
 
 
 def goal_segment_metrics(log: EpisodeLog) -> list[dict]:

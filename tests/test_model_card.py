@@ -1,9 +1,9 @@
-"""The LMPC model card's comparison and rendering (dart_drake.rl.model_card)."""
+"""The LMPC model card's comparison and rendering (dart_drake.evaluation.model_card)."""
 
 import json
 import math
 
-from dart_drake.rl.model_card import compare, render, write_model_card
+from dart_drake.evaluation.model_card import compare, render, write_model_card
 
 
 def _summary(method, status="ok", ts=1.0, ess=0.002, shape="cube", mu=0.05, success=True):
@@ -58,7 +58,7 @@ def test_the_card_shows_what_the_adapter_did(tmp_path):
     import numpy as np
 
     from dart_drake.dynamics.learned import PARAMETER_NAMES
-    from dart_drake.rl.model_card import adaptation_ranges
+    from dart_drake.evaluation.model_card import adaptation_ranges
     episodes = tmp_path / "episodes"
     episodes.mkdir()
     nominal = np.linspace(0.1, 1.0, len(PARAMETER_NAMES))

@@ -19,10 +19,10 @@ from dart_drake.evaluation.sweep import (
     SweepConfig,
     episode_id,
     plan_episodes,
-    read_summary,
     run_sweep,
     run_sweep_episode,
 )
+from dart_drake.files import read_json
 from dart_drake.metrics import command_rate_rms
 from dart_drake.scenario import ConfigError, LoadScenario, reachable_half_extents
 
@@ -159,12 +159,12 @@ def test_quick_sweep_writes_episodes_table_and_figures_and_records_failures(tmp_
     episodes = out / "episodes"
     for shape in ("cube", "cylinder", "sphere"):
         name = episode_id("pmpc", shape, 1.0, 0.2, 0)
-        summary = read_summary(episodes / f"{name}.json")
+        summary = read_json(episodes / f"{name}.json")
         assert summary["status"] == "ok" and summary["object"] == shape
         assert summary["station"] == "gimbal" and summary["duration"] == 0.3
         log = EpisodeLog.load(episodes / f"{name}.npz")
         assert len(log.t) == 151 and log.goal.tolist() == summary["goal"]
-        failed = read_summary(episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.json")
+        failed = read_json(episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.json")
         assert failed["status"] == "error" and "PolicyError" in failed["error"]
         assert "missing.pt" in failed["error"] and "Traceback" in failed["traceback"]
         assert not (episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.npz").exists()
@@ -221,7 +221,7 @@ def test_killed_sweep_resumes_exactly_the_missing_episodes(tmp_path):
     for name, mtime in finished.items():
         assert (episodes / f"{name}.json").stat().st_mtime_ns == mtime
     for name in planned:
-        assert read_summary(episodes / f"{name}.json")["status"] == "ok"
+        assert read_json(episodes / f"{name}.json")["status"] == "ok"
         EpisodeLog.load(episodes / f"{name}.npz")
     again = run_sweep(config, report=False, progress=False)
     assert again.ran == [] and sorted(again.skipped) == sorted(planned)
@@ -242,8 +242,8 @@ def test_a_dying_worker_is_recorded_and_the_rest_complete(tmp_path):
     crashed, fine = (episode_id("pmpc", "cube", 1.0, 0.2, i) for i in (0, 1))
     assert result.errors == [crashed] and sorted(result.ran) == [crashed, fine]
     episodes = tmp_path / "crash" / "episodes"
-    assert "worker process died" in read_summary(episodes / f"{crashed}.json")["error"]
-    assert read_summary(episodes / f"{fine}.json")["status"] == "ok"
+    assert "worker process died" in read_json(episodes / f"{crashed}.json")["error"]
+    assert read_json(episodes / f"{fine}.json")["status"] == "ok"
 
 
 def _comparable(summary: dict) -> dict:
@@ -266,7 +266,7 @@ def test_ray_backend_gives_the_same_episodes_as_local(tmp_path):
     names = sorted(p.stem for p in results["local"].glob("*.json"))
     assert names == sorted(p.stem for p in results["ray"].glob("*.json"))
     for name in names:
-        local, ray = (read_summary(results[b] / f"{name}.json") for b in ("local", "ray"))
+        local, ray = (read_json(results[b] / f"{name}.json") for b in ("local", "ray"))
         assert _comparable(local) == _comparable(ray)
         a, b = (EpisodeLog.load(results[k] / f"{name}.npz") for k in ("local", "ray"))
         for field in ("t", "object_state", "goal", "u", "tilt", "tau", "parameters"):
@@ -286,7 +286,7 @@ def test_thinned_logs_keep_the_metrics_of_the_full_log_and_the_report_reads_them
         run = run_sweep(config, report=True, progress=False)
         assert not run.errors and len(run.ran) == 1
         runs[rate] = out / "episodes" / f"{run.ran[0]}"
-    full, thin = (read_summary(runs[r].parent / f"{runs[r].name}.json") for r in (0.0, 10.0))
+    full, thin = (read_json(runs[r].parent / f"{runs[r].name}.json") for r in (0.0, 10.0))
     assert full["log_rate_hz"] == 0.0 and thin["log_rate_hz"] == 10.0
     # The summary's metrics come from the full log in both cases.
     assert {k: v for k, v in _comparable(thin).items() if k != "log_rate_hz"} == \
@@ -375,5 +375,5 @@ def test_a_stopped_sweep_leaves_no_worker_running(tmp_path, how):
         assert code == -signal.SIGKILL
     # Whatever finished is a complete result; the rest runs on the next invocation.
     finished = [p.stem for p in (out / "episodes").glob("*.json")]
-    assert all(read_summary(out / "episodes" / f"{n}.json")["status"] == "ok" for n in finished)
+    assert all(read_json(out / "episodes" / f"{n}.json")["status"] == "ok" for n in finished)
     assert len(finished) < 6

@@ -1,6 +1,6 @@
 """The shipped LMPC policy's model card, written from a training run and an evaluation sweep.
 
-``python -m dart_drake.rl.model_card --train DIR --eval SWEEP_DIR --command "..."`` copies
+``python -m dart_drake.evaluation.model_card --train DIR --eval SWEEP_DIR --command "..."`` copies
 ``DIR/policy.pt`` and ``DIR/learning_curve.png`` into ``assets/policies/`` and writes
 ``assets/policies/MODEL_CARD.md``: the exact command, seed, timesteps, wall time, the
 learning curve and LMPC against PMPC with the same unadapted nominal model on every
@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dart_drake.evaluation.report import load_summaries
+from dart_drake.files import write_json
 from dart_drake.parser import assets_dir
 from dart_drake.scenario import ConfigError
 
@@ -183,7 +185,6 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
 def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
                      out_dir=None) -> Path:
     """Copies the policy and learning curve and writes MODEL_CARD.md; returns its path."""
-    from dart_drake.evaluation.report import load_summaries
     train_dir, eval_dir = Path(train_dir), Path(eval_dir)
     if out_dir is None:
         root = assets_dir()
@@ -214,7 +215,7 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
     shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
     if (train_dir / "learning_curve.png").exists():
         shutil.copyfile(train_dir / "learning_curve.png", out_dir / "lmpc_learning_curve.png")
-    (out_dir / "lmpc_evaluation.json").write_text(json.dumps(comparison, indent=2) + "\n")
+    write_json(out_dir / "lmpc_evaluation.json", comparison, "model card directory")
     card = out_dir / "MODEL_CARD.md"
     adaptation = adaptation_ranges(summaries, eval_dir / "episodes")
     if (eval_dir / "scenario.yaml").exists():  # The sweep's manifest: its nominal model.

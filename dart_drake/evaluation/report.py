@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
+from dart_drake.files import read_json  # noqa: E402
 from dart_drake.names import METHODS, SHAPES  # noqa: E402
 from dart_drake.scenario import ConfigError  # noqa: E402
 
@@ -80,7 +81,6 @@ class CellStats:
 
 def load_summaries(out_dir) -> list[dict]:
     """Every readable episode summary in ``out_dir/episodes`` (sorted by id)."""
-    from dart_drake.evaluation.sweep import read_summary
     episodes = Path(out_dir) / "episodes"
     if not episodes.is_dir():
         raise ConfigError(f"no episode directory {str(episodes)!r}: not a sweep directory")
@@ -88,7 +88,7 @@ def load_summaries(out_dir) -> list[dict]:
     for path in sorted(episodes.glob("*.json")):
         if path.name.startswith("."):
             continue
-        summary = read_summary(path)
+        summary = read_json(path)
         if summary is not None and "episode_id" in summary:
             summaries.append(summary)
     return summaries

@@ -1,8 +1,6 @@
 """`dart-drake run`: one episode, told as it goes, and everything it produced on disk."""
 
 import dataclasses as dc
-import json
-import os
 from pathlib import Path
 
 from pydrake.systems.framework import DiagramBuilder
@@ -12,7 +10,8 @@ from dart_drake.episode import episode_summary, run_episode
 from dart_drake.evaluation.console import EpisodeProgress, describe_run, summary_lines
 from dart_drake.evaluation.plots import plot_episode
 from dart_drake.evaluation.viewer import MeshcatGoalView, serve_until_interrupted
-from dart_drake.scenario import ConfigError, Scenario
+from dart_drake.files import check_writable, write_json
+from dart_drake.scenario import Scenario
 from dart_drake.systems.sim_progress import SimulationProgress
 
 
@@ -32,22 +31,12 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
     The controller sees none of this: the log is the same as `run_episode`'s.
 
     Raises:
-        ConfigError: `out_dir` or `record` is not writable, or the scenario is invalid.
+        ConfigError: `out_dir` or `record` is not writable (checked first), or the
+            scenario is invalid (`MakeClosedLoop`).
     """
     out_dir = Path(out_dir)
-    for what, folder in (("results directory", out_dir),
-                         ("record file", Path(record).parent if record else None)):
-        if folder is None:
-            continue
-        target = out_dir if what == "results directory" else record
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / f".write_test.{os.getpid()}"
-            probe.write_text("")
-            probe.unlink()
-        except OSError as e:
-            raise ConfigError(f"{what} {str(target)!r} is not writable: {e}") from e
-    scenario.validate()
+    check_writable(out_dir, "results directory", directory=True)
+    check_writable(record, "record file")
     meshcat = meshcat or keep_serving
     mc = None
     if meshcat or record:
@@ -104,8 +93,7 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
         summary["record"] = str(record)
     files = [out_dir / "episode.npz", out_dir / "summary.json", *plots]
     files += [Path(record)] if record else []
-    (out_dir / "summary.json").write_text(
-        json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    write_json(out_dir / "summary.json", summary, "results directory")
     for line in summary_lines(summary):
         out(line)
     for f in files:

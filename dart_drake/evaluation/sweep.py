@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dart_drake.files import check_writable, read_json, write_atomic, write_json
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
@@ -355,50 +356,19 @@ def run_sweep_episode(task: EpisodeTask) -> EpisodeResult:
 
 
 # ------------------------------------------------------------------------------ files
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    _write_atomic(path, text.encode())
-
-
 def write_result(episodes_dir: Path, result: EpisodeResult) -> None:
     """Writes ``ID.npz`` (if any) and then ``ID.json``, each atomically."""
     name = result.summary["episode_id"]
     if result.npz is not None:
-        _write_atomic(episodes_dir / f"{name}.npz", result.npz)
+        write_atomic(episodes_dir / f"{name}.npz", result.npz)
     else:
         (episodes_dir / f"{name}.npz").unlink(missing_ok=True)
-    _write_text_atomic(episodes_dir / f"{name}.json",
-                       json.dumps(_json_safe(result.summary), indent=1, sort_keys=True) + "\n")
-
-
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
-
-
-def read_summary(path: Path) -> dict | None:
-    """The summary in `path`, or None if it is missing or unreadable."""
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
+    write_json(episodes_dir / f"{name}.json", result.summary, "sweep directory", indent=1)
 
 
 def is_finished(episodes_dir: Path, name: str) -> bool:
     """True when episode `name` has a result that is not an error."""
-    summary = read_summary(episodes_dir / f"{name}.json")
+    summary = read_json(episodes_dir / f"{name}.json")
     if summary is None or summary.get("status") == "error":
         return False
     return (episodes_dir / f"{name}.npz").is_file()
@@ -406,13 +376,7 @@ def is_finished(episodes_dir: Path, name: str) -> bool:
 
 def _prepare_out_dir(out: Path) -> Path:
     episodes = out / "episodes"
-    try:
-        episodes.mkdir(parents=True, exist_ok=True)
-        probe = episodes / f".write_test.{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"sweep directory {str(out)!r} is not writable: {e}") from e
+    check_writable(episodes, "sweep directory", directory=True)
     return episodes
 
 
@@ -457,8 +421,8 @@ def _same_scenario(old_yaml: str, new_yaml: str) -> bool:
 
 def _write_manifest(out: Path, config: SweepConfig, scenario_yaml: str) -> None:
     from pydrake.common.yaml import yaml_dump_typed
-    _write_text_atomic(out / "sweep.yaml", yaml_dump_typed(config))
-    _write_text_atomic(out / "scenario.yaml", scenario_yaml)
+    write_atomic(out / "sweep.yaml", yaml_dump_typed(config))
+    write_atomic(out / "scenario.yaml", scenario_yaml)
 
 
 # ------------------------------------------------------------------------------ progress
@@ -761,7 +725,7 @@ def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
             if workers == worker_counts[0]:
                 statuses = {}
                 for name in run.ran:
-                    s = read_summary(run.out / "episodes" / f"{name}.json") or {}
+                    s = read_json(run.out / "episodes" / f"{name}.json") or {}
                     statuses[s.get("status", "?")] = statuses.get(s.get("status", "?"), 0) + 1
                     if not s or s.get("status") == "error" or not s.get("sim_time_s"):
                         continue

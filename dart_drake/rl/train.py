@@ -9,12 +9,12 @@ dart_drake's safe format (`dart_drake.systems.policy`), which ``dart-drake run -
 """
 
 import dataclasses as dc
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from dart_drake.files import check_writable, write_json
 from dart_drake.scenario import ConfigError
 
 
@@ -217,10 +217,7 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
 
     from dart_drake.systems.policy import save_policy
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot create {str(out_dir)!r}: {e}") from e
+    check_writable(out_dir, "training directory", directory=True)
     torch.set_num_threads(1)
     fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file,
                         config.reward_weights()) for i in range(config.workers)]
@@ -275,7 +272,7 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
                "steps_per_second": model.num_timesteps / wall if wall else float("nan"),
                "policy": str(policy_path), "learning_curve": str(curve) if curve else None,
                "config": dc.asdict(config)}
-    (out_dir / "train.json").write_text(json.dumps(summary, indent=2))
+    write_json(out_dir / "train.json", summary, "training directory")
     return summary
 
 
