@@ -17,6 +17,13 @@ import tempfile
 from pathlib import Path
 
 from dart_drake.files import check_writable, write_json, write_text
+from dart_drake.grid import (
+    EPISODE_SECONDS,
+    FRICTIONS,
+    GOAL_RADIUS,
+    GOALS_PER_CONFIGURATION,
+    MASSES,
+)
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
@@ -114,7 +121,7 @@ def _goal_bounds(d) -> str:
 
 
 def _shape_sizes(d) -> str:
-    from dart_drake.scenario import SHAPE_SIZES
+    from dart_drake.grid import SHAPE_SIZES
     (cube, _), (radius, length), (sphere, _) = (SHAPE_SIZES[s] for s in SHAPES)
     return (f"cube {100 * cube:g} cm edge, cylinder r {100 * radius:g} x {100 * length:g} cm "
             f"lying along x, sphere r {100 * sphere:g} cm")
@@ -159,7 +166,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, *, friendly: bool = False,
     _argument(g, "--friction", type=float, metavar="MU",
               lazy={"mu": lambda d: d.object.friction},
               help="object-tray Coulomb friction coefficient, >= 0 (default: the scenario's, "
-                   "%(mu)s; the paper's grid: 0.05, 0.1, 0.2)")
+                   f"%(mu)s; the paper's grid: {', '.join(map(str, FRICTIONS))})")
     _argument(g, "--goal", type=float, nargs=2, metavar=("X", "Y"),
               lazy={"bounds": _goal_bounds, "goal": lambda d: f"{d.goal[0]:g} {d.goal[1]:g}",
                     "long": lambda d: f"{100 * d.tray.size[0]:g}",
@@ -692,15 +699,18 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--methods", metavar="A,B", help="comma-separated, default pmpc,rmpc,lmpc")
     sw.add_argument("--objects", metavar="A,B",
                     help="comma-separated, default cube,cylinder,sphere (the paper's sizes)")
-    sw.add_argument("--masses", metavar="KG,KG", help="comma-separated kg, default 1,2")
-    sw.add_argument("--frictions", metavar="MU,MU", help="comma-separated, default 0.05,0.1,0.2")
+    sw.add_argument("--masses", metavar="KG,KG", help="comma-separated kg, default "
+                    f"{','.join(f'{m:g}' for m in MASSES)}")
+    sw.add_argument("--frictions", metavar="MU,MU",
+                    help=f"comma-separated, default {','.join(map(str, FRICTIONS))}")
     sw.add_argument("--goals", type=int, metavar="N",
-                    help="goals per configuration, default 20")
+                    help=f"goals per configuration, default {GOALS_PER_CONFIGURATION}")
     sw.add_argument("--radius", type=float, nargs=2, metavar=("MIN", "MAX"),
-                    help="goal distance from the tray centre, m, default 0.08 0.12")
+                    help="goal distance from the tray centre, m, default "
+                         f"{GOAL_RADIUS[0]:g} {GOAL_RADIUS[1]:g}")
     sw.add_argument("--seed", type=int, metavar="N", help="goal seed, default 0")
     sw.add_argument("--duration", type=float, metavar="S",
-                    help="simulated seconds per episode, default 20")
+                    help=f"simulated seconds per episode, default {EPISODE_SECONDS:g}")
     sw.add_argument("--station", choices=STATIONS, metavar="STATION",
                     help="dual_arm or gimbal, default dual_arm")
     sw.add_argument("--workers", type=int, metavar="N", help="parallel episodes, default 1")

@@ -39,7 +39,8 @@ def nominal_model_config(scenario: Scenario):
     base = {k: v for k, v in dc.asdict(m).items() if k in fields}
     friction = obj.friction if m.friction is None else m.friction
     base.update(shape=obj.shape, mass=obj.mass * m.mass_scale,
-                friction=friction * m.friction_scale)
+                friction=friction * m.friction_scale,
+                tray_half_thickness=scenario.tray.top_height())
     if obj.shape == "cube":
         base["cube_edge"] = obj.size
     elif obj.shape == "sphere":

@@ -22,7 +22,13 @@ from pydrake.systems.framework import EventStatus
 from dart_drake.closed_loop import ClosedLoop, MakeClosedLoop
 from dart_drake.files import json_safe
 from dart_drake.metrics import compute_metrics
-from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario, Scenario
+from dart_drake.scenario import (
+    ConfigError,
+    DumpScenario,
+    LoadScenario,
+    Scenario,
+    resting_height,
+)
 from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_SAFE, status_index
 
 # The EpisodeLog columns that hold wall-clock figures (solve times, ms): the only entries
@@ -220,9 +226,8 @@ class EpisodeMonitor:
         self.tray_pose = loop.station.GetOutputPort("tray_pose")
         self.object_pose = loop.station.GetOutputPort("object_pose")
         s = loop.scenario
-        hx, hy = s.tray.size[0] / 2, s.tray.size[1] / 2
-        self.limits = (hx, hy)
-        self.rest_height = s.tray.size[2] / 2 + s.object.half_height()
+        self.limits = s.tray.half_extents()
+        self.rest_height = resting_height(s)
         self.lift_off_height = s.monitor.lift_off_height
         self.status, self.reason = "ok", ""
 

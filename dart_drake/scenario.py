@@ -25,6 +25,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
+from dart_drake.grid import SHAPE_SIZES
 from dart_drake.names import STATIONS
 from dart_drake.objects import ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
@@ -43,10 +44,6 @@ class ConfigError(ValueError):
     value. The lower layers' configs raise ValueError, which `Scenario.validate` reports
     as a ConfigError."""
 
-# Each shape's (size, length) in the paper's experiments: cube edge 5 cm, cylinder radius
-# 2.5 cm and length 5 cm, sphere radius 2.5 cm (length unused). What a scenario layer or a
-# flag that changes the shape without a size gets.
-SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -77,6 +74,14 @@ class TrayConfig:
     mass: float = 1.0
     center: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.35])
     grasp_offset: float = 0.175
+
+    def half_extents(self) -> tuple[float, float]:
+        """Half of the tray's size along its x and y (m): its edges are at +-these."""
+        return self.size[0] / 2, self.size[1] / 2
+
+    def top_height(self) -> float:
+        """Height of the tray's top face above its frame T (its CoM), m."""
+        return self.size[2] / 2
 
 
 @dc.dataclass
@@ -352,6 +357,11 @@ def _flatten(values):
             yield v
 
 
+def resting_height(scenario: Scenario) -> float:
+    """Height of the object's CoM above the tray frame T when it rests on the tray, m."""
+    return scenario.tray.top_height() + scenario.object.half_height()
+
+
 def reachable_half_extents(scenario: Scenario) -> tuple[float, float]:
     """Half extents of the region of p_TO where the object's footprint (at its initial
     yaw, axis-aligned for yaw 0) stays on the tray surface. The paper's goals, up to
@@ -360,7 +370,8 @@ def reachable_half_extents(scenario: Scenario) -> tuple[float, float]:
     fx, fy = obj.footprint_half_extents()
     c, s = abs(np.cos(obj.initial_yaw)), abs(np.sin(obj.initial_yaw))
     fx, fy = c * fx + s * fy, s * fx + c * fy
-    return (scenario.tray.size[0] / 2 - fx, scenario.tray.size[1] / 2 - fy)
+    hx, hy = scenario.tray.half_extents()
+    return (hx - fx, hy - fy)
 
 
 def scenarios_dir() -> Path:

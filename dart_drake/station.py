@@ -51,7 +51,7 @@ from pydrake.systems.primitives import Multiplexer
 
 from dart_drake.objects import AddObject
 from dart_drake.parser import TRAY_URL, XARM7_URL, ConfigureParser
-from dart_drake.scenario import ConfigError, Scenario
+from dart_drake.scenario import ConfigError, Scenario, resting_height
 from dart_drake.systems.tilt_reference import TiltShaper
 
 ARM_NAMES = ("left_arm", "right_arm")
@@ -126,8 +126,7 @@ def AddTray(plant: MultibodyPlant, scenario: Scenario, parser: Parser | None = N
 def X_WO_initial(scenario: Scenario) -> RigidTransform:
     """Initial object pose: resting on the level tray at its initial p_TO."""
     obj = scenario.object
-    z = scenario.tray.size[2] / 2 + obj.half_height()
-    p_TO = [obj.initial_position[0], obj.initial_position[1], z]
+    p_TO = [obj.initial_position[0], obj.initial_position[1], resting_height(scenario)]
     return X_WT_nominal(scenario) @ RigidTransform(RollPitchYaw(0, 0, obj.initial_yaw), p_TO)
 
 

@@ -5,14 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from dart_drake.rl.env import (
-    FRICTIONS,
-    MASSES,
-    TrainingEnvConfig,
-    randomized_scenario,
-    reward_wiring,
-    sample_goal,
-)
+from dart_drake.grid import FRICTIONS, MASSES, sample_goal
+from dart_drake.rl.env import TrainingEnvConfig, randomized_scenario, reward_wiring
 from dart_drake.scenario import Scenario, reachable_half_extents
 from dart_drake.systems.reward import RewardConfig, TrayReward
 

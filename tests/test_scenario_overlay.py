@@ -5,8 +5,8 @@ import dataclasses as dc
 
 import pytest
 
+from dart_drake.grid import SHAPE_SIZES
 from dart_drake.scenario import (
-    SHAPE_SIZES,
     ApplyScenarioText,
     ConfigError,
     DumpScenario,
@@ -169,7 +169,19 @@ def test_scenario_overlay_text_round_trips_numbers_and_non_finite_values():
     assert ScenarioOverlay({}) == "{}"
 
 
-def test_the_training_grid_uses_the_same_shape_sizes():
-    # rl/env.py keeps its own table until it imports this one: they must not drift apart.
-    from dart_drake.rl.env import SHAPE_SIZES as TRAINING_SIZES
-    assert TRAINING_SIZES == SHAPE_SIZES
+def test_training_and_the_sweep_give_each_shape_the_grids_size():
+    import numpy as np
+
+    from dart_drake.evaluation.sweep import SweepConfig, plan_episodes
+    from dart_drake.rl.env import TrainingEnvConfig, randomized_scenario
+    base = LoadScenario("default")
+    rng = np.random.default_rng(0)
+    seen = {}
+    for _ in range(30):
+        obj = randomized_scenario(base, TrainingEnvConfig(), rng).object
+        seen[obj.shape] = (obj.size, obj.length)
+    tasks = plan_episodes(SweepConfig.create(quick=True, methods=["pmpc"]), base)
+    for task in tasks:
+        obj = LoadScenario(data=task.scenario_yaml).object
+        assert (obj.size, obj.length) == SHAPE_SIZES[obj.shape]
+    assert seen == SHAPE_SIZES and {t.shape for t in tasks} == set(SHAPE_SIZES)

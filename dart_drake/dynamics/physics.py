@@ -72,7 +72,8 @@ FRICTION_DIRECTIONS = ("isotropic", "per_axis")
 FRICTION_LAWS = ("stiction", "tanh")
 #: Width over which `sliding_friction` takes the positive part of the normal force, m/s^2.
 NORMAL_FORCE_SMOOTHING = 0.1
-#: Height of the tray's top face above the T origin (half of the 0.01 m thickness).
+#: Height of the tray's top face above the T origin (half of the 0.01 m thickness): the
+#: default of ``PhysicsModelConfig.tray_half_thickness`` (the closed loop sets the scenario's).
 TRAY_HALF_THICKNESS = 0.005
 #: Rolling inertia factor k (I = k m rho^2) of a solid body of each shape.
 SOLID_ROLLING_INERTIA = {"cube": 0.0, "cylinder": 0.5, "sphere": 0.4}
@@ -104,6 +105,7 @@ class PhysicsModelConfig:
             friction limit holds the object) or "tanh" (the paper's tanh(v / eps)); see
             `sliding_friction`.
         speed_smoothing: delta in s = sqrt(v^2 + delta^2), m/s.
+        tray_half_thickness: Height of the tray's top face above the T origin, m.
     """
 
     shape: str = "cube"
@@ -123,6 +125,7 @@ class PhysicsModelConfig:
     friction_direction: str = "isotropic"
     friction_law: str = "stiction"
     speed_smoothing: float = 1e-3
+    tray_half_thickness: float = TRAY_HALF_THICKNESS
 
     def __post_init__(self):
         self.validate()
@@ -155,7 +158,7 @@ class PhysicsModelConfig:
                         f"PhysicsModelConfig.{field.name} must be finite, got {value!r}")
         positive = ("mass", "cube_edge", "sphere_radius", "cylinder_radius", "cylinder_length",
                     "gravity", "servo_natural_frequency", "servo_damping_ratio",
-                    "stribeck_velocity", "tanh_eps", "speed_smoothing")
+                    "stribeck_velocity", "tanh_eps", "speed_smoothing", "tray_half_thickness")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(
@@ -179,7 +182,7 @@ class PhysicsModelConfig:
 
     def com_height(self) -> float:
         """Height h of the object's CoM above the T origin, m."""
-        return TRAY_HALF_THICKNESS + self.contact_radius()
+        return self.tray_half_thickness + self.contact_radius()
 
 
 def sliding_friction(law: str, direction: str, drive, v, mu, n, stiction_ratio,

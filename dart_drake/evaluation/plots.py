@@ -117,7 +117,7 @@ def plot_episode(log, out_dir: Path) -> list:
     # legend beside the axes, off the tray.
     from dart_drake.scenario import Scenario, reachable_half_extents
     s = scenario if scenario is not None else Scenario()
-    hx, hy = s.tray.size[0] / 2, s.tray.size[1] / 2
+    hx, hy = s.tray.half_extents()
     rx, ry = reachable_half_extents(s)
     fig, ax = plt.subplots(figsize=(7.2, 4.4))
     ax.add_patch(Rectangle((-hx, -hy), 2 * hx, 2 * hy, fill=False, color="0.3",

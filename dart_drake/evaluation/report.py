@@ -36,7 +36,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
 from dart_drake.files import read_json  # noqa: E402
 from dart_drake.names import METHODS, SHAPES  # noqa: E402
-from dart_drake.scenario import ConfigError  # noqa: E402
+from dart_drake.scenario import ConfigError, LoadScenario, TrayConfig  # noqa: E402
 
 METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2"}
 # (summary key, title, number format, PaperCell attribute)
@@ -52,7 +52,6 @@ METRICS = (
 )
 FIGURE_CONFIG = (1.0, 0.2)  # the paper's Fig. 4 configuration (mass kg, friction)
 FIG3_SHAPES = ("cube", "cylinder")
-TRAY_HALF = (0.20, 0.15)
 NA = "n/a"
 
 
@@ -369,16 +368,27 @@ def _short_goal(summaries, shape, config):
     return best[0], best[1][0]
 
 
+def _tray_half_extents(out_dir) -> tuple[float, float]:
+    """The tray of the sweep's scenario (``scenario.yaml``), else the default tray."""
+    path = Path(out_dir) / "scenario.yaml"
+    if path.is_file():
+        try:
+            return LoadScenario(data=path.read_text()).tray.half_extents()
+        except ConfigError:  # A manifest with keys that no longer exist.
+            pass
+    return TrayConfig().half_extents()
+
+
 def plot_fig4(out_dir, summaries) -> Path:
     """The object's path on the tray per shape and method at a short goal."""
     out_dir = Path(out_dir)
     fig, axes = plt.subplots(1, len(SHAPES), figsize=(13, 4.2), squeeze=False)
+    hx, hy = _tray_half_extents(out_dir)
     for ax, shape in zip(axes[0], SHAPES):
-        ax.add_patch(Rectangle((-TRAY_HALF[0], -TRAY_HALF[1]), 2 * TRAY_HALF[0],
-                               2 * TRAY_HALF[1], fill=False, color="0.3"))
+        ax.add_patch(Rectangle((-hx, -hy), 2 * hx, 2 * hy, fill=False, color="0.3"))
         ax.set_aspect("equal")
-        ax.set_xlim(-0.22, 0.22)
-        ax.set_ylim(-0.17, 0.17)
+        ax.set_xlim(-hx - 0.02, hx + 0.02)
+        ax.set_ylim(-hy - 0.02, hy + 0.02)
         ax.set_xlabel("x_T [m]")
         ax.set_ylabel("y_T [m]")
         config = figure_config(summaries, shape)

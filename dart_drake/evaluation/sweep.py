@@ -23,7 +23,7 @@ and are kept.
 Goals: for configuration (shape, mass, friction) and goal index i, the goal and the episode's
 scenario seed come from their own random stream,
 ``SeedSequence(seed, spawn_key=(SHAPES.index(shape), round(1e6 mass), round(1e6 friction),
-i))``: a uniform angle, then a radius uniform in ``radius`` (`dart_drake.rl.env.sample_goal`),
+i))``: a uniform angle, then a radius uniform in ``radius`` (`dart_drake.grid.sample_goal`),
 then the episode seed. Goals are therefore identical across methods, and adding a method, a
 configuration or more goals never changes any other episode's goal. The whole circle of the
 largest radius must lie in the area the object can occupy on the tray
@@ -60,13 +60,23 @@ from pathlib import Path
 import numpy as np
 
 from dart_drake.files import check_writable, read_json, write_atomic, write_json
+from dart_drake.grid import (
+    EPISODE_SECONDS,
+    FRICTIONS,
+    GOAL_RADIUS,
+    GOALS_PER_CONFIGURATION,
+    MASSES,
+    grid_object,
+    sample_goal,
+)
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
 BACKENDS = ("local", "ray")
 # The paper's evaluation: 3 methods x 18 configurations x 20 goals, 20 s each.
-FULL_SWEEP_EPISODES = 3 * 18 * 20
-FULL_SWEEP_SECONDS = 20.0
+FULL_SWEEP_EPISODES = (len(METHODS) * len(SHAPES) * len(MASSES) * len(FRICTIONS)
+                       * GOALS_PER_CONFIGURATION)
+FULL_SWEEP_SECONDS = EPISODE_SECONDS
 # What `--quick` changes (explicit flags still win): a few short gimbal episodes that
 # still cover every figure (Fig. 4 needs each shape at 1 kg, mu 0.2).
 QUICK = {"station": "gimbal", "duration": 2.0, "goals": 1, "masses": [1.0],
@@ -83,7 +93,7 @@ class SweepConfig:
     Attributes:
         methods: subset of "pmpc", "rmpc", "lmpc".
         objects: subset of "cube", "cylinder", "sphere" (the paper's sizes,
-            `dart_drake.rl.env.SHAPE_SIZES`).
+            `dart_drake.grid.SHAPE_SIZES`).
         masses: object masses (kg), > 0.
         frictions: object-tray friction coefficients, >= 0.
         goals: goals per configuration.
@@ -110,12 +120,12 @@ class SweepConfig:
 
     methods: list[str] = dc.field(default_factory=lambda: list(METHODS))
     objects: list[str] = dc.field(default_factory=lambda: list(SHAPES))
-    masses: list[float] = dc.field(default_factory=lambda: [1.0, 2.0])
-    frictions: list[float] = dc.field(default_factory=lambda: [0.05, 0.1, 0.2])
-    goals: int = 20
-    radius: list[float] = dc.field(default_factory=lambda: [0.08, 0.12])
+    masses: list[float] = dc.field(default_factory=lambda: list(MASSES))
+    frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
+    goals: int = GOALS_PER_CONFIGURATION
+    radius: list[float] = dc.field(default_factory=lambda: list(GOAL_RADIUS))
     seed: int = 0
-    duration: float = 20.0
+    duration: float = EPISODE_SECONDS
     station: str = "dual_arm"
     workers: int = 1
     out: str = "results/sweep"
@@ -200,9 +210,8 @@ def goal_rng(seed: int, shape: str, mass: float, friction: float,
 
 
 def sample_sweep_goal(seed: int, shape: str, mass: float, friction: float, index: int,
-                      radius=(0.08, 0.12)) -> tuple[list[float], int]:
+                      radius=GOAL_RADIUS) -> tuple[list[float], int]:
     """(goal p_TO, episode scenario seed) of goal `index` of a configuration."""
-    from dart_drake.rl.env import sample_goal
     rng = goal_rng(seed, shape, mass, friction, index)
     goal = sample_goal(rng, tuple(radius))
     return goal, int(rng.integers(2**31 - 1))
@@ -255,11 +264,10 @@ def base_scenario(config: SweepConfig):
 
 
 def _check_radius_on_tray(config: SweepConfig, base) -> None:
-    from dart_drake.rl.env import SHAPE_SIZES
     from dart_drake.scenario import reachable_half_extents
     for shape in config.objects:
-        probe = dc.replace(base, object=dc.replace(base.object, shape=shape))
-        probe.object.size, probe.object.length = SHAPE_SIZES[shape]
+        probe = dc.replace(base, object=grid_object(base.object, shape, base.object.mass,
+                                                    base.object.friction))
         hx, hy = reachable_half_extents(probe)
         if config.radius[1] > min(hx, hy):
             raise ConfigError(
@@ -276,7 +284,6 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
     """
     import copy
 
-    from dart_drake.rl.env import SHAPE_SIZES
     from dart_drake.scenario import DumpScenario
     config.validate()
     base = base if base is not None else base_scenario(config)
@@ -291,13 +298,9 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
                     goal, seed = sample_sweep_goal(config.seed, shape, mass, friction, index,
                                                    config.radius)
                     scenario = copy.deepcopy(base)
-                    scenario.object.shape = shape
-                    scenario.object.size, scenario.object.length = SHAPE_SIZES[shape]
-                    scenario.object.mass = float(mass)
-                    scenario.object.friction = float(friction)
+                    scenario.object = grid_object(scenario.object, shape, mass, friction)
                     scenario.goal = list(goal)
-                    scenario.seed = seed
-                    scenario.validate()
+                    scenario.seed = seed  # Valid: the grid and the radius were checked.
                     text = DumpScenario(scenario)
                     for method in methods:
                         tasks.append(EpisodeTask(

@@ -61,8 +61,7 @@ class MeshcatGoalView:
 
     def _X_TG(self, goal) -> RigidTransform:
         """The marker's pose in the tray frame: on the tray's top surface at the goal."""
-        top = self.scenario.tray.size[2] / 2
-        return RigidTransform([goal[0], goal[1], top])
+        return RigidTransform([goal[0], goal[1], self.scenario.tray.top_height()])
 
     def _add(self) -> None:
         disc_height = 0.001

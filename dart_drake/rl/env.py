@@ -14,20 +14,16 @@ ends it.
 """
 
 import dataclasses as dc
-import math
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from dart_drake.closed_loop import MakeClosedLoop
 from dart_drake.episode import EpisodeMonitor
+from dart_drake.grid import FRICTIONS, GOAL_RADIUS, MASSES, grid_object, sample_goal
 from dart_drake.names import SHAPES
 from dart_drake.scenario import LoadScenario, Scenario
 from dart_drake.systems.reward import RewardConfig, TrayReward
-
-SHAPE_SIZES = {"cube": (0.05, 0.05), "cylinder": (0.025, 0.05), "sphere": (0.025, 0.05)}
-MASSES = (1.0, 2.0)
-FRICTIONS = (0.05, 0.1, 0.2)
 
 
 @dc.dataclass
@@ -45,7 +41,7 @@ class TrainingEnvConfig:
 
     station: str = "gimbal"
     episode_seconds: float = 6.0
-    goal_radius: list[float] = dc.field(default_factory=lambda: [0.08, 0.12])
+    goal_radius: list[float] = dc.field(default_factory=lambda: list(GOAL_RADIUS))
     shapes: list[str] = dc.field(default_factory=lambda: list(SHAPES))
     masses: list[float] = dc.field(default_factory=lambda: list(MASSES))
     frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
@@ -53,25 +49,16 @@ class TrainingEnvConfig:
     reward: RewardConfig = dc.field(default_factory=RewardConfig)
 
 
-def sample_goal(rng: np.random.Generator, radius=(0.08, 0.12)) -> list:
-    """A goal at a uniform angle and a radius uniform in `radius`."""
-    angle = rng.uniform(0.0, 2 * math.pi)
-    r = rng.uniform(*radius)
-    return [r * math.cos(angle), r * math.sin(angle)]
-
-
 def randomized_scenario(base: Scenario, config: TrainingEnvConfig,
                         rng: np.random.Generator) -> Scenario:
     """`base` with a random configuration from the grid and a random goal."""
-    s = dc.replace(base, object=dc.replace(base.object), station=config.station,
-                   model=dc.replace(base.model))
+    s = dc.replace(base, station=config.station, model=dc.replace(base.model))
     if config.nominal_friction >= 0:
         s.model.friction = float(config.nominal_friction)
     shape = config.shapes[rng.integers(len(config.shapes))]
-    s.object.shape = shape
-    s.object.size, s.object.length = SHAPE_SIZES[shape]
-    s.object.mass = float(config.masses[rng.integers(len(config.masses))])
-    s.object.friction = float(config.frictions[rng.integers(len(config.frictions))])
+    mass = config.masses[rng.integers(len(config.masses))]
+    friction = config.frictions[rng.integers(len(config.frictions))]
+    s.object = grid_object(base.object, shape, mass, friction)
     s.goal = sample_goal(rng, config.goal_radius)
     s.duration = config.episode_seconds
     return s
@@ -88,14 +75,13 @@ def reward_wiring(config: RewardConfig, period: float, scenario: Scenario):
         mpc = builder.GetSubsystemByName("mpc")
         adapter = (builder.GetSubsystemByName("ppo_adapter")
                    if builder.HasSubsystemNamed("ppo_adapter") else None)
-        tray = scenario.tray.size
         uses_psi = config.w_psi > 0 or config.w_fit > 0
         reference = (None if adapter is None or not uses_psi else (
             adapter.model.nominal_parameters(), adapter.model.psi_max,
             [adapter.model.parameter_names().index(n) for n in adapter.adapted_names]))
         predictor = adapter.prediction_error if adapter is not None else None
         reward_system = builder.AddNamedSystem("reward", TrayReward(
-            config, period, (tray[0] / 2, tray[1] / 2), reference, predictor))
+            config, period, scenario.tray.half_extents(), reference, predictor))
         if reference is not None:
             builder.Connect(adapter.GetOutputPort("parameters"),
                             reward_system.GetInputPort("parameters"))
