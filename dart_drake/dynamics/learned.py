@@ -6,7 +6,8 @@ structure is that of :class:`~dart_drake.dynamics.physics.PhysicsObjectTrayModel
 frames, tray kinematics, servo, contact geometry, read its module docstring); psi exposes
 its coefficients per axis, each with a physical meaning and an upper bound psi_max_i > 0.
 
-Acceleration law (g_eff, n, w, alpha, rho, k as in physics.py; j in {x, y})
+Acceleration law (g_eff, n, w, alpha, rho, k as in physics.py; j in {x, y}; both models
+compute it with `physics.tray_object_acceleration`)
 ----------------------------------------------------------------------------
     drive_j = s_j g_eff_j                                   (s_j: effective mass ratio)
     sliding:  a_j = drive_j - f_j - B_j v_j
@@ -60,21 +61,13 @@ import math
 
 import numpy as np
 
-from dart_drake.dynamics.base import (
-    ObjectTrayModel,
-    ParameterSpec,
-    as_scalars,
-    gravity_in_tray,
-    inertial_acceleration,
-    tray_angular_acceleration,
-    tray_angular_velocity,
-)
+from dart_drake.dynamics.base import ObjectTrayModel, ParameterSpec, as_scalars
 from dart_drake.dynamics.physics import (
     FRICTION_LAWS,
     SOLID_ROLLING_INERTIA,
     PhysicsModelConfig,
     PhysicsObjectTrayModel,
-    sliding_friction,
+    tray_object_acceleration,
 )
 
 #: psi names, in vector order (identical for every shape).
@@ -335,30 +328,9 @@ class LearnedObjectTrayModel(ObjectTrayModel):
 
     # ---- dynamics ----------------------------------------------------------------------
     def object_acceleration(self, X, u, params):
-        c = self._physics
         X = as_scalars(X, 8, "X")
         (s_x, s_y, mu_x, mu_y, ratio, v_s, B_x, B_y, eps, k) = self._params(params)
-        x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = X
-        roll_acc, pitch_acc = self.tilt_acceleration(X, u)
-        w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
-        alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
-        g_T = gravity_in_tray(roll, pitch, c.gravity)
-        fictitious = inertial_acceleration(w, alpha, (x, y, c.com_height()), (vx, vy, 0.0))
-        g_eff = [g_T[i] + fictitious[i] for i in range(3)]
-        n = -g_eff[2]
-        drive_x, drive_y = s_x * g_eff[0], s_y * g_eff[1]
-        rho = c.contact_radius()
-        if c.shape == "sphere":
-            ax = (drive_x - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B_x * vx
-            ay = (drive_y + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B_y * vy
-            return ax, ay
-        if c.shape == "cylinder":
-            (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (drive_x,), (vx,),
-                                      (mu_x,), n, ratio, v_s, eps, c.speed_smoothing)
-            ax = drive_x - f_x - B_x * vx
-            ay = (drive_y + k * rho * alpha[0]) / (1.0 + k) - B_y * vy
-            return ax, ay
-        f_x, f_y = sliding_friction(c.friction_law, c.friction_direction, (drive_x, drive_y),
-                                    (vx, vy), (mu_x, mu_y), n, ratio, v_s, eps,
-                                    c.speed_smoothing)
-        return drive_x - f_x - B_x * vx, drive_y - f_y - B_y * vy
+        return tray_object_acceleration(
+            self, self._physics, X, u, mu=(mu_x, mu_y), stiction_ratio=ratio,
+            stribeck_velocity=v_s, damping=(B_x, B_y), tanh_eps=eps, rolling_inertia=k,
+            drive_scale=(s_x, s_y))

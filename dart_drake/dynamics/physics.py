@@ -244,6 +244,56 @@ def sliding_friction(law: str, direction: str, drive, v, mu, n, stiction_ratio,
     return tuple(friction)
 
 
+def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig", X, u, *,
+                             mu, stiction_ratio, stribeck_velocity, damping, tanh_eps,
+                             rolling_inertia, drive_scale=None) -> tuple:
+    """(a_x, a_y) of the object on the tray, in T: the equations of the module docstring,
+    shared by the physics model and the learned one (which scales the drive and has a
+    friction and a damping coefficient per axis).
+
+    Args:
+        model: gives the tilt acceleration (its servo) for command `u`.
+        config: the shape, its geometry, gravity and the friction law and direction.
+        X: the state (8 scalars), u: the command (2).
+        mu, damping: (x, y) friction coefficients and viscous coefficients B, 1/s.
+        stiction_ratio, stribeck_velocity, tanh_eps, rolling_inertia: r_s, v_s (m/s), eps
+            (m/s) and k.
+        drive_scale: (s_x, s_y) on the tangential drive, or None for none.
+    """
+    c = config
+    x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = X
+    roll_acc, pitch_acc = model.tilt_acceleration(X, u)
+    w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
+    alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
+    g_T = gravity_in_tray(roll, pitch, c.gravity)
+    fictitious = inertial_acceleration(w, alpha, (x, y, c.com_height()), (vx, vy, 0.0))
+    g_eff = [g_T[i] + fictitious[i] for i in range(3)]
+    n = -g_eff[2]
+    if drive_scale is None:
+        drive_x, drive_y = g_eff[0], g_eff[1]
+    else:
+        drive_x, drive_y = drive_scale[0] * g_eff[0], drive_scale[1] * g_eff[1]
+    B_x, B_y = damping
+    k = rolling_inertia
+    rho = c.contact_radius()
+    if c.shape == "sphere":
+        ax = (drive_x - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B_x * vx
+        ay = (drive_y + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B_y * vy
+        return ax, ay
+    if c.shape == "cylinder":
+        (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (drive_x,), (vx,),
+                                  (mu[0],), n, stiction_ratio, stribeck_velocity, tanh_eps,
+                                  c.speed_smoothing)
+        ax = drive_x - f_x - B_x * vx
+        ay = (drive_y + k * rho * alpha[0]) / (1.0 + k) - B_y * vy
+        return ax, ay
+    # Cube.
+    f_x, f_y = sliding_friction(c.friction_law, c.friction_direction, (drive_x, drive_y),
+                                (vx, vy), mu, n, stiction_ratio, stribeck_velocity, tanh_eps,
+                                c.speed_smoothing)
+    return drive_x - f_x - B_x * vx, drive_y - f_y - B_y * vy
+
+
 class PhysicsObjectTrayModel(ObjectTrayModel):
     """Analytic rigid-body object on the tilting tray (PMPC); equations in the module docstring.
 
@@ -319,32 +369,8 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
         return adjusted
 
     def object_acceleration(self, X, u, params):
-        c = self._config
         X = as_scalars(X, 8, "X")
-        p = self._params(params)
-        x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = X
-        roll_acc, pitch_acc = self.tilt_acceleration(X, u)
-        w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
-        alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
-        g_T = gravity_in_tray(roll, pitch, c.gravity)
-        fictitious = inertial_acceleration(w, alpha, (x, y, c.com_height()), (vx, vy, 0.0))
-        g_eff = [g_T[i] + fictitious[i] for i in range(3)]
-        n = -g_eff[2]
-        B, k = p[3], p[5]
-        rho = c.contact_radius()
-
-        if c.shape == "sphere":
-            ax = (g_eff[0] - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B * vx
-            ay = (g_eff[1] + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B * vy
-            return ax, ay
-        mu, ratio, v_s, _, eps, _ = p
-        if c.shape == "cylinder":
-            (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (g_eff[0],), (vx,),
-                                      (mu,), n, ratio, v_s, eps, c.speed_smoothing)
-            ax = g_eff[0] - f_x - B * vx
-            ay = (g_eff[1] + k * rho * alpha[0]) / (1.0 + k) - B * vy
-            return ax, ay
-        # Cube.
-        f_x, f_y = sliding_friction(c.friction_law, c.friction_direction, g_eff[:2], (vx, vy),
-                                    (mu, mu), n, ratio, v_s, eps, c.speed_smoothing)
-        return g_eff[0] - f_x - B * vx, g_eff[1] - f_y - B * vy
+        mu, ratio, v_s, B, eps, k = self._params(params)
+        return tray_object_acceleration(
+            self, self._config, X, u, mu=(mu, mu), stiction_ratio=ratio,
+            stribeck_velocity=v_s, damping=(B, B), tanh_eps=eps, rolling_inertia=k)
