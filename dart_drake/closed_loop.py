@@ -26,7 +26,7 @@ from dart_drake.controllers import (
 )
 from dart_drake.names import METHODS
 from dart_drake.scenario import ConfigError, Scenario
-from dart_drake.station import X_TG, MakeTrayStation
+from dart_drake.station import X_TG, MakeTrayStationWithInfo
 from dart_drake.systems.faults import MakeMpc
 from dart_drake.systems.goal_schedule import GoalSchedule
 from dart_drake.systems.object_push import ObjectPush
@@ -84,7 +84,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         from dart_drake.systems.policy import load_policy
         policy_handle = load_policy(policy)
     builder = DiagramBuilder()
-    station, info = MakeTrayStation(scenario, meshcat, return_info=True)
+    station, info = MakeTrayStationWithInfo(scenario, meshcat)
     builder.AddNamedSystem("station", station)
     estimator_config = dc.replace(scenario.estimator,
                                   period=scenario.plant_config.time_step,

@@ -29,11 +29,13 @@ from dart_drake.scenario import (
     Scenario,
     resting_height,
 )
-from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_SAFE, status_index
+from dart_drake.systems import impedance_qp as qp
+from dart_drake.systems import mpc
 
 # The EpisodeLog columns that hold wall-clock figures (solve times, ms): the only entries
 # two runs of the same scenario and seed may differ in (see `run_episode`).
-WALL_CLOCK_COLUMNS = MappingProxyType({"mpc_status": 1, "qp_status": 1})
+WALL_CLOCK_COLUMNS = MappingProxyType({"mpc_status": mpc.status_index("solve_time_ms"),
+                                       "qp_status": qp.status_index("solve_time_ms")})
 
 
 @dc.dataclass
@@ -125,27 +127,28 @@ class EpisodeLog:
         mpc_safe_holds: updates that commanded a level tray (status 2);
         mpc_limit_stops: MPC solves that stopped at Ipopt's iteration or time limit (their
             iterate is not applied; it warm-starts the next solve);
-        qp_failures: dual_arm QP steps that held gravity compensation (status 1);
-        qp_rejected_commands: dual_arm QP steps whose tilt command was non-finite (status 2).
+        qp_failures: dual_arm QP steps that held gravity compensation (status 2);
+        qp_rejected_commands: dual_arm QP steps whose tilt command was non-finite (status 1).
         """
         counts = {"mpc_failures": 0, "mpc_fallbacks": 0, "mpc_safe_holds": 0,
                   "mpc_limit_stops": 0}
         status = self.mpc_status
         if status.size:
             # The status is held between updates: take each update (num_solves step) once.
-            solves = status[:, status_index("num_solves")]
+            solves = status[:, mpc.status_index("num_solves")]
             updates = np.r_[True, np.diff(solves) > 0] & (solves > 0)
-            codes = status[updates, status_index("status_code")]
-            counts.update(mpc_failures=int(status[-1, status_index("total_failures")]),
-                          mpc_fallbacks=int(np.sum(codes == STATUS_FALLBACK)),
-                          mpc_safe_holds=int(np.sum(codes == STATUS_SAFE)))
-            if status.shape[1] > status_index("limit_stops"):  # logs before the field
-                counts["mpc_limit_stops"] = int(status[-1, status_index("limit_stops")])
+            codes = status[updates, mpc.status_index("status_code")]
+            counts.update(mpc_failures=int(status[-1, mpc.status_index("total_failures")]),
+                          mpc_fallbacks=int(np.sum(codes == mpc.STATUS_FALLBACK)),
+                          mpc_safe_holds=int(np.sum(codes == mpc.STATUS_SAFE)))
+            if status.shape[1] > mpc.status_index("limit_stops"):  # logs before the field
+                counts["mpc_limit_stops"] = int(status[-1, mpc.status_index("limit_stops")])
         if self.qp_status.size:
-            steps = np.r_[True, np.diff(self.qp_status[:, 3]) > 0] & (self.qp_status[:, 3] > 0)
-            codes = self.qp_status[steps, 0]
-            counts.update(qp_failures=int(np.sum(codes == 1)),
-                          qp_rejected_commands=int(np.sum(codes == 2)))
+            counter = self.qp_status[:, qp.status_index("steps")]
+            steps = np.r_[True, np.diff(counter) > 0] & (counter > 0)
+            codes = self.qp_status[steps, qp.status_index("status_code")]
+            counts.update(qp_failures=int(np.sum(codes == qp.STATUS_SAFE)),
+                          qp_rejected_commands=int(np.sum(codes == qp.STATUS_FALLBACK)))
         return counts
 
     @property
@@ -271,9 +274,9 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
     The episode ends early with status "dropped" when the object leaves the tray or loses
     contact with it, and "failed" when the state turns non-finite (or the simulator
     throws); see `EpisodeMonitor`. With the same scenario (and seed) the returned log is
-    the same array for array, except the wall-clock entries (``wall_time_s``, the solve
-    times in ``mpc_status[:, 1]`` and ``qp_status[:, 1]``), as long as no MPC solve hits
-    its wall-clock limit ``mpc.ipopt_max_cpu_time``.
+    the same array for array, except the wall-clock entries (``wall_time_s``, the
+    ``solve_time_ms`` columns of ``mpc_status`` and ``qp_status``: `WALL_CLOCK_COLUMNS`), as
+    long as no MPC solve hits its wall-clock limit ``mpc.ipopt_max_cpu_time``.
     """
     loop = loop or MakeClosedLoop(scenario, method, meshcat=meshcat, policy=policy)
     simulator = Simulator(loop.diagram)
@@ -335,11 +338,11 @@ def episode_summary(log: EpisodeLog) -> dict:
         summary.update({k: v for k, v in last.items() if k not in ("goal", "t_start")})
         if len(segments) > 1:
             summary["goal_segments"] = segments
-    solve_ms = (log.mpc_status[:, status_index("solve_time_ms")] if log.mpc_status.size
+    solve_ms = (log.mpc_status[:, mpc.status_index("solve_time_ms")] if log.mpc_status.size
                 else np.array([]))
     # The status port holds the last solve's time between solves: take each solve once.
     if log.mpc_status.size:
-        counts = log.mpc_status[:, status_index("num_solves")]
+        counts = log.mpc_status[:, mpc.status_index("num_solves")]
         first = np.r_[True, np.diff(counts) > 0] & (counts > 0)
         solve_ms = solve_ms[first]
     summary["mpc_solve_ms_median"] = float(np.median(solve_ms)) if len(solve_ms) else math.nan

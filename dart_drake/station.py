@@ -1,4 +1,5 @@
-"""The tray stations: `MakeTrayStation(scenario, meshcat=None) -> Diagram`.
+"""The tray stations: `MakeTrayStation(scenario, meshcat=None) -> Diagram` (and
+`MakeTrayStationWithInfo`, which adds handles to the plant and bodies).
 
 Two kinds share the tray, the objects and the contact model:
 
@@ -46,7 +47,7 @@ from pydrake.multibody.tree import (
     UnitInertia,
 )
 from pydrake.solvers import Solve
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
 from dart_drake.objects import AddObject
@@ -484,23 +485,24 @@ def _zeros(builder, n):
     return builder.AddNamedSystem(f"zero_feedforward_{n}", ConstantVectorSource(np.zeros(n)))
 
 
-def MakeTrayStation(scenario: Scenario, meshcat=None, *, include_controller: bool = True,
-                    return_info: bool = False):
-    """Builds the station named by ``scenario.station``.
+def MakeTrayStation(scenario: Scenario, meshcat=None, *,
+                    include_controller: bool = True) -> Diagram:
+    """Builds the station named by ``scenario.station`` (validated here).
 
     Args:
-        scenario: the (validated) scenario.
+        scenario: the scenario.
         meshcat: optional Meshcat instance for visualization.
         include_controller: dual_arm only: put the impedance QP inside the station (its
             input is then ``tilt_command``); otherwise expose ``actuation``.
-        return_info: also return a `StationInfo` with handles to the plant and bodies.
-
-    Returns:
-        The Diagram (and the StationInfo when asked).
     """
+    return MakeTrayStationWithInfo(scenario, meshcat, include_controller=include_controller)[0]
+
+
+def MakeTrayStationWithInfo(scenario: Scenario, meshcat=None, *,
+                            include_controller: bool = True) -> tuple[Diagram, StationInfo]:
+    """`MakeTrayStation`, and a `StationInfo` with handles to the plant and bodies inside
+    the Diagram (what the closed loop wires to)."""
     scenario.validate()
     if scenario.station == "dual_arm":
-        diagram, info = _build_dual_arm(scenario, meshcat, include_controller)
-    else:
-        diagram, info = _build_gimbal(scenario, meshcat)
-    return (diagram, info) if return_info else diagram
+        return _build_dual_arm(scenario, meshcat, include_controller)
+    return _build_gimbal(scenario, meshcat)

@@ -70,3 +70,18 @@ def test_reproducible_arrays_zero_only_the_solve_times_and_copy():
     assert log.mpc_status[0, 1] == 3.0  # The log itself is untouched.
     arrays["u"][0] = 99.0
     assert log.u[0, 0] == 0.0
+
+
+def test_fault_counts_read_the_qp_status_by_field_and_code():
+    from dart_drake.systems import impedance_qp as qp
+    log = _log(6)
+    # Six samples of three QP steps (the status is held between steps): ok, a rejected
+    # command (the reference held), a gravity hold.
+    codes = [qp.STATUS_OK, qp.STATUS_OK, qp.STATUS_FALLBACK, qp.STATUS_FALLBACK,
+             qp.STATUS_SAFE, qp.STATUS_SAFE]
+    status = np.zeros((6, len(qp.STATUS_FIELDS)))
+    status[:, qp.status_index("status_code")] = codes
+    status[:, qp.status_index("steps")] = [1, 1, 2, 2, 3, 3]
+    log.qp_status = status
+    counts = log.fault_counts()
+    assert (counts["qp_failures"], counts["qp_rejected_commands"]) == (1, 1)

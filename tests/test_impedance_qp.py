@@ -17,11 +17,16 @@ from dart_drake.scenario import Scenario
 from dart_drake.station import (
     X_TG,
     MakeControllerPlant,
-    MakeTrayStation,
+    MakeTrayStationWithInfo,
     SolveInitialArmPositions,
     X_WT_nominal,
 )
+from dart_drake.systems import mpc
 from dart_drake.systems.impedance_qp import (
+    STATUS_FALLBACK,
+    STATUS_FIELDS,
+    STATUS_OK,
+    STATUS_SAFE,
     DualArmImpedanceQp,
     RotationVector,
     TiltAngularKinematics,
@@ -261,6 +266,13 @@ def test_a_tilt_step_is_shaped_by_the_tilt_shaper(setup):
     assert 0 < theta[0] < 0.3 and -0.2 < theta[1] < 0  # Shaped, not the raw step.
 
 
+def test_status_codes_and_fields_are_the_mpcs_for_the_like_fallback():
+    # 1: the previous plan or reference is kept; 2: a safe command replaces the controller's.
+    assert (STATUS_OK, STATUS_FALLBACK, STATUS_SAFE) == (
+        mpc.STATUS_OK, mpc.STATUS_FALLBACK, mpc.STATUS_SAFE) == (0, 1, 2)
+    assert STATUS_FIELDS[:2] == mpc.STATUS_FIELDS[:2] == ("status_code", "solve_time_ms")
+
+
 def test_non_finite_state_holds_gravity_and_counts_failures(setup):
     _, plant, q0 = setup
     dut, context = _make(setup)
@@ -269,14 +281,14 @@ def test_non_finite_state_holds_gravity_and_counts_failures(setup):
     x_bad_v[20] = np.nan
     tau, status, _ = _step(dut, context, x_bad_v, [0, 0])
     np.testing.assert_allclose(tau, _gravity(plant, q0 + 0.02), rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(status[[0, 2, 3]], [1, 1, 1])
+    np.testing.assert_array_equal(status[[0, 2, 3]], [STATUS_SAFE, 1, 1])
     x_bad_q = x.copy()
     x_bad_q[3] = np.inf
     tau, status, _ = _step(dut, context, x_bad_q, [0, 0])
     np.testing.assert_allclose(tau, _gravity(plant, q0), rtol=0, atol=1e-12)  # q_nominal
-    np.testing.assert_array_equal(status[[0, 2, 3]], [1, 2, 2])
+    np.testing.assert_array_equal(status[[0, 2, 3]], [STATUS_SAFE, 2, 2])
     tau, status, _ = _step(dut, context, x, [0, 0])
-    np.testing.assert_array_equal(status[[0, 2, 3]], [0, 2, 3])
+    np.testing.assert_array_equal(status[[0, 2, 3]], [STATUS_OK, 2, 3])
     assert np.abs(tau - _gravity(plant, q0 + 0.02)).max() > 0.1  # Controlling again.
 
 
@@ -287,7 +299,7 @@ def test_non_finite_command_holds_the_reference_and_keeps_controlling(setup):
     _step(dut, context, x, [0.2, 0.1])
     _, _, tilt = _step(dut, context, x, [0.2, 0.1])
     _, status, tilt_held = _step(dut, context, x, [np.nan, 0.1])
-    assert status[0] == 2 and status[2] == 1
+    assert status[0] == STATUS_FALLBACK and status[2] == 1
     # The reference keeps its angle and coasts down from its rate, as for u = theta.
     np.testing.assert_array_less(np.abs(tilt_held[2:]), np.abs(tilt[2:]) + 1e-12)
     assert np.all(np.isfinite(dut.GetOutputPort("joint_torques").Eval(context)))
@@ -398,7 +410,7 @@ def _run_station(scenario, breaks, commands, duration, sample=0.004):
     frame, weld gap, logged torques and statuses.
     """
     builder = DiagramBuilder()
-    station, info = MakeTrayStation(scenario, return_info=True)
+    station, info = MakeTrayStationWithInfo(scenario)
     builder.AddSystem(station)
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
         list(breaks) + [duration], np.array(list(commands) + [commands[-1]]).T)))

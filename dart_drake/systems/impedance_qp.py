@@ -75,10 +75,17 @@ ARM_NAMES = ("left_arm", "right_arm")
 NUM_ARM_JOINTS = 7
 NUM_JOINTS = 2 * NUM_ARM_JOINTS
 
-# Status codes reported in the `status` output.
+#: Layout of the ``status`` output port (and of a logged ``qp_status``).
+STATUS_FIELDS = ("status_code", "solve_time_ms", "non_ok_steps", "steps")
+# Status codes, as the MPC's (`dart_drake.systems.mpc`) for the like fallback.
 STATUS_OK = 0
-STATUS_SAFE_HOLD = 1  # QP failed or non-finite arms_state: gravity-compensation hold.
-STATUS_COMMAND_REJECTED = 2  # Non-finite tilt_command: the previous reference is held.
+STATUS_FALLBACK = 1  # Non-finite tilt_command: the previous reference is held.
+STATUS_SAFE = 2  # QP failed or non-finite arms_state: gravity-compensation hold.
+
+
+def status_index(field: str) -> int:
+    """The column of ``field`` in the ``status`` port (and in a logged ``qp_status``)."""
+    return STATUS_FIELDS.index(field)
 
 # OSQP settings. Ruiz scaling (OSQP's default) spoils the warm start here: ~125 iterations
 # a solve with it, ~25 without. No polishing: OSQP 1.0 prints a line on stdout for every
@@ -184,9 +191,10 @@ class DualArmImpedanceQp(LeafSystem):
 
     Output ports (held state, never recomputed per query):
         joint_torques (14): tau_L, tau_R (N m).
-        status (4): [code, qp solve wall time (ms), total non-ok steps, number of steps];
-            code 0 ok, 1 QP failed or non-finite arms_state -> gravity hold, 2 non-finite
-            tilt_command -> previous reference held (control continues).
+        status (4): `STATUS_FIELDS`: [code, qp solve wall time (ms), total non-ok steps,
+            number of steps]; code 0 ok, 1 non-finite tilt_command -> previous reference
+            held (control continues), 2 QP failed or non-finite arms_state -> gravity
+            hold (the MPC's codes for its like fallbacks).
         tilt_reference (4): shaped roll, pitch (rad), roll rate, pitch rate (rad/s).
     """
 
@@ -419,7 +427,7 @@ class DualArmImpedanceQp(LeafSystem):
         code = STATUS_OK
         if not np.all(np.isfinite(u)):
             u = tilt[:2]  # Hold the current reference (as the gimbal's servo does).
-            code = STATUS_COMMAND_REJECTED
+            code = STATUS_FALLBACK
         theta, rate, accel = self._shaper.step(tilt[:2], tilt[2:], u)
 
         tau, solve_ms = None, 0.0
@@ -429,7 +437,7 @@ class DualArmImpedanceQp(LeafSystem):
             tau, solve_ms = self._control(x, theta, rate, accel, xi, guess)
         if tau is None:
             tau = self._safe_torque(x)
-            code = STATUS_SAFE_HOLD
+            code = STATUS_SAFE
         else:
             discrete_state.get_mutable_vector(_INTEGRAL).SetFromVector(xi)
             discrete_state.get_mutable_vector(_GUESS).SetFromVector(guess)
