@@ -291,10 +291,6 @@ class LearnedObjectTrayModel(ObjectTrayModel):
         """eta of ``psi`` (r clipped into [r_min, 1 - r_min])."""
         return psi_to_eta(psi, self._psi_max, self._config.r_min)
 
-    def from_logit(self, eta) -> np.ndarray:
-        """psi of ``eta``."""
-        return eta_to_psi(eta, self._psi_max)
-
     def normalized(self, psi) -> np.ndarray:
         """r = psi / psi_max."""
         return np.asarray(psi, dtype=float) / self._psi_max

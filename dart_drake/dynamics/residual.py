@@ -160,11 +160,6 @@ class ResidualObjectTrayModel(ObjectTrayModel):
         return dataclasses.replace(self._config)
 
     @property
-    def nominal_model(self) -> ObjectTrayModel:
-        """The wrapped nominal model."""
-        return self._nominal
-
-    @property
     def nominal_model_parameters(self) -> np.ndarray:
         """The fixed parameter vector the nominal model is evaluated at (a copy)."""
         return self._theta.copy()

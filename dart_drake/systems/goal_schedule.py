@@ -24,11 +24,6 @@ def goal_at(goal, goals, t: float) -> np.ndarray:
     return current.copy()
 
 
-def goal_switch_times(goals) -> list[float]:
-    """The times at which the scheduled goal changes (empty for a single goal)."""
-    return [float(row[0]) for row in goals]
-
-
 class GoalSchedule(LeafSystem):
     """A source of the goal in force at the context's time (a zero-order hold of the
     schedule).

@@ -321,18 +321,6 @@ class PpoParameterAdapter(LeafSystem):
                          "state_names": list(STATE_NAMES), "input_names": list(INPUT_NAMES),
                          **info}}
 
-    def psi_state_index(self):
-        """DiscreteStateIndex of psi."""
-        return self._psi_index
-
-    def history_state_index(self):
-        """DiscreteStateIndex of the frame history."""
-        return self._history_index
-
-    def counters_state_index(self):
-        """DiscreteStateIndex of [num_updates, num_skipped]."""
-        return self._counters_index
-
     def _check_policy(self, policy) -> None:
         from dart_drake.systems.policy import PolicyError
         where = f"policy {policy.describe()}"

@@ -490,17 +490,9 @@ class RlsEstimator(LeafSystem):
         """DiscreteStateIndex of z."""
         return self._z_index
 
-    def covariance_state_index(self):
-        """DiscreteStateIndex of [P_x, P_y (row-major), eig bound x, eig bound y]."""
-        return self._P_index
-
     def samples_state_index(self):
         """DiscreteStateIndex of [X_{k-1}, u_{k-1}, ..., u_{k-H}, number stored]."""
         return self._samples_index
-
-    def diagnostics_state_index(self):
-        """DiscreteStateIndex of the diagnostics vector."""
-        return self._diagnostics_index
 
     def moving_state_index(self):
         """DiscreteStateIndex of the per-axis consecutive moving updates."""
