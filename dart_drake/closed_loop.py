@@ -76,7 +76,6 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     """
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
-    scenario.validate()
     policy_handle = None
     if method == "lmpc" and not external_action:
         # Before anything is built: a missing or corrupt file is reported at once. (Imported
@@ -84,7 +83,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         from dart_drake.systems.policy import load_policy
         policy_handle = load_policy(policy)
     builder = DiagramBuilder()
-    station, info = MakeTrayStationWithInfo(scenario, meshcat)
+    station, info = MakeTrayStationWithInfo(scenario, meshcat)  # Validates the scenario.
     builder.AddNamedSystem("station", station)
     estimator_config = dc.replace(scenario.estimator,
                                   period=scenario.plant_config.time_step,

@@ -396,7 +396,7 @@ def ListPresets() -> dict[str, str]:
 
 
 def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
-                 scenario_text: str | Sequence[str] = (), _chain: tuple = ()) -> Scenario:
+                 scenario_text: str | Sequence[str] = ()) -> Scenario:
     """Loads a Scenario from a YAML file (a preset name like "paper" also works) or text,
     then applies `scenario_text` overlays.
 
@@ -413,6 +413,18 @@ def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
             invalid values, or its bases form a cycle. The message names the file (or
             ``<string>``) and the field.
     """
+    scenario = _load_layers(filename, data, ())
+    texts = [scenario_text] if isinstance(scenario_text, str) else list(scenario_text)
+    for i, text in enumerate(texts):
+        where = "--scenario-text" if len(texts) == 1 else f"--scenario-text #{i + 1}"
+        scenario = _apply_layer(scenario, text, None, where, overlay=True)
+    scenario.validate()  # Once, on the result: a base need not be valid on its own.
+    return scenario
+
+
+def _load_layers(filename, data: str | None, chain: tuple) -> Scenario:
+    """The scenario of a file or text and its chain of bases (`LoadScenario`), without
+    overlays and not validated; `chain` holds the bases loaded so far (cycle check)."""
     folder = Path.cwd()
     if data is None:
         if filename is None:
@@ -439,19 +451,14 @@ def LoadScenario(filename: str | Path | None = None, *, data: str | None = None,
         if base_path.suffix and not base_path.is_absolute():
             base_path = folder / base_path
         key = str(base_path.resolve()) if base_path.suffix else str(base_path)
-        if key in _chain or len(_chain) > 8:
+        if key in chain or len(chain) > 8:
             raise ConfigError(f"scenario {where}: base {base!r} makes a cycle "
-                              f"({' -> '.join(_chain + (key,))})")
-        parent = LoadScenario(base_path, _chain=_chain + (key,))
+                              f"({' -> '.join(chain + (key,))})")
+        parent = _load_layers(base_path, None, chain + (key,))
     else:
         parent = Scenario()
     scenario = _apply_layer(parent, data, raw, where)
     scenario.base = ""  # Every value is now explicit; dumping it needs no base.
-    texts = [scenario_text] if isinstance(scenario_text, str) else list(scenario_text)
-    for i, text in enumerate(texts):
-        where = "--scenario-text" if len(texts) == 1 else f"--scenario-text #{i + 1}"
-        scenario = _apply_layer(scenario, text, None, where, overlay=True)
-    scenario.validate()
     return scenario
 
 

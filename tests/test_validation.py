@@ -230,3 +230,18 @@ def test_unwritable_json_file_is_reported_before_running(tmp_path, capsys):
     line = _cli_error(capsys, ["bench", "robustness", "--json",
                                str(blocker / "robustness.json")])
     assert "not writable" in line
+
+
+def test_a_scenario_is_validated_once_when_loaded_and_once_when_built(monkeypatch):
+    """LoadScenario checks its result (not each base on the way); MakeClosedLoop checks its
+    scenario once (its station does not repeat it)."""
+    calls = []
+    validate = Scenario.validate
+    monkeypatch.setattr(Scenario, "validate", lambda self: calls.append(1) or validate(self))
+    s = LoadScenario("unknown_friction", scenario_text="{station: gimbal, duration: 0.1}")
+    assert len(calls) == 1  # unknown_friction has base: default
+    MakeClosedLoop(s, "pmpc")
+    assert len(calls) == 2
+    s.object.mass = -1.0
+    with pytest.raises(ConfigError, match=r"object\.mass"):
+        MakeClosedLoop(s, "pmpc")

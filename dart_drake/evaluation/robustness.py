@@ -105,8 +105,7 @@ def condition_scenario(base: Scenario, condition: str,
         s.goals = [[f * durations.long_run, *g] for f, g in LONG_RUN_GOALS]
     else:
         raise ConfigError(f"condition must be one of {CONDITIONS}, got {condition!r}")
-    s.validate()
-    return s
+    return s  # Validated where the episode is built (`MakeClosedLoop`).
 
 
 def lmpc_available(policy=None) -> bool:

@@ -257,9 +257,8 @@ def base_scenario(config: SweepConfig):
     """The scenario every episode derives from: the base file with station and duration."""
     from dart_drake.scenario import LoadScenario
     scenario = LoadScenario(config.scenario)
-    scenario.station = config.station
+    scenario.station = config.station  # Both checked by SweepConfig.validate.
     scenario.duration = config.duration
-    scenario.validate()
     return scenario
 
 
