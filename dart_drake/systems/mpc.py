@@ -97,19 +97,22 @@ class TrayTiltMpcConfig:
             failures) starts from the cheaper of u_prev held and the break-away guess
             (below) and may restart Ipopt up to this many times, each re-preconditioned at
             the last iterate.
-        breakaway: With stiction in the model, an object at rest under a small tilt gives
-            the optimiser no gradient: a plan that stopped short of the goal stays there.
-            When the object rests (speed below ``breakaway_max_speed``) farther than
-            ``breakaway_min_error`` from the goal, the update also solves from a
-            break-away guess (``breakaway_tilt`` towards the goal for ``breakaway_steps``
-            knots, then level; at most ``breakaway_max_iter`` Ipopt iterations) and keeps
-            the cheaper plan. A guess that lost is not retried until the object has moved
-            by more than ``breakaway_min_error`` / 2.
+        breakaway: With stiction in the model, an object held under a small tilt gives the
+            optimiser no gradient: a plan that stopped short of the goal stays there. When
+            an axis holds the object (slower than ``breakaway_max_speed`` along it, farther
+            than ``breakaway_min_error`` from the goal along it; a cylinder rolling across
+            while its axis sticks counts), the update also solves from the warm plan plus a
+            break-away pulse (``breakaway_tilt`` towards the goal along the stuck axes for
+            ``breakaway_steps`` knots; at most ``breakaway_max_iter`` Ipopt iterations per
+            round) and keeps the cheaper plan. A pulse that lost is not retried before the
+            object has moved by more than ``breakaway_min_error`` / 2 and
+            ``breakaway_cooldown`` s have passed.
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
         breakaway_max_speed: m/s.
         breakaway_max_iter: Ipopt ``max_iter`` of the break-away solve.
+        breakaway_cooldown: s.
         ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start).
         ipopt_tol: Ipopt ``tol``.
         ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
@@ -160,6 +163,7 @@ class TrayTiltMpcConfig:
     breakaway_min_error: float = 1e-3
     breakaway_max_speed: float = 5e-3
     breakaway_max_iter: int = 50
+    breakaway_cooldown: float = 0.25
     ipopt_max_iter: int = 50
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -212,7 +216,7 @@ class TrayTiltMpcConfig:
                     "ipopt_bound_push", "ipopt_acceptable_obj_change_tol")
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
-                       "breakaway_min_error", "breakaway_max_speed")
+                       "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown")
         for name in positive + nonnegative:
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -289,8 +293,8 @@ class TrayTiltMpc(LeafSystem):
     State (discrete, updated every ``config.period`` s from t = 0):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
         successful solve (replayed, shifted, on failures), [flag, U] of the last usable
-        iterate (the next warm start) and [flag, x, y] of where a break-away guess last
-        lost (``TrayTiltMpcConfig.breakaway``).
+        iterate (the next warm start) and [flag, x, y, t] of where and when a break-away
+        pulse last lost (``TrayTiltMpcConfig.breakaway``).
 
     Failure handling: a solver failure (including the time cap) or a non-finite input (the
     solver is then not called) gives status 1 and the command of the last successful plan
@@ -351,8 +355,8 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [flag, x, y]: where the object rested when a break-away guess last lost.
-        self._breakaway_index = self.DeclareDiscreteState(3)
+        # [flag, x, y, t]: where and when a break-away pulse last lost.
+        self._breakaway_index = self.DeclareDiscreteState(4)
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
         self.DeclareStateOutputPort("status", self._status_index)
@@ -568,8 +572,9 @@ class TrayTiltMpc(LeafSystem):
                 break-away guess, with up to ``cold_start_rounds`` Ipopt runs, each
                 re-preconditioned.
             options: Ipopt options replacing the configured ones (benchmarks).
-            breakaway: Also solve from the break-away guess (``TrayTiltMpcConfig.breakaway``)
-                and keep the cheaper plan.
+            breakaway: Where `stuck_axes` finds an axis holding the object off the goal,
+                also solve from the warm plan plus a break-away pulse along those axes
+                (``TrayTiltMpcConfig.breakaway``) and keep the cheaper plan.
 
         Returns:
             The solution (``success`` False on solver failure; X and U then hold Ipopt's
@@ -603,12 +608,13 @@ class TrayTiltMpc(LeafSystem):
         U, success, status_text, limited, rounds = self._run_ipopt(
             U, options, c.cold_start_rounds if cold else 1)
         outcome = ""
-        if breakaway and not cold:
+        axes = self.stuck_axes(X0, goal) if breakaway and not cold else np.zeros(2, bool)
+        if axes.any():
             best = self._evaluate(U, False, False)[0] if success else math.inf
-            options = self._breakaway_solver_options
+            start_U = self.feasible_commands(
+                self.breakaway_guess(X0, goal, self.shifted_guess(U, 0), axes), u_prev)
             U2, success2, text2, limited2, _ = self._run_ipopt(
-                self.feasible_commands(self.breakaway_guess(X0, goal), u_prev), options,
-                c.cold_start_rounds)
+                start_U, self._breakaway_solver_options, c.cold_start_rounds)
             outcome = "lost"
             if (success2 or limited2) and self._evaluate(U2, False, False)[0] < best:
                 U, success, status_text, limited, outcome = U2, True, text2, False, "won"
@@ -643,16 +649,25 @@ class TrayTiltMpc(LeafSystem):
                 break
         return U, success, status_text, limited, run
 
-    def breakaway_guess(self, X0, goal) -> np.ndarray:
-        """Commands (flat U) that tilt the tray by ``breakaway_tilt`` towards the goal for
-        ``breakaway_steps`` knots, then level it (+pitch pushes the object along +x, +roll
-        along -y)."""
+    def stuck_axes(self, X0, goal) -> np.ndarray:
+        """Which of x, y hold the object off the goal: slower than ``breakaway_max_speed``
+        along the axis and farther than ``breakaway_min_error`` from the goal along it."""
         c = self._config
-        e = np.asarray(goal, float) - np.asarray(X0, float)[0:2]
+        X0 = np.asarray(X0, float)
+        e = np.asarray(goal, float) - X0[0:2]
+        return (np.abs(X0[2:4]) < c.breakaway_max_speed) & (np.abs(e) > c.breakaway_min_error)
+
+    def breakaway_guess(self, X0, goal, base=None, axes=(True, True)) -> np.ndarray:
+        """Commands (flat U): ``base`` (default: level) plus a tilt of ``breakaway_tilt``
+        towards the goal along ``axes`` for the first ``breakaway_steps`` knots (+pitch
+        pushes the object along +x, +roll along -y)."""
+        c = self._config
+        e = (np.asarray(goal, float) - np.asarray(X0, float)[0:2]) * np.asarray(axes, bool)
         norm = float(np.hypot(*e))
-        U = np.zeros((self._N, NUM_INPUTS))
+        U = (np.zeros((self._N, NUM_INPUTS)) if base is None
+             else np.array(base, float).reshape(self._N, NUM_INPUTS))
         if norm > 0:
-            U[:c.breakaway_steps] = c.breakaway_tilt * np.array([-e[1], e[0]]) / norm
+            U[:c.breakaway_steps] += c.breakaway_tilt * np.array([-e[1], e[0]]) / norm
         return U.reshape(-1)
 
     def effective_parameters(self, params=None) -> np.ndarray:
@@ -690,16 +705,14 @@ class TrayTiltMpc(LeafSystem):
         if inputs_finite:
             guess = self.shifted_guess(warm[1:], self._shift) if warm[0] > 0.5 else None
             lost = np.array(context.get_discrete_state(self._breakaway_index).get_value())
-            try_breakaway = (
-                c.breakaway and guess is not None
-                and np.hypot(*X0[2:4]) < c.breakaway_max_speed
-                and np.hypot(*(X0[0:2] - goal)) > c.breakaway_min_error
-                and not (lost[0] > 0.5
-                         and np.hypot(*(X0[0:2] - lost[1:])) <= 0.5 * c.breakaway_min_error))
+            try_breakaway = c.breakaway and not (lost[0] > 0.5 and (
+                np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
+                or context.get_time() - lost[3] < c.breakaway_cooldown))
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
                                   breakaway=try_breakaway)
             if solution.breakaway == "lost":
-                discrete_state.set_value(self._breakaway_index, np.r_[1.0, X0[0:2]])
+                discrete_state.set_value(self._breakaway_index,
+                                         np.r_[1.0, X0[0:2], context.get_time()])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
