@@ -25,7 +25,8 @@ def test_wheel_lists_models_and_assets(wheel):
     for needed in ("dart_drake/models/package.xml", "dart_drake/models/xarm7/xarm7.urdf",
                    "dart_drake/models/tray/tray.sdf",
                    "dart_drake/assets/scenarios/default.yaml",
-                   "dart_drake/assets/scenarios/paper.yaml"):
+                   "dart_drake/assets/scenarios/paper.yaml",
+                   "dart_drake/assets/paper/table_ii.csv"):
         assert needed in names, needed
 
 

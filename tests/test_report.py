@@ -10,13 +10,13 @@ import pytest
 
 from dart_drake.cli import main
 from dart_drake.episode import EpisodeLog
-from dart_drake.evaluation.paper_table import TABLE_II, paper_cell
+from dart_drake.evaluation.paper_table import TABLE_II, paper_cell, table_ii_path
 from dart_drake.evaluation.report import build_report, figure_config, load_summaries
 from dart_drake.evaluation.sweep import EpisodeResult, episode_id, write_result
 from dart_drake.scenario import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER_TEX = ROOT.parent / "shared" / "spec" / "dart_paper.tex"
+PAPER_TABLE_TEX = Path(__file__).resolve().parent / "data" / "dart_paper_table_ii.tex"
 
 
 def _log(goal, n, method, status="ok") -> EpisodeLog:
@@ -218,9 +218,10 @@ def test_paper_table_matches_reference_lmpc_column():
     assert (min(rmpc), max(rmpc)) == (10.83, 21.70)  # "10.8-21.7 s"
 
 
-@pytest.mark.skipif(not PAPER_TEX.exists(), reason=f"paper source not at {PAPER_TEX}")
 def test_paper_table_matches_every_number_of_the_latex_source():
-    tex = PAPER_TEX.read_text()
+    """assets/paper/table_ii.csv, what the report reads, against the LaTeX of the paper's
+    Table II (tests/data/dart_paper_table_ii.tex, a verbatim copy)."""
+    tex = PAPER_TABLE_TEX.read_text()
     block = tex[tex.index(r"\multirow{6}{*}{Cube}"):tex.index(r"\label{tab:performance_metrics}")]
     block = re.sub(r"\\multirow\{\d+\}\{\*\}\{[^}]*\}", "", block)
     block = block[:block.index(r"\end{tabular}")]
@@ -229,6 +230,7 @@ def test_paper_table_matches_every_number_of_the_latex_source():
     rows = [numbers[i:i + 10] for i in range(0, len(numbers), 10)]
     keys = [(shape, mass, friction) for shape in ("cube", "cylinder", "sphere")
             for mass in (1.0, 2.0) for friction in (0.05, 0.1, 0.2)]
+    assert table_ii_path().is_file() and len(TABLE_II) == 54
     for (shape, mass, friction), row in zip(keys, rows):
         assert row[0] == friction
         for i, method in enumerate(("pmpc", "rmpc", "lmpc")):
