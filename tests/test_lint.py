@@ -5,14 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_ruff_finds_nothing():
-    if importlib.util.find_spec("ruff") is None:
-        pytest.skip("ruff is not installed (it comes with the test extra)")
+    # ruff comes with the test extra: without it this check would pass unseen, so it fails.
+    assert importlib.util.find_spec("ruff") is not None, (
+        "ruff is not installed: pip install -e '.[test]' (the test extra pins it)")
     result = subprocess.run(
         [sys.executable, "-m", "ruff", "check", "--no-cache", "--output-format", "concise", "."],
         cwd=ROOT, capture_output=True, text=True, check=False)
