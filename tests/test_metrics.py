@@ -24,6 +24,20 @@ def test_steady_state_error_is_the_mean_of_the_last_fifth():
     assert steady_state_error(err) == pytest.approx(0.01)
 
 
+def test_settling_time_is_the_papers_band_of_1_01_times_e_ss():
+    """The paper's settling time: the first time after which |e| stays within 1.01 e_ss.
+    Here |e| is 10 cm for 1 s, then 10 mm, except 11.5 mm (1.15 e_ss) from 5 to 6 s: the
+    paper's band counts that excursion, a 1.5 e_ss band would not."""
+    dt = 0.01
+    t = dt * np.arange(1000)
+    err = np.where(t < 1.0, 0.1, 0.01)
+    err[(t >= 5.0) & (t < 6.0)] = 0.0115
+    p = np.c_[0.1 - err, np.zeros_like(t)]  # the goal at (0.1, 0): |e| = err
+    m = compute_metrics(t, p, [0.1, 0.0])
+    assert m.steady_state_error_m == pytest.approx(0.01, abs=1e-15)
+    assert m.settling_time_s == pytest.approx(6.0, abs=1e-9)
+
+
 def test_settling_time_first_time_inside_for_good():
     t = np.arange(10) * 0.5
     err = np.array([5, 4, 3, 0.5, 2, 0.5, 0.4, 0.3, 0.3, 0.2])
