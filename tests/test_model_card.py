@@ -3,6 +3,8 @@
 import json
 import math
 
+import pytest
+
 from dart_drake.evaluation.model_card import compare, render, write_model_card
 
 
@@ -84,3 +86,20 @@ def test_the_card_shows_what_the_adapter_did(tmp_path):
     text = render({"config": {}}, compare(rows), "c", "e", {},
                   dict(ranges, nominal_friction=0.1))
     assert "the nominal model has mu = 0.1)" in text
+
+
+@pytest.mark.parametrize("folder", ["", "lmpc_v1", "lmpc_v4"])
+def test_each_shipped_card_shows_the_numbers_of_its_evaluation_file(folder):
+    """Every row of a shipped card's tables, and its verdict, is what `render` makes of
+    the lmpc_evaluation.json beside it (the comparison the card was written from)."""
+    from dart_drake.evaluation.model_card import verdict
+    from dart_drake.parser import assets_dir
+    cards = assets_dir() / "policies" / folder
+    comparison = json.loads((cards / "lmpc_evaluation.json").read_text())
+    card = (cards / "MODEL_CARD.md").read_text()
+    rows = [line for line in render({"config": {}}, comparison, "c", "e", {}).splitlines()
+            if line.startswith("| ") and (" PMPC |" in line or " LMPC |" in line)]
+    assert len(rows) == 2 * 18 + 2  # both methods on the 18 configurations, and overall
+    for row in rows:
+        assert row in card, row
+    assert verdict(comparison) in card

@@ -182,6 +182,19 @@ def render(train: dict, comparison: dict, command: str, eval_command: str,
     return "\n".join(lines) + "\n"
 
 
+def verdict(comparison: dict) -> str:
+    """The card's line on the target: LMPC beats the unadapted PMPC on settling time and
+    median steady-state error (`compare`'s overall figures of both methods)."""
+    p, lm = comparison["overall"]["pmpc"], comparison["overall"]["lmpc"]
+    met = (lm["settling_time_s"] < p["settling_time_s"]
+           and lm["ess_mm_median"] < p["ess_mm_median"])
+    return (f"**Target (LMPC beats unadapted PMPC on settling time and steady-state error): "
+            f"{'met' if met else 'not met'}** - settling time "
+            f"{lm['settling_time_s']:.2f} vs {p['settling_time_s']:.2f} s, median e_ss "
+            f"{_fmt(lm['ess_mm_median'])} vs {_fmt(p['ess_mm_median'])} mm, kept on tray "
+            f"{lm['ok_rate']:.0%} vs {p['ok_rate']:.0%}.")
+
+
 def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
                      out_dir=None) -> Path:
     """Copies the policy and learning curve and writes MODEL_CARD.md; returns its path."""
@@ -202,15 +215,7 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
     overall = comparison["overall"]
     info = {"text": f"{len(summaries)} episode files in the sweep directory."}
     if {"pmpc", "lmpc"} <= overall.keys():
-        p, lm = overall["pmpc"], overall["lmpc"]
-        better_ts = lm["settling_time_s"] < p["settling_time_s"]
-        better_ess = lm["ess_mm_median"] < p["ess_mm_median"]
-        info["verdict"] = (
-            f"**Target (LMPC beats unadapted PMPC on settling time and steady-state error): "
-            f"{'met' if better_ts and better_ess else 'not met'}** - settling time "
-            f"{lm['settling_time_s']:.2f} vs {p['settling_time_s']:.2f} s, median e_ss "
-            f"{_fmt(lm['ess_mm_median'])} vs {_fmt(p['ess_mm_median'])} mm, kept on tray "
-            f"{lm['ok_rate']:.0%} vs {p['ok_rate']:.0%}.")
+        info["verdict"] = verdict(comparison)
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
     if (train_dir / "learning_curve.png").exists():
