@@ -104,10 +104,19 @@ def test_run_json_has_the_keys(tmp_path):
                "--json", str(js)])
     data = json.loads(js.read_text())
     assert RUN_KEYS <= set(data), RUN_KEYS - set(data)
-    assert rc == (0 if data["status"] == "ok" else 1)
+    assert (data["status"], rc) == ("ok", 0)
     assert data["steady_command_rate_rms"] >= 0.0  # finite: the last 0.2 s span 4 updates
     for name in ("error.png", "tilt.png", "path.png", "episode.npz"):
         assert (out / name).exists()
+
+
+def test_run_exits_1_when_the_object_is_lost(tmp_path):
+    # A 3 N s sideways push throws the 1 kg cube off the tray.
+    out = tmp_path / "run"
+    rc = main(["run", "--station", "gimbal", "--duration", "1.0", "--out", str(out),
+               "--scenario-text", "{push: {time: 0.2, impulse: [0.0, 3.0, 0.0]}}"])
+    data = json.loads((out / "summary.json").read_text())
+    assert (data["status"], rc) == ("dropped", 1)
 
 
 def test_dual_arm_pmpc_brings_the_cube_to_the_goal():

@@ -68,14 +68,14 @@ def test_quick_bench_prints_the_table_and_writes_json(tmp_path, capsys):
     for key in ("steady_state_error_m", "settling_time_s", "final_error_m", "peak_error_m",
                 "mpc_fallbacks"):
         assert key in push, key
-    assert push["peak_error_m"] >= push["final_error_m"]
     sequence = by_key[("goal_sequence", "pmpc")]
     assert sequence["goals"] == 5 and "goals_reached" in sequence
+    # The repository ships a policy: LMPC runs, keeps the cube through the push and is
+    # back within 2 cm of the goal 0.5 s after it (measured: 2.9 mm; PMPC 9.7 mm).
     lmpc = by_key[("push", "lmpc")]
-    if lmpc_available():
-        assert lmpc["status"] in ("ok", "dropped", "failed")
-    else:
-        assert lmpc["status"] == "n/a" and "n/a" in printed[3]
+    assert lmpc_available()
+    assert lmpc["status"] == "ok", lmpc
+    assert lmpc["final_error_m"] <= 0.02, lmpc
     assert data["table"].splitlines()[:6] == printed[:6]
 
 
@@ -91,6 +91,8 @@ def test_the_quick_push_keeps_the_object_on_the_tray_on_every_replica():
     def kept(run):
         row = evaluate(run.scenario, "push", run.log)
         assert row["status"] == "ok", row
-        assert row["peak_error_m"] >= row["final_error_m"], row
+        # Recovering: half the push's deviation is gone 0.5 s after it (measured: a
+        # 4.1 cm peak, 9.7 mm at the end).
+        assert row["final_error_m"] <= 0.5 * row["peak_error_m"], row
 
     check_each(runs, kept)
