@@ -91,9 +91,8 @@ class GimbalConfig:
 
     The reference is the tilt shaper's (same rate and acceleration limits) with its
     natural frequency and damping replaced per axis by a second-order fit of the dual-arm
-    station's measured tilt step response (0.1 rad steps, `dart_drake.evaluation.servo_fit`:
-    roll wn 24.6 rad/s zeta 0.88, pitch wn 16.5 rad/s zeta 0.68, rms 0.6 / 0.4 mrad), so the
-    gimbal tilts like the arms do.
+    station's tilt step response (`dart_drake.evaluation.servo_fit`; the fit in
+    docs/tuning.md), so the gimbal tilts like the arms do.
 
     Attributes:
         kp: joint stiffness (N m/rad).

@@ -337,11 +337,8 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
     SMOOTHED_TANH_EPS = 0.1
 
     def smoothed_parameters(self, params):
-        """``params`` with the friction smoothed over at least 0.1 m/s.
-
-        Measured on the default MPC (cube, 1 kg, goal 0.1 m, no warm start): Ipopt needs
-        113-114 iterations at mu 0.2-0.3 with eps 0.02, but 8-9 with eps 0.1.
-        """
+        """``params`` with the friction smoothed over at least 0.1 m/s: a cold-started
+        solve converges in far fewer iterations on the smooth model (docs/tuning.md)."""
         smoothed = np.array(params, dtype=float)
         i = self.parameter_index("tanh_eps")
         smoothed[i] = max(smoothed[i], self.SMOOTHED_TANH_EPS)
@@ -355,10 +352,8 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
     def parameters_for_step(self, params, dt: float, method: str = "rk4"):
         """``params`` with eps raised to r_s mu g dt / c (c = 2 for RK4, 1 for Euler).
 
-        The friction's slope at rest is r_s mu n / eps with n ~ g. Measured: with the default
-        MPC (RK4, dt 0.05 s) and mu 0.2, eps 0.02 left cubes 5-20 mm off the goal after 3 s
-        and tripled the solve times; eps 0.049 from this rule settles them. The price is a
-        model that creeps (v* = eps atanh(tan(theta)/mu)) where the real object sticks.
+        The friction's slope at rest is r_s mu n / eps with n ~ g: a steeper one than the
+        step integrates leaves the plan off the goal and slows the solves (docs/tuning.md).
         """
         adjusted = np.array(params, dtype=float)
         mu = adjusted[self.parameter_index("mu")]

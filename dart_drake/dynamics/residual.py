@@ -65,9 +65,7 @@ class ResidualModelConfig:
         damping_only: The weight of an axis's own velocity feature (``v`` for "paper",
             ``vx`` on x and ``vy`` on y for "authors") is bounded to [-z_bound, 0]: the
             residual may add damping but never make the object's own motion self-
-            exciting. Measured without it (gimbal cube, model friction 2x): the estimate
-            of z_v reached +6 1/s during the first slide, and the MPC then planned on an
-            unstable model and lost the object.
+            exciting, on which the MPC would plan to lose the object (docs/tuning.md).
         friction_law: The friction law of the nominal model the residual corrects
             ("stiction" or "tanh", see `sliding_friction`); "" = the scenario's. The
             "paper" features correct a Coulomb-level error of the tanh law (its tanh(v/eps)

@@ -44,11 +44,10 @@ Choices beyond the paper, each with a config switch back to it where it changes 
   interval clamped into the velocity interval (never empty; velocity wins when both cannot
   hold). Where that box holds no torque-feasible point it is widened just enough to hold
   one (`_kinematic_box`), so the QP is feasible for every finite state and still brakes
-  hard. (A penalised slack on the box rows was tried first: OSQP's ADMM then stalled at
-  its iteration limit whenever a position row was active.)
+  hard (a penalised slack stalls OSQP: docs/tuning.md).
 * Solver: OSQP, warm-started from the previous solution; a step it cannot finish in its
-  iteration budget is re-solved with Clarabel (seen only far from the reference). Only if
-  both fail, or on non-finite input, the torques fall back to gravity compensation.
+  iteration budget is re-solved with Clarabel. Only if both fail, or on non-finite input,
+  the torques fall back to gravity compensation.
 """
 
 import math
@@ -87,8 +86,8 @@ def status_index(field: str) -> int:
     """The column of ``field`` in the ``status`` port (and in a logged ``qp_status``)."""
     return STATUS_FIELDS.index(field)
 
-# OSQP settings. Ruiz scaling (OSQP's default) spoils the warm start here: ~125 iterations
-# a solve with it, ~25 without. No polishing: OSQP 1.0 prints a line on stdout for every
+# OSQP settings. No Ruiz scaling (OSQP's default): it spoils the warm start here
+# (docs/tuning.md). No polishing: OSQP 1.0 prints a line on stdout for every
 # solve with no active row, and these tolerances already give qdd to ~1e-6. A step that
 # runs out of iterations is re-solved with Clarabel.
 OSQP_OPTIONS = (("eps_abs", 1e-6), ("eps_rel", 1e-6), ("scaling", 0), ("rho", 1.0),
@@ -550,8 +549,8 @@ class DualArmImpedanceQp(LeafSystem):
         start = time.perf_counter()
         self._solver.Solve(self._prog, guess, self._options, self._result)
         if not self._result.is_success() and self._fallback_solver is not None:
-            # OSQP's ADMM can run out of iterations on a badly conditioned step (seen
-            # only far from the tray's reference); the interior-point method does not.
+            # OSQP's ADMM can run out of iterations on a badly conditioned step; the
+            # interior-point method does not.
             self._fallback_solver.Solve(self._prog, guess, self._options, self._result)
         solve_ms = 1e3 * (time.perf_counter() - start)
         if not self._result.is_success():

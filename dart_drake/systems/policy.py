@@ -11,7 +11,7 @@ activation per hidden layer, 2 x 64 tanh like the authors) followed by a linear
 
 (normalisation and the clip only if the metadata sets them; they reproduce SB3's
 ``VecNormalize``). The handle evaluates in float64 numpy by default (``backend="numpy"``,
-about 6x faster than torch for a network this small: ~6 vs ~37 us a call) or in torch
+several times faster than torch for a network this small: docs/tuning.md) or in torch
 under ``no_grad``.
 
 File format

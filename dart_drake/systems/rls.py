@@ -17,9 +17,7 @@ eigenvalues (those of the unexcited directions) so that the trace drops to
 ``trace_reset_fraction * trace_max``, and leaves the excited directions, and hence the
 forgetting there, untouched. Rescaling all of P instead ("rescale") also bounds the trace,
 but at the bound it cancels the forgetting in every direction: the estimator then averages
-over its whole history and stops tracking changes of, e.g., the bias (measured in
-``tests/test_rls.py``: a bias step after 5 s at rest is tracked to 1% in 919 updates with
-the cap, and not within 5000 with the rescale).
+over its whole history and stops tracking changes of, e.g., the bias (docs/tuning.md).
 """
 
 import dataclasses
@@ -77,23 +75,15 @@ class RlsEstimatorConfig:
             the tray's stiction holds the object with whatever force it takes, which no
             smooth friction feature can explain: such samples push the bias term toward
             -g sin(tilt) and corrupt the friction estimate for the next motion.
-            default.yaml sets 0.01. Measured on the 10 RMPC drops of the dual-arm sweep's
-            goals 0-6 (all at mu 0.2: 7 cylinders, 3 cubes; 6 s replays): 0.03 keeps 9 of
-            the 10 objects on the tray and 0.02 keeps 7, but with the nominal friction
-            wrong by 2x (tests/test_rmpc_loop.py) the cylinder then stops 43 mm short
-            (0.03) and the cube 8.9 mm (0.02) instead of 1.7 and 3.9 mm: the slow creep
-            that learns the friction deficit is gated out. (Forgetting 0.999 keeps 3 of
-            the 10; |z| <= 1 none; with the RLS frozen the 3 tried all stay.)
+            default.yaml sets 0.01; a higher gate keeps more objects on the tray but gates
+            out the slow creep that learns a friction deficit (docs/tuning.md).
         onset_delay: Break-away gate, s: axis j is updated only once it has passed the
             ``min_speed`` gate for this long without a break (0 = at once). Leaving
             stiction, the object's first tens of milliseconds of motion follow the
             Stribeck drop, which no smooth feature explains; fitted, they throw z far off
-            just when the MPC starts to brake. Measured on 16 dual-arm sweep episodes
-            chosen for their drops (correct nominal model): 0.1 s took RMPC from 6 to 3
-            drops (median steady-state error 14 -> 2.4 mm; 0.2 s: 2 drops, 9.8 mm; 0.03 s:
-            no gain), but with the nominal friction wrong by 2x (tests/test_rmpc_loop.py)
-            0.05 s or more is too late to learn the first slide and the cube and cylinder
-            leave the tray; so the default stays 0.
+            just when the MPC starts to brake. Off by default: it halves the dual-arm drops,
+            but with the nominal friction wrong by 2x it is too late to learn the first
+            slide (docs/tuning.md).
         tilt_acceleration: Which tray angular acceleration a_bar is evaluated with.
             "command": the model's servo driven by the lagged command (``command_lag``).
             "measured": the tilt rates' finite difference over the same interval, fed to
@@ -261,8 +251,7 @@ def project_onto_bounds(z: np.ndarray, P: np.ndarray, lower, upper) -> np.ndarra
     put. A plain clip (the Euclidean projection) keeps them, which for correlated features
     (v and tanh(v / eps) while sliding one way) leaves an estimate the data contradict;
     the next updates then push against the bound again and the free entries drift without
-    limit (measured: a rolling sphere's z_tanh reached -50 within 0.2 s with the plain
-    clip while every residual was below 0.01 m/s^2). Violated bounds are enforced one at a
+    limit (docs/tuning.md). Violated bounds are enforced one at a
     time, the worst first, then a final clip removes what a later correction re-violated.
     With a diagonal P this is exactly the clip.
     """
