@@ -110,7 +110,7 @@ def summary_lines(summary: dict) -> list[str]:
             text = f"{value:.4g} m ({1000 * value:.2f} mm)"
         elif key == "control_effort":
             text = (f"{value:.4g} (w_E sum |tau|^2 dt + w_R sum |dtau/dt|^2 over both arms, "
-                    f"weights in evaluation/metrics.py)")
+                    f"weights in dart_drake/metrics.py)")
         else:
             text = f"{value:.4g} {unit}".rstrip()
         if key == "status" and summary.get("reason"):

@@ -191,7 +191,7 @@ def write_table(out_dir, summaries) -> list[Path]:
              ("Ours: mean ± std over the goals (episodes that ran to the end, finite "
               "values). Paper: Table II of the DART paper (MuJoCo, dual arm; means only; its "
               "control effort weights are unpublished, ours are "
-              "`dart_drake.evaluation.metrics.EFFORT_WEIGHTS`)."), ""]
+              "`dart_drake.metrics.EFFORT_WEIGHTS`)."), ""]
     header = ["Object", "Mass (kg)", "Friction"]
     for name, title, fmt, attr in METRICS:
         lines += [f"## {title}", ""]

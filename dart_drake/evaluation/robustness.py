@@ -3,7 +3,7 @@
 For each method (pmpc, rmpc; lmpc when a policy is available, else "n/a") and each
 condition, one closed-loop episode of the scenario (default: the 1 kg, mu 0.1 cube to the
 0.1 m goal) is run and its steady-state error and settling time are reported
-(`dart_drake.evaluation.metrics`, on the true object position):
+(`dart_drake.metrics`, on the true object position):
 
 * ``nominal``: nothing changed (the reference row);
 * ``noise_1mm``: Gaussian noise of sigma 1 mm on the measured p_TO (x and y);
