@@ -219,6 +219,10 @@ class EpisodeMonitor:
     the tray when its centre of mass is past a tray edge, and has lost contact when its
     height over the tray surface (along the tray normal) differs from its resting height
     by more than ``scenario.monitor.lift_off_height``.
+
+    Use: ``simulator.set_monitor(EpisodeMonitor(loop, simulator.get_mutable_context()))``
+    (`run_episode` and the training env do); then ``status`` and ``reason`` say how the
+    episode ended.
     """
 
     def __init__(self, loop: ClosedLoop, root_context):
