@@ -427,11 +427,13 @@ class TestLeafSystem:
         np.testing.assert_allclose(out("tilt_command"), first.U[0], atol=1e-12)
 
         simulator.AdvanceTo(1.5 * period)  # the update at t = period, warm-started
-        # (The object is held along y: the update also tries a break-away pulse there.)
-        assert mpc.stuck_axes(X1, GOAL).tolist() == [False, True]
+        # (The object moves: no break-away pulse is tried.)
+        assert mpc.stuck_axes(X1, GOAL).tolist() == [False, False]
+        assert mpc.stuck_axes(X1 * [1, 1, 0, 0, 1, 1, 1, 1], GOAL).tolist() == [True, True]
         second = mpc.solve(X1, GOAL, None, first.U[0],
                            initial_guess=mpc.shifted_guess(first.decision_variables, 1),
                            breakaway=True)
+        assert second.breakaway == ""
         np.testing.assert_allclose(out("tilt_command"), second.U[0], atol=1e-12)
         np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 0, 2])
 

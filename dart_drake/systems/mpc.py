@@ -111,7 +111,8 @@ class TrayTiltMpcConfig:
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
         breakaway_max_speed: m/s.
-        breakaway_max_iter: Ipopt ``max_iter`` of the break-away solve.
+        breakaway_max_iter: Ipopt ``max_iter`` of each round of the break-away solve.
+        breakaway_rounds: Ipopt runs of the break-away solve, each re-preconditioned.
         breakaway_cooldown: s.
         ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start).
         ipopt_tol: Ipopt ``tol``.
@@ -163,6 +164,7 @@ class TrayTiltMpcConfig:
     breakaway_min_error: float = 1e-3
     breakaway_max_speed: float = 5e-3
     breakaway_max_iter: int = 50
+    breakaway_rounds: int = 1
     breakaway_cooldown: float = 0.25
     ipopt_max_iter: int = 50
     ipopt_tol: float = 1e-4
@@ -202,7 +204,7 @@ class TrayTiltMpcConfig:
                              f"got {self.integrator!r}")
         for name in ("horizon", "max_consecutive_failures", "cold_start_rounds",
                      "ipopt_max_iter", "ipopt_limited_memory_max_history", "breakaway_steps",
-                     "breakaway_max_iter"):
+                     "breakaway_max_iter", "breakaway_rounds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"TrayTiltMpcConfig.{name} must be an int >= 1, got {value!r}")
@@ -450,25 +452,28 @@ class TrayTiltMpc(LeafSystem):
         grad = H = None
         if gradient or hessian:
             S = self._rollout.sensitivities()[1:]  # (N, 8, 2N)
-            grad = 2.0 * np.einsum("kr,krc->c", weighted, S)
+            n_u = S.shape[2]
+            flat = S.reshape(-1, n_u)  # rows: knot-major, state-minor
+            grad = 2.0 * (weighted.reshape(-1) @ flat)
             grad += 2.0 * c.QR_u * U + 2.0 * c.QR_du * (self._D.T @ du)
             if v_excess is not None:
-                grad += 2.0 * c.v_max_weight * np.einsum(
-                    "kr,krc->c", v_excess * np.sign(v), S[:, 2:4])
+                grad += 2.0 * c.v_max_weight * (
+                    (v_excess * np.sign(v)).reshape(-1) @ S[:, 2:4].reshape(-1, n_u))
             if p_excess is not None:
-                grad += 2.0 * c.position_limit_weight * np.einsum(
-                    "kr,krc->c", p_excess * np.sign(p), S[:, 0:2])
+                grad += 2.0 * c.position_limit_weight * (
+                    (p_excess * np.sign(p)).reshape(-1) @ S[:, 0:2].reshape(-1, n_u))
             if hessian:
-                Sw = S * np.sqrt(self._weights)[:, :, None]
-                H = 2.0 * np.einsum("krc,krd->cd", Sw, Sw) + self._input_hessian
+                Sw = flat * np.sqrt(self._weights).reshape(-1, 1)
+                H = 2.0 * (Sw.T @ Sw) + self._input_hessian
                 for excess, rows, weight in ((v_excess, slice(2, 4), c.v_max_weight),
                                              (p_excess, slice(0, 2), c.position_limit_weight)):
                     if excess is not None and np.any(excess > 0):
-                        Sa = S[:, rows] * (excess > 0)[:, :, None]
-                        H += 2.0 * weight * np.einsum("krc,krd->cd", Sa, Sa)
+                        Sa = (S[:, rows] * (excess > 0)[:, :, None]).reshape(-1, n_u)
+                        H += 2.0 * weight * (Sa.T @ Sa)
         self._evaluations += 1
         self._model_seconds += time.perf_counter() - start
         self._cache_U, self._cache = U.copy(), (value, grad, H)
+        self._cache_X = X
         return self._cache
 
     def _cost(self, W):
@@ -597,9 +602,12 @@ class TrayTiltMpc(LeafSystem):
         U = None if initial_guess is None else np.asarray(initial_guess, float).reshape(-1)
         cold = U is None or not np.all(np.isfinite(U))
         if cold:
-            # The cheaper of holding u_prev and the break-away guess.
-            guesses = [self.feasible_commands(g, u_prev) for g in
-                       (np.tile(u_prev, N), self.breakaway_guess(X0, goal))]
+            # The cheapest of holding u_prev and two break-away guesses: towards the goal,
+            # and along each axis at full tilt (a rough axis needs its own friction angle).
+            e = np.asarray(goal) - X0[0:2]
+            guesses = [self.feasible_commands(g, u_prev) for g in (
+                np.tile(u_prev, N), self.breakaway_guess(X0, goal),
+                self.breakaway_guess(X0, X0[0:2] + np.sign(e)))]
             U = min(guesses, key=lambda g: self._evaluate(g, False, False)[0])
         else:
             U = self.feasible_commands(U, u_prev)
@@ -614,14 +622,15 @@ class TrayTiltMpc(LeafSystem):
             start_U = self.feasible_commands(
                 self.breakaway_guess(X0, goal, self.shifted_guess(U, 0), axes), u_prev)
             U2, success2, text2, limited2, _ = self._run_ipopt(
-                start_U, self._breakaway_solver_options, c.cold_start_rounds)
+                start_U, self._breakaway_solver_options, c.breakaway_rounds)
             outcome = "lost"
             if (success2 or limited2) and self._evaluate(U2, False, False)[0] < best:
                 U, success, status_text, limited, outcome = U2, True, text2, False, "won"
         # Ipopt meets linear constraints to its tolerance (~1e-8 here): clip to exact bounds.
         U = self.feasible_commands(U, u_prev)
-        X = self._rollout.rollout(X0, U.reshape(N, NUM_INPUTS), params)
-        cost = self._evaluate(U, False, False)[0] if success else math.nan
+        cost = self._evaluate(U, False, False)[0]
+        X = self._cache_X
+        cost = cost if success else math.nan
         return MpcSolution(
             success=success, solver_status=status_text, X=X, U=U.reshape(N, NUM_INPUTS).copy(),
             decision_variables=U.copy(), cost=cost,
@@ -650,12 +659,15 @@ class TrayTiltMpc(LeafSystem):
         return U, success, status_text, limited, run
 
     def stuck_axes(self, X0, goal) -> np.ndarray:
-        """Which of x, y hold the object off the goal: slower than ``breakaway_max_speed``
-        along the axis and farther than ``breakaway_min_error`` from the goal along it."""
+        """Which of x, y hold the object off the goal: the object is slower than
+        ``breakaway_max_speed`` and farther than ``breakaway_min_error`` from the goal along
+        the axis."""
         c = self._config
         X0 = np.asarray(X0, float)
         e = np.asarray(goal, float) - X0[0:2]
-        return (np.abs(X0[2:4]) < c.breakaway_max_speed) & (np.abs(e) > c.breakaway_min_error)
+        if np.hypot(*X0[2:4]) >= c.breakaway_max_speed:
+            return np.zeros(2, bool)
+        return np.abs(e) > c.breakaway_min_error
 
     def breakaway_guess(self, X0, goal, base=None, axes=(True, True)) -> np.ndarray:
         """Commands (flat U): ``base`` (default: level) plus a tilt of ``breakaway_tilt``
