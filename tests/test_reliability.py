@@ -13,6 +13,7 @@ from dart_drake.closed_loop import MakeClosedLoop
 from dart_drake.episode import EpisodeLog, EpisodeMonitor, episode_summary, run_episode
 from dart_drake.metrics import settling_time
 from dart_drake.scenario import LoadScenario
+from dart_drake.systems import impedance_qp as qp
 from dart_drake.systems.faults import FaultInjectingTrayTiltMpc, MpcFaultConfig
 from dart_drake.systems.goal_schedule import GoalSchedule, goal_at
 from dart_drake.systems.mpc import STATUS_FALLBACK, STATUS_OK, STATUS_SAFE
@@ -137,10 +138,10 @@ def test_failed_qp_holds_gravity_and_recovers(monkeypatch):
                         lambda *args: (np.ones(14), -np.ones(14)))
     tau, status = step(x, [0.1, 0.0])
     np.testing.assert_allclose(tau, gravity, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(status[[0, 2, 3]], [1, 1, 2])
+    np.testing.assert_array_equal(status[[0, 2, 3]], [qp.STATUS_SAFE, 1, 2])
     monkeypatch.setattr(dut, "_kinematic_box", box)
     tau, status = step(x, [0.1, 0.0])
-    np.testing.assert_array_equal(status[[0, 2, 3]], [0, 1, 3])
+    np.testing.assert_array_equal(status[[0, 2, 3]], [qp.STATUS_OK, 1, 3])
     assert np.abs(tau - gravity).max() > 0.1
 
 
