@@ -74,7 +74,9 @@ class TrayTiltMpcConfig:
         Q_tilt: Weight on the realised roll and pitch, 1/rad^2 (0 = unpenalised).
         Q_tilt_rate: Weight on the realised tilt rates, s^2/rad^2.
         Q_N_scale: Terminal weight Q_N = Q_N_scale Q.
-        QR_u: Weight on the command u_k, 1/rad^2.
+        QR_u: Weight on the command u_k, 1/rad^2. The paper's 0.2 makes a break-away pulse
+            too dear for an object stiction holds 2-3 mm from its goal; 0.05 halves the
+            median error left on rough objects (docs/mpc.md).
         QR_du: Weight on du_k = u_k - u_{k-1} (du_0 = u_0 - u_prev), 1/rad^2.
         u_max: Bound on |roll_cmd| and |pitch_cmd|, rad.
         du_max: Bound on each component of du_k, rad per MPC step.
@@ -104,9 +106,9 @@ class TrayTiltMpcConfig:
             while its axis sticks counts), the update also solves from the warm plan plus a
             break-away pulse (``breakaway_tilt`` towards the goal along the stuck axes for
             ``breakaway_steps`` knots; at most ``breakaway_max_iter`` Ipopt iterations per
-            round) and keeps the cheaper plan. A pulse that lost is not retried before the
-            object has moved by more than ``breakaway_min_error`` / 2 and
-            ``breakaway_cooldown`` s have passed.
+            round) and keeps the cheaper plan. No pulse is tried again before the object
+            has moved by more than ``breakaway_min_error`` / 2 and ``breakaway_cooldown`` s
+            have passed.
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
@@ -146,7 +148,7 @@ class TrayTiltMpcConfig:
     Q_tilt: float = 0.0
     Q_tilt_rate: float = 0.0
     Q_N_scale: float = 1.0
-    QR_u: float = 0.2
+    QR_u: float = 0.05
     QR_du: float = 0.2
     u_max: float = 0.6
     du_max: float = 0.12
@@ -296,7 +298,7 @@ class TrayTiltMpc(LeafSystem):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
         successful solve (replayed, shifted, on failures), [flag, U] of the last usable
         iterate (the next warm start) and [flag, x, y, t] of where and when a break-away
-        pulse last lost (``TrayTiltMpcConfig.breakaway``).
+        pulse was last tried (``TrayTiltMpcConfig.breakaway``).
 
     Failure handling: a solver failure (including the time cap) or a non-finite input (the
     solver is then not called) gives status 1 and the command of the last successful plan
@@ -357,7 +359,7 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [flag, x, y, t]: where and when a break-away pulse last lost.
+        # [flag, x, y, t]: where and when a break-away pulse was last tried.
         self._breakaway_index = self.DeclareDiscreteState(4)
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
@@ -722,7 +724,11 @@ class TrayTiltMpc(LeafSystem):
                 or context.get_time() - lost[3] < c.breakaway_cooldown))
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
                                   breakaway=try_breakaway)
-            if solution.breakaway == "lost":
+            if solution.breakaway:
+                # Won or lost, a pulse is not repeated until the object has moved: one that
+                # won in the model but did not move the object would otherwise be replayed
+                # at every update (measured: 2.7 rad/s of command chatter, mu 0.2 cube
+                # planned with mu 0.1).
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, X0[0:2], context.get_time()])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations

@@ -1,16 +1,15 @@
-"""Compiles symbolic Expressions into one vectorised numpy function.
+"""Compiles symbolic Expressions into generated Python: vectorised numpy, or inlined floats.
 
 `NumpyFunction(outputs, inputs)` walks Drake ``symbolic.Expression`` trees once, merges equal
 subexpressions (hash-consing on the node structure; pydrake Expressions are not hashable) and
-generates the Python source of one function that evaluates every output on numpy arrays, so a
-whole batch of points costs one numpy operation per unique node. `TrayTiltMpc` uses it for the
-object model's continuous dynamics: Drake evaluates a symbolic constraint point by point by
-walking its expression tree (and the tree of its symbolic Jacobian), ~30 us per small
-constraint, while one compiled call on a batch of 500 points costs ~0.1 ms.
+generates the source of one function that evaluates every output on numpy arrays, so a batch
+of points costs one numpy operation per unique node (`ShootingRollout` evaluates the
+dynamics' Jacobian at every integrator stage in one call). `NumpyFunction.inline` hands the
+same statements to other generated code (the rollout's step function runs them on floats,
+with `ScalarMath` as ``np``: on one point a float operation is far cheaper than a numpy call).
 
 Only the Expression kinds the object models use (and a few more) are supported; any other
-kind raises `NotImplementedError` naming it, so a caller can fall back to Drake's own
-evaluation.
+kind raises `NotImplementedError` naming it.
 """
 
 import math
@@ -65,7 +64,6 @@ class NumpyFunction:
         self._function = namespace["_compiled"]
         self.num_inputs = len(self._inputs)
         self.num_outputs = len(results)
-        self._scalar_function = None
 
     @property
     def num_operations(self) -> int:
@@ -89,28 +87,6 @@ class NumpyFunction:
             out = np.empty((self.num_outputs, z.shape[1]))
         self._function(z, out)
         return out
-
-    def scalar_function(self):
-        """The same outputs as a plain-Python function of one point, for sequential work
-        (an MPC rollout): ``g(z, out)`` fills the list ``out`` from the sequence ``z``.
-
-        It runs the generated source with ``math`` in place of numpy: on one point a float
-        operation costs ~40 ns where a numpy call costs ~1 us. A domain or overflow error
-        (``math`` raises where numpy returns nan or inf) fills ``out`` with nan.
-        """
-        if self._scalar_function is None:
-            namespace = {"np": ScalarMath, "inf": math.inf, "nan": math.nan}
-            exec(compile(self.source, "<NumpyFunction scalar>", "exec"), namespace)  # noqa: S102
-            compiled, n = namespace["_compiled"], self.num_outputs
-
-            def evaluate(z, out):
-                try:
-                    compiled(z, out)
-                except (ValueError, OverflowError, ZeroDivisionError):
-                    out[:n] = [math.nan] * n
-
-            self._scalar_function = evaluate
-        return self._scalar_function
 
     def inline(self, inputs, prefix: str) -> tuple[list, list]:
         """The generated statements with the inputs renamed, for pasting into other
