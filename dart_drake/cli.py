@@ -454,7 +454,14 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from dart_drake.evaluation.report import build_report
+    from dart_drake.evaluation.report import build_report, check_report
+    if args.check:
+        problems = check_report(Path(args.dir))
+        for line in problems:
+            print(line, file=sys.stderr)
+        if not problems:
+            print(f"{args.dir}: table.md and table.csv match the episode files")
+        return 1 if problems else 0
     for f in build_report(Path(args.dir)):
         print(f"wrote {f}")
     return 0
@@ -737,6 +744,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", formatter_class=_Formatter,
                         help="rebuild a sweep's table and figures from its episode files")
     rp.add_argument("dir", metavar="DIR", help="the sweep directory")
+    rp.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 if the committed table.md or table.csv "
+                         "differs from what the episode files give")
     rp.set_defaults(func=cmd_report)
     return parser
 

@@ -250,3 +250,23 @@ def test_fig3_bands_put_full_and_thinned_logs_on_one_time_grid():
     np.testing.assert_allclose(rows[0, :11], 0.1 * grid[:11], atol=1e-6)
     assert np.all(np.isnan(rows[0, 11:]))  # the first episode ended (dropped) at 1 s
     np.testing.assert_allclose(rows[1], 0.05 * grid, atol=1e-6)
+
+
+def test_method_summary_counts_lost_episodes_as_infinite_error():
+    from dart_drake.evaluation.report import method_summary
+    rows = [
+        {"method": "pmpc", "status": "ok", "steady_state_error_m": 0.001, "final_error_m": 0.001,
+         "settling_time_5mm_s": 0.8, "steady_command_rate_rms": 1e-6},
+        {"method": "pmpc", "status": "ok", "steady_state_error_m": 0.003, "final_error_m": 0.012,
+         "settling_time_5mm_s": None, "steady_command_rate_rms": 0.5},
+        {"method": "pmpc", "status": "dropped", "steady_state_error_m": 0.0005,
+         "final_error_m": 0.0005, "settling_time_5mm_s": 0.5},
+        {"method": "rmpc", "status": "ok", "steady_state_error_m": 0.002, "final_error_m": 0.002,
+         "settling_time_5mm_s": 2.0},
+    ]
+    out = method_summary(rows)
+    assert out["pmpc"] == {"episodes": 3, "kept": 2, "success": 1, "ess_median_mm": 3.0,
+                           "ess_within_2mm": 1, "settling_5mm_median_s": math.inf,
+                           "settling_5mm_within_2s": 1, "steady_command_rate_max": 0.5}
+    assert out["rmpc"]["ess_within_2mm"] == 1 and out["rmpc"]["settling_5mm_within_2s"] == 1
+    assert math.isnan(out["rmpc"]["steady_command_rate_max"])

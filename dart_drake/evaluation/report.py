@@ -22,6 +22,7 @@ shape, otherwise the shape's configuration with the most episodes (named in the 
 
 import csv
 import dataclasses as dc
+import io
 import math
 import warnings
 from pathlib import Path
@@ -183,6 +184,14 @@ def _provenance(summaries) -> str:
 def write_table(out_dir, summaries) -> list[Path]:
     """Writes ``table.md`` and ``table.csv``; returns their paths."""
     out_dir = Path(out_dir)
+    paths = [out_dir / "table.md", out_dir / "table.csv"]
+    for path, text in zip(paths, render_table(summaries), strict=True):
+        path.write_text(text, newline="")
+    return paths
+
+
+def render_table(summaries) -> tuple[str, str]:
+    """The text of ``table.md`` and of ``table.csv`` for `summaries`."""
     cells = aggregate(summaries)
     keys = configurations(summaries)
     methods = _methods(cells)
@@ -209,16 +218,26 @@ def write_table(out_dir, summaries) -> list[Path]:
     for key in keys:
         lines.append("| " + " | ".join(_row_label(key) + [_success(cells[key].get(m))
                                                           for m in methods]) + " |")
-    md = out_dir / "table.md"
-    md.write_text("\n".join(lines) + "\n")
+    lines += ["", "## Per method, all configurations", "",
+              ("Lost or failed episodes count as an infinite error and as never inside 5 mm; "
+               "the steady command rate is the largest over the episodes."), "",
+              "| Method | Episodes | Kept on tray | Success | Median e_ss (mm) | "
+              "e_ss <= 2 mm | Median time into 5 mm (s) | Into 5 mm within 2 s | "
+              "Max steady command rate (rad/s) |", "|" + "---|" * 9]
+    for m, row in method_summary(summaries).items():
+        lines.append(
+            f"| {m.upper()} | {row['episodes']} | {row['kept']} | {row['success']} | "
+            f"{row['ess_median_mm']:.2f} | {row['ess_within_2mm']} | "
+            f"{row['settling_5mm_median_s']:.2f} | {row['settling_5mm_within_2s']} | "
+            f"{_number(row['steady_command_rate_max'], '.3g')} |")
+    md = "\n".join(lines) + "\n"
 
-    csv_path = out_dir / "table.csv"
     fields = ["object", "mass_kg", "friction"]
     for m in methods:
         for name, *_ in METRICS:
             fields += [f"{m}_{name}_{s}" for s in ("mean", "std", "n", "paper")]
         fields += [f"{m}_success_rate", f"{m}_episodes", f"{m}_errors"]
-    with open(csv_path, "w", newline="") as f:
+    with io.StringIO(newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         for key in keys:
@@ -238,7 +257,42 @@ def write_table(out_dir, summaries) -> list[Path]:
                 row[f"{m}_episodes"] = cell.finished if cell else 0
                 row[f"{m}_errors"] = cell.errors if cell else 0
             writer.writerow(row)
-    return [md, csv_path]
+        return md, f.getvalue()
+
+
+def _number(value: float, fmt: str) -> str:
+    return NA if math.isnan(value) else format(value, fmt)
+
+
+def method_summary(summaries) -> dict:
+    """Per method over every episode of the sweep (errors included): episodes, kept on the
+    tray (status ok), success (final error <= 1 cm), the median steady-state error in mm and
+    the median time into 5 mm in s (a lost episode counts as infinite, one never inside
+    5 mm too), how many are within 2 mm / inside 5 mm within 2 s, and the largest steady
+    command rate (rad/s)."""
+    out = {}
+    found = {s.get("method", "") for s in summaries}
+    for m in [m for m in METHODS if m in found] + sorted(found - set(METHODS)):
+        rows = [s for s in summaries if s.get("method") == m]
+        kept = [s.get("status") == "ok" for s in rows]
+        ess = np.array([1e3 * s["steady_state_error_m"]
+                        if k and s.get("steady_state_error_m") is not None else np.inf
+                        for s, k in zip(rows, kept)])
+        t5 = np.array([s["settling_time_5mm_s"]
+                       if k and s.get("settling_time_5mm_s") is not None else np.inf
+                       for s, k in zip(rows, kept)])
+        rates = [s["steady_command_rate_rms"] for s in rows
+                 if s.get("steady_command_rate_rms") is not None]
+        out[m] = {"episodes": len(rows), "kept": int(sum(kept)),
+                  "success": int(sum(bool(k and s.get("final_error_m") is not None
+                                          and s["final_error_m"] <= 0.01)
+                                     for s, k in zip(rows, kept))),
+                  "ess_median_mm": float(np.median(ess)) if len(ess) else math.nan,
+                  "ess_within_2mm": int(np.sum(ess <= 2.0)),
+                  "settling_5mm_median_s": float(np.median(t5)) if len(t5) else math.nan,
+                  "settling_5mm_within_2s": int(np.sum(t5 <= 2.0)),
+                  "steady_command_rate_max": float(max(rates)) if rates else math.nan}
+    return out
 
 
 # ------------------------------------------------------------------------------ figures
@@ -463,6 +517,38 @@ def plot_overviews(out_dir, summaries) -> list[Path]:
         fig.savefig(paths[-1], dpi=120)
         plt.close(fig)
     return paths
+
+
+def check_report(out_dir) -> list[str]:
+    """Which committed tables of `out_dir` differ from what its episode files give now.
+
+    Returns one line per file that is missing or differs (empty when all match); writes
+    nothing. The sweep directories under ``docs/`` are checked by the tests with this.
+
+    Raises:
+        ConfigError: `out_dir` has no episode files.
+    """
+    out_dir = Path(out_dir)
+    summaries = load_summaries(out_dir)
+    if not summaries:
+        raise ConfigError(f"no episode results in {str(out_dir / 'episodes')!r}")
+    problems = []
+    for name, text in zip(("table.md", "table.csv"), render_table(summaries), strict=True):
+        path = out_dir / name
+        if not path.is_file():
+            problems.append(f"{path}: missing (run `dart-drake report {out_dir}`)")
+        elif (committed := _read_exact(path)) != text:
+            old, new = committed.splitlines(), text.splitlines()
+            first = next((i for i, (a, b) in enumerate(zip(old, new)) if a != b),
+                         min(len(old), len(new)))
+            problems.append(f"{path}: line {first + 1} differs from what the episode files "
+                            f"give (run `dart-drake report {out_dir}`)")
+    return problems
+
+
+def _read_exact(path: Path) -> str:
+    with open(path, newline="") as f:
+        return f.read()
 
 
 def build_report(out_dir) -> list[Path]:

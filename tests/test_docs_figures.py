@@ -1,0 +1,64 @@
+"""The figures committed under docs/ are what the project's commands print from the committed
+data: each sweep's table is what `dart-drake report` gives from its episode files, and the
+figures docs/mpc.md quotes are the ones in the files it names."""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from dart_drake.cli import main
+from dart_drake.evaluation.report import check_report
+
+ROOT = Path(__file__).resolve().parent.parent
+SWEEPS = sorted(p.parent for p in (ROOT / "docs").rglob("table.md")
+                if (p.parent / "episodes").is_dir())
+
+
+def test_docs_hold_the_committed_sweeps():
+    names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
+    assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_tanh",
+            "docs/mpc/precision_qru02"} <= names
+
+
+@pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_committed_sweep_table_is_what_its_episode_files_give(sweep):
+    assert check_report(sweep) == []
+
+
+def test_report_check_fails_on_an_edited_table(tmp_path, capsys):
+    sweep = ROOT / "docs" / "mpc" / "precision"
+    copy = tmp_path / "sweep"
+    (copy / "episodes").mkdir(parents=True)
+    for f in (sweep / "episodes").glob("*.json"):
+        (copy / "episodes" / f.name).write_text(f.read_text())
+    for name in ("table.md", "table.csv"):
+        (copy / name).write_bytes((sweep / name).read_bytes())
+    assert main(["report", str(copy), "--check"]) == 0
+    md = (copy / "table.md").read_text()
+    (copy / "table.md").write_text(md.replace("| PMPC | 24 | 24 |", "| PMPC | 24 | 23 |"))
+    assert main(["report", str(copy), "--check"]) == 1
+    err = capsys.readouterr().err
+    assert "table.md: line" in err and "table.csv" not in err
+    assert not (copy / "figures").exists()  # --check writes nothing
+
+
+def _method_rows(table_md: Path) -> list[str]:
+    text = table_md.read_text()
+    section = text[text.index("## Per method, all configurations"):]
+    return [line for line in section.splitlines() if line.startswith("| PMPC")]
+
+
+def test_docs_mpc_quotes_the_committed_sweeps_and_benchmark():
+    doc = (ROOT / "docs" / "mpc.md").read_text()
+    for name in ("precision", "precision_tanh", "precision_qru02"):
+        rows = _method_rows(ROOT / "docs" / "mpc" / name / "table.md")
+        assert rows and all(row in doc for row in rows), name
+    bench = json.loads((ROOT / "docs" / "mpc" / "bench_mpc_dual_arm.json").read_text())
+    quoted = re.findall(r"`(\w+)` = ([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
+    assert len(quoted) >= 8
+    for key, text in quoted:
+        value = bench[key]
+        mantissa = text.lstrip("-+").split("e")[0].replace(".", "").lstrip("0")
+        assert float(f"{value:.{max(len(mantissa), 1)}g}") == pytest.approx(float(text)), key
