@@ -47,17 +47,29 @@ def test_report_check_fails_on_an_edited_table(tmp_path, capsys):
 def _method_rows(table_md: Path) -> list[str]:
     text = table_md.read_text()
     section = text[text.index("## Per method, all configurations"):]
-    return [line for line in section.splitlines() if line.startswith("| PMPC")]
+    return [line for line in section.splitlines()
+            if line.startswith(("| PMPC", "| RMPC", "| LMPC"))]
 
 
-def test_docs_mpc_quotes_the_committed_sweeps_and_benchmark():
-    doc = (ROOT / "docs" / "mpc.md").read_text()
-    for name in ("precision", "precision_tanh", "precision_qru02"):
-        rows = _method_rows(ROOT / "docs" / "mpc" / name / "table.md")
-        assert rows and all(row in doc for row in rows), name
+def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
+    return re.findall(r"`(\w+)` =\s+([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
+
+
+@pytest.mark.parametrize("doc, sweeps, min_quoted", [
+    ("docs/mpc.md", ["docs/mpc/precision", "docs/mpc/precision_tanh",
+                     "docs/mpc/precision_qru02"], 8),
+    ("README.md", ["docs/mpc/precision", "docs/results/sweep"], 4),
+])
+def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
+    """Each per-method row of the named sweeps appears verbatim, and each `key` = value
+    figure is the committed `bench mpc` JSON's, to the digits quoted."""
+    doc = (ROOT / doc).read_text()
+    for sweep in sweeps:
+        rows = _method_rows(ROOT / sweep / "table.md")
+        assert rows and all(row in doc for row in rows), sweep
     bench = json.loads((ROOT / "docs" / "mpc" / "bench_mpc_dual_arm.json").read_text())
-    quoted = re.findall(r"`(\w+)` = ([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
-    assert len(quoted) >= 8
+    quoted = _quoted_bench_figures(doc)
+    assert len(quoted) >= min_quoted
     for key, text in quoted:
         value = bench[key]
         mantissa = text.lstrip("-+").split("e")[0].replace(".", "").lstrip("0")
