@@ -438,6 +438,32 @@ class TestLeafSystem:
         np.testing.assert_allclose(out("tilt_command"), second.U[0], atol=1e-12)
         np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 0, 2])
 
+    def test_breakaway_is_not_repeated_until_the_object_moves_or_the_goal_changes(self):
+        """The object held 6 mm short (the input fixed: it never moves): the first warm
+        update tries a pulse and records it (the last state group: flag, x, y, t, goal);
+        the next ones do not try again; a new goal is tried at once."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2), config_for_tests())
+        period = mpc.config.resolved_period()
+        context = mpc.CreateDefaultContext()
+        X0 = np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        mpc.GetInputPort("object_state").FixValue(context, X0)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        record = lambda: context.get_discrete_state(  # noqa: E731
+            context.num_discrete_state_groups() - 1).get_value().copy()
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(0.5 * period)  # cold: its guesses include the pulses
+        np.testing.assert_array_equal(record(), np.zeros(6))
+        simulator.AdvanceTo(1.5 * period)  # warm, stuck: a pulse is tried
+        np.testing.assert_allclose(record(), np.r_[1.0, X0[0:2], period, GOAL], atol=1e-12)
+        simulator.AdvanceTo(mpc.config.breakaway_cooldown + 2.5 * period)
+        np.testing.assert_allclose(record()[3], period, atol=1e-12)  # not tried again
+        goal = np.array([0.094, 0.05])
+        mpc.GetInputPort("goal").FixValue(context, goal)
+        t = context.get_time()
+        simulator.AdvanceTo(t + period)
+        np.testing.assert_allclose(record(), np.r_[1.0, X0[0:2], np.ceil(t / period - 1e-9)
+                                                   * period, goal], atol=1e-9)
+
     def test_failures_fall_back_then_level_the_tray(self):
         config = config_for_tests(max_consecutive_failures=3)
         mpc = TrayTiltMpc(make_model("cube"), config)

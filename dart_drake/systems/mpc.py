@@ -108,7 +108,7 @@ class TrayTiltMpcConfig:
             ``breakaway_steps`` knots; at most ``breakaway_max_iter`` Ipopt iterations per
             round) and keeps the cheaper plan. No pulse is tried again before the object
             has moved by more than ``breakaway_min_error`` / 2 and ``breakaway_cooldown`` s
-            have passed.
+            have passed, unless the goal has moved by that much.
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
@@ -297,8 +297,8 @@ class TrayTiltMpc(LeafSystem):
     State (discrete, updated every ``config.period`` s from t = 0):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
         successful solve (replayed, shifted, on failures), [flag, U] of the last usable
-        iterate (the next warm start) and [flag, x, y, t] of where and when a break-away
-        pulse was last tried (``TrayTiltMpcConfig.breakaway``).
+        iterate (the next warm start) and [flag, x, y, t, goal x, goal y] of where, when and
+        towards which goal a break-away pulse was last tried (``TrayTiltMpcConfig.breakaway``).
 
     Failure handling: a solver failure (including the time cap) or a non-finite input (the
     solver is then not called) gives status 1 and the command of the last successful plan
@@ -359,8 +359,9 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [flag, x, y, t]: where and when a break-away pulse was last tried.
-        self._breakaway_index = self.DeclareDiscreteState(4)
+        # [flag, x, y, t, goal x, goal y]: where, when and towards which goal a break-away
+        # pulse was last tried.
+        self._breakaway_index = self.DeclareDiscreteState(6)
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
         self.DeclareStateOutputPort("status", self._status_index)
@@ -719,18 +720,21 @@ class TrayTiltMpc(LeafSystem):
         if inputs_finite:
             guess = self.shifted_guess(warm[1:], self._shift) if warm[0] > 0.5 else None
             lost = np.array(context.get_discrete_state(self._breakaway_index).get_value())
-            try_breakaway = c.breakaway and not (lost[0] > 0.5 and (
-                np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
-                or context.get_time() - lost[3] < c.breakaway_cooldown))
+            try_breakaway = c.breakaway and not (
+                lost[0] > 0.5
+                and np.hypot(*(goal - lost[4:6])) <= 0.5 * c.breakaway_min_error
+                and (np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
+                     or context.get_time() - lost[3] < c.breakaway_cooldown))
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
                                   breakaway=try_breakaway)
             if solution.breakaway:
-                # Won or lost, a pulse is not repeated until the object has moved: one that
-                # won in the model but did not move the object would otherwise be replayed
-                # at every update (measured: 2.7 rad/s of command chatter, mu 0.2 cube
-                # planned with mu 0.1).
+                # Won or lost, a pulse is not repeated until the object has moved or the
+                # goal has changed: one that won in the model but did not move the object
+                # would otherwise be replayed at every update (measured: 2.7 rad/s of
+                # command chatter, mu 0.2 cube planned with mu 0.1); one lost near the old
+                # goal must not keep the object stuck when a new goal is set.
                 discrete_state.set_value(self._breakaway_index,
-                                         np.r_[1.0, X0[0:2], context.get_time()])
+                                         np.r_[1.0, X0[0:2], context.get_time(), goal])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
