@@ -24,7 +24,7 @@ from dart_drake.grid import (
     GOALS_PER_CONFIGURATION,
     MASSES,
 )
-from dart_drake.names import METHODS, SHAPES, STATIONS
+from dart_drake.names import METHODS, PROTOCOLS, SHAPES, STATIONS
 from dart_drake.scenario import ConfigError
 
 DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to a goal, with a "
@@ -32,9 +32,14 @@ DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to 
                "FILE|PRESET, then --scenario-text YAML overlays, then friendly flags (--object, "
                "--mass, ...); `dart-drake scenario show` prints the result. Bad input: one "
                "line naming the field and value, exit status 2.")
-METHOD_HELP = ("pmpc: MPC on the physics model; rmpc: plus a residual learnt online by "
-               "recursive least squares; lmpc: plus parameters adapted by the trained PPO "
+METHOD_HELP = ("pmpc: MPC on the physics model; pmpc_nominal: the same on the nominal model "
+               "(model.nominal_friction), not adapted; rmpc: plus a residual learnt online "
+               "by recursive least squares; lmpc: plus parameters adapted by the trained PPO "
                "policy (--policy)")
+PROTOCOL_HELP = ("given: every method's model has the object's parameters (as the "
+                 "scenario's model block sets them); paper: the paper's protocol, rmpc and "
+                 "lmpc start from the nominal model as pmpc_nominal does (default: the "
+                 "scenario's model.protocol)")
 EPILOG = """\
 examples:
   dart-drake run                                    the default episode -> results/run
@@ -155,6 +160,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, *, friendly: bool = False,
               help="dual_arm: two xArm7s holding the tray, the impedance QP turning the "
                    "tilt into torques (~1x real time); gimbal: the tray on a pitch-roll "
                    f"joint pair (fast) ({station_text})")
+    _argument(g, "--protocol", choices=PROTOCOLS, metavar="PROTOCOL", help=PROTOCOL_HELP)
     if not friendly:
         return
     _argument(g, "--object", choices=SHAPES,
@@ -192,6 +198,8 @@ def _flag_overlay(args, station_default: str | None = None) -> dict:
         station = station_default
     if station is not None:
         overlay["station"] = station
+    if getattr(args, "protocol", None) is not None:
+        overlay["model"] = {"protocol": args.protocol}
     for flag, key in (("object", "shape"), ("mass", "mass"), ("friction", "friction")):
         value = getattr(args, flag, None)
         if value is not None:
@@ -440,6 +448,9 @@ def cmd_sweep(args) -> int:
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
     config.validate()
+    if args.protocol:
+        args.scenario_text = [*(args.scenario_text or []),
+                              f"{{model: {{protocol: {args.protocol}}}}}"]
     if args.scenario_text:
         from dart_drake.scenario import LoadScenario
         scenario = LoadScenario(args.scenario, scenario_text=args.scenario_text)
@@ -555,8 +566,8 @@ def _add_bench(sub) -> None:
                               "noise, delay, a push, model errors and goal sequences")
     _add_scenario_args(p, station_default="gimbal")
     p.add_argument("--methods", nargs="+", choices=METHODS, metavar="METHOD",
-                   help="some of pmpc rmpc lmpc (default: all; lmpc is n/a without a "
-                        "policy)")
+                   help="some of pmpc pmpc_nominal rmpc lmpc (default: pmpc rmpc lmpc; "
+                        "lmpc is n/a without a policy)")
     p.add_argument("--conditions", metavar="A,B,...",
                    help="comma-separated conditions (default: all; long_run only on "
                         "dual_arm)")
@@ -703,7 +714,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", formatter_class=_Formatter,
                         help="the paper's evaluation: methods x configurations x goals, "
                              "resumable, then the report")
-    sw.add_argument("--methods", metavar="A,B", help="comma-separated, default pmpc,rmpc,lmpc")
+    sw.add_argument("--methods", metavar="A,B",
+                    help=f"comma-separated, default {','.join(METHODS)}; {METHOD_HELP}")
+    sw.add_argument("--protocol", choices=PROTOCOLS, metavar="PROTOCOL", help=PROTOCOL_HELP)
     sw.add_argument("--objects", metavar="A,B",
                     help="comma-separated, default cube,cylinder,sphere (the paper's sizes)")
     sw.add_argument("--masses", metavar="KG,KG", help="comma-separated kg, default "

@@ -62,7 +62,8 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
 
     Args:
         scenario: the scenario (validated here).
-        method: "pmpc" | "rmpc" | "lmpc".
+        method: one of `dart_drake.names.METHODS` ("pmpc", "pmpc_nominal", "rmpc",
+            "lmpc"); which model each starts from: `controllers.nominal_model_config`.
         meshcat: optional Meshcat for visualization.
         policy: LMPC only: a policy file path (default: the shipped policy).
         external_action: LMPC only: the adapter takes its action from an exported
@@ -116,7 +117,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     builder.Connect(goal.get_output_port(0), mpc.GetInputPort("goal"))
     builder.Connect(mpc.GetOutputPort("tilt_command"), station.GetInputPort("tilt_command"))
 
-    if method == "pmpc":
+    if method in ("pmpc", "pmpc_nominal"):
         source = builder.AddNamedSystem(
             "nominal_parameters", ConstantVectorSource(model.nominal_parameters()))
         builder.Connect(source.get_output_port(0), mpc.GetInputPort("parameters"))

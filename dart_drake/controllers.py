@@ -30,14 +30,26 @@ def estimate_is_inexact(scenario: Scenario) -> bool:
     return e.position_noise > 0 or e.velocity_noise > 0 or e.delay_steps > 0
 
 
-def nominal_model_config(scenario: Scenario):
-    """The MPC's physics model configuration: the object's spec with the scenario's model
-    settings and mismatch factors applied (``scenario.model``)."""
+def starts_from_nominal(scenario: Scenario, method: str) -> bool:
+    """Whether `method`'s model starts from ``model.nominal_friction`` rather than the
+    object's friction: pmpc_nominal always, rmpc and lmpc under the "paper" protocol."""
+    return method == "pmpc_nominal" or (scenario.model.protocol == "paper"
+                                        and method in ("rmpc", "lmpc"))
+
+
+def nominal_model_config(scenario: Scenario, method: str = "pmpc"):
+    """`method`'s physics model configuration: the object's spec with the scenario's model
+    settings and mismatch factors applied (``scenario.model``); the friction is
+    ``model.nominal_friction`` where `starts_from_nominal`, else ``model.friction`` if set,
+    else the object's (times ``model.friction_scale`` in every case)."""
     obj = scenario.object
     m = scenario.model
     fields = {f.name for f in dc.fields(PhysicsModelConfig)}
     base = {k: v for k, v in dc.asdict(m).items() if k in fields}
-    friction = obj.friction if m.friction is None else m.friction
+    if starts_from_nominal(scenario, method):
+        friction = m.nominal_friction
+    else:
+        friction = obj.friction if m.friction is None else m.friction
     base.update(shape=obj.shape, mass=obj.mass * m.mass_scale,
                 friction=friction * m.friction_scale,
                 tray_half_thickness=scenario.tray.top_height())
@@ -73,13 +85,16 @@ def mpc_config(scenario: Scenario):
 
 def MakeMpcModel(scenario: Scenario, method: str):
     """The object model the MPC optimizes over, for `method`."""
-    nominal = PhysicsObjectTrayModel(nominal_model_config(scenario))
-    if method == "pmpc":
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    nominal = PhysicsObjectTrayModel(nominal_model_config(scenario, method))
+    if method in ("pmpc", "pmpc_nominal"):
         return nominal
     if method == "rmpc":
         if scenario.rls_model.friction_law:
             nominal = PhysicsObjectTrayModel(dc.replace(
-                nominal_model_config(scenario), friction_law=scenario.rls_model.friction_law))
+                nominal_model_config(scenario, method),
+                friction_law=scenario.rls_model.friction_law))
         # The nominal part is fixed inside the residual model, so it gets the friction
         # smoothing the MPC step can integrate here, once (the MPC applies
         # parameters_for_step only to the parameter port, i.e. to z). The RLS then learns
@@ -87,6 +102,4 @@ def MakeMpcModel(scenario: Scenario, method: str):
         theta = nominal.parameters_for_step(nominal.nominal_parameters(),
                                             scenario.mpc.time_step, scenario.mpc.integrator)
         return ResidualObjectTrayModel(nominal, scenario.rls_model, nominal_parameters=theta)
-    if method == "lmpc":
-        return LearnedObjectTrayModel(nominal_model_config(scenario), scenario.learned_model)
-    raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
+    return LearnedObjectTrayModel(nominal_model_config(scenario, method), scenario.learned_model)

@@ -20,6 +20,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from dart_drake.closed_loop import ClosedLoop, MakeClosedLoop
+from dart_drake.controllers import nominal_model_config
 from dart_drake.files import json_safe
 from dart_drake.metrics import compute_metrics
 from dart_drake.scenario import (
@@ -322,6 +323,15 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
         weld_gap=take("weld_gap", 2) if dual else np.zeros((n, 0)))
 
 
+def model_record(scenario: Scenario, method: str) -> dict:
+    """What `method`'s MPC model was given of the object (every episode file records it):
+    ``model_protocol``, ``model_friction`` and ``model_mass`` of its physics part
+    (`controllers.nominal_model_config`; for rmpc and lmpc the model they start from)."""
+    config = nominal_model_config(scenario, method)
+    return {"model_protocol": scenario.model.protocol, "model_friction": config.friction,
+            "model_mass": config.mass}
+
+
 def episode_summary(log: EpisodeLog) -> dict:
     """The metrics and run figures `dart-drake run --json` writes.
 
@@ -329,7 +339,8 @@ def episode_summary(log: EpisodeLog) -> dict:
     final goal, over the samples since the goal last changed; with a goal sequence,
     ``goal_segments`` lists each goal's metrics. ``steady_command_rate_rms`` (rad/s) is the
     tilt command's chatter over the same window as e_ss (`metrics.command_rate_rms`). The
-    fault counts are `EpisodeLog.fault_counts`; dual_arm adds ``weld_gap_max_m``.
+    fault counts are `EpisodeLog.fault_counts`; `model_record` says what the MPC's model
+    was given; dual_arm adds ``weld_gap_max_m``.
     """
     summary = {"status": log.status, "reason": log.reason, "method": log.method,
                "station": log.station, "sim_time_s": log.sim_time_s,
@@ -353,6 +364,8 @@ def episode_summary(log: EpisodeLog) -> dict:
     summary["mpc_solve_ms_p99"] = (float(np.percentile(solve_ms, 99)) if len(solve_ms)
                                    else math.nan)
     summary.update(log.fault_counts())
+    if log.scenario_yaml and log.method:
+        summary.update(model_record(LoadScenario(data=log.scenario_yaml), log.method))
     if log.weld_gap.size:
         summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
     return json_safe(summary)

@@ -4,9 +4,17 @@ Plain tuples with no imports, so that the command line's help and choices cost n
 load.
 """
 
-#: The controllers (`MakeClosedLoop`'s ``method``): the MPC on the physics model, plus a
-#: residual learnt online by recursive least squares, plus parameters adapted by a PPO policy.
-METHODS = ("pmpc", "rmpc", "lmpc")
+#: The controllers (`MakeClosedLoop`'s ``method``): the MPC on the physics model; the same
+#: on the nominal model (``model.nominal_friction``) with no adaptation, the baseline that
+#: shows what adaptation buys; plus a residual learnt online by recursive least squares;
+#: plus parameters adapted by a PPO policy.
+METHODS = ("pmpc", "pmpc_nominal", "rmpc", "lmpc")
+
+#: The paper's methods (Table II's columns; the robustness bench's default).
+PAPER_METHODS = ("pmpc", "rmpc", "lmpc")
+
+#: ``NominalModelConfig.protocol``: which methods are given the object's parameters.
+PROTOCOLS = ("given", "paper")
 
 #: ``Scenario.station``: two xArm7s holding the tray, or the tray on a pitch-roll gimbal.
 STATIONS = ("dual_arm", "gimbal")

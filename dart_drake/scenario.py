@@ -26,7 +26,7 @@ from dart_drake.dynamics.learned import LearnedModelConfig
 from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
 from dart_drake.grid import SHAPE_SIZES
-from dart_drake.names import STATIONS
+from dart_drake.names import PROTOCOLS, STATIONS
 from dart_drake.objects import ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.faults import MpcFaultConfig
@@ -120,8 +120,15 @@ class NominalModelConfig:
         friction_scale: the model's friction = scale x the object's true friction.
         mass_scale: the model's mass = scale x the true mass.
         friction: if set, the model's friction coefficient whatever the object's (times
-            friction_scale): an MPC that does not know the object, e.g. LMPC's nominal
-            model and the unadapted PMPC it is compared with.
+            friction_scale), for every method: an MPC that does not know the object, e.g.
+            LMPC's training (`TrainingEnvConfig.nominal_friction`).
+        protocol: "given": every method's model is the one these fields describe; "paper":
+            the paper's protocol: pmpc keeps it (the object's parameters, unless the fields
+            change them), rmpc and lmpc start from ``nominal_friction`` instead, as
+            pmpc_nominal always does (`dart_drake.controllers.nominal_model_config`).
+        nominal_friction: the friction coefficient (times friction_scale) of the nominal
+            model of the methods that are not given the object's: pmpc_nominal, and rmpc
+            and lmpc under the "paper" protocol; LMPC's shipped policy was trained with 0.1.
         servo_natural_frequency: wn of the model's tilt servo (rad/s), fitted to the station.
         servo_damping_ratio: zeta of the model's tilt servo.
         stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction,
@@ -131,6 +138,8 @@ class NominalModelConfig:
     friction_scale: float = 1.0
     mass_scale: float = 1.0
     friction: float | None = None
+    protocol: str = "given"
+    nominal_friction: float = 0.1
     servo_natural_frequency: float = PhysicsModelConfig.servo_natural_frequency
     servo_damping_ratio: float = PhysicsModelConfig.servo_damping_ratio
     stiction_ratio: float = PhysicsModelConfig.stiction_ratio
@@ -270,6 +279,12 @@ class Scenario:
                 np.isfinite(self.model.friction) and self.model.friction >= 0):
             raise ConfigError(f"model.friction must be >= 0 (or unset), "
                               f"got {self.model.friction!r}")
+        if not (np.isfinite(self.model.nominal_friction) and self.model.nominal_friction >= 0):
+            raise ConfigError(f"model.nominal_friction must be >= 0, "
+                              f"got {self.model.nominal_friction!r}")
+        if self.model.protocol not in PROTOCOLS:
+            raise ConfigError(f"model.protocol must be one of {PROTOCOLS}, "
+                              f"got {self.model.protocol!r}")
         if not 0 < self.tilt_shaper.max_tilt < np.pi / 2:
             raise ConfigError(
                 f"tilt_shaper.max_tilt must be in (0, pi/2), got {self.tilt_shaper.max_tilt!r}")

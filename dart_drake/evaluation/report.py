@@ -36,10 +36,10 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
 from dart_drake.files import read_json  # noqa: E402
-from dart_drake.names import METHODS, SHAPES  # noqa: E402
+from dart_drake.names import METHODS, PAPER_METHODS, SHAPES  # noqa: E402
 from dart_drake.scenario import ConfigError, LoadScenario, TrayConfig  # noqa: E402
 
-METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2"}
+METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2", "pmpc_nominal": "C7"}
 # (summary key, title, number format, PaperCell attribute)
 METRICS = (
     ("settling_time_s", "Settling time (s)", "{:.2f}", "settling_time_s"),
@@ -132,9 +132,17 @@ def aggregate(summaries) -> dict:
     return cells
 
 
+def report_methods(summaries) -> list[str]:
+    """The methods the report shows, in `METHODS` order: the paper's three (their columns
+    stay, n/a, when the sweep did not run them), and pmpc_nominal when the sweep ran it."""
+    present = {s.get("method", "") for s in summaries}
+    return ([m for m in METHODS if m in PAPER_METHODS or m in present]
+            + sorted(present - set(METHODS)))
+
+
 def _methods(cells) -> list[str]:
     present = {m for per_method in cells.values() for m in per_method}
-    return list(METHODS) + sorted(present - set(METHODS))
+    return report_methods([{"method": m} for m in present])
 
 
 def _mean_std(cell: CellStats | None, name: str, fmt: str) -> str:
@@ -378,7 +386,7 @@ def plot_fig3(out_dir, summaries) -> Path:
         err_ax, tilt_ax = axes[0, col], axes[1, col]
         err_ax.set_title(_config_title(shape, config))
         drawn = False
-        for method in METHODS:
+        for method in report_methods(summaries):
             logs = [log for s in (_episodes_of(summaries, shape, config, method)
                                   if config else [])
                     if (log := _load_log(out_dir, s)) is not None and len(log.t)]
@@ -412,7 +420,7 @@ def _short_goal(summaries, shape, config):
     """The goal index the most methods finished; among those, the one closest to the
     centre. Returns (index, goal) or None."""
     by_index = {}
-    for method in METHODS:
+    for method in report_methods(summaries):
         for s in _episodes_of(summaries, shape, config, method):
             by_index.setdefault(s["goal_index"], (s["goal"], set()))[1].add(method)
     if not by_index:
@@ -452,7 +460,7 @@ def plot_fig4(out_dir, summaries) -> Path:
             _na(ax)
             continue
         index, goal = choice
-        for method in METHODS:
+        for method in report_methods(summaries):
             match = [s for s in _episodes_of(summaries, shape, config, method)
                      if s["goal_index"] == index]
             log = _load_log(out_dir, match[0]) if match else None
@@ -478,7 +486,8 @@ def plot_overviews(out_dir, summaries) -> list[Path]:
     cells = aggregate(summaries)
     keys = configurations(summaries)
     x = np.arange(len(keys))
-    width = 0.8 / len(METHODS)
+    methods = report_methods(summaries)
+    width = 0.8 / len(methods)
     labels = [f"{k[0]}\n{k[1]:g} kg\nmu {k[2]:g}" for k in keys]
     paths = []
     panels = [(name, title, attr) for name, title, _, attr in METRICS]
@@ -486,8 +495,8 @@ def plot_overviews(out_dir, summaries) -> list[Path]:
     for name, title, attr in panels:
         fig, ax = plt.subplots(figsize=(max(6.0, 0.75 * len(keys) + 2), 4.2))
         any_ours = False
-        for i, method in enumerate(METHODS):
-            offset = (i - (len(METHODS) - 1) / 2) * width
+        for i, method in enumerate(methods):
+            offset = (i - (len(methods) - 1) / 2) * width
             means, stds = np.full(len(keys), np.nan), np.zeros(len(keys))
             for j, key in enumerate(keys):
                 cell = cells[key].get(method)

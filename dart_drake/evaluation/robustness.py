@@ -31,7 +31,7 @@ import numpy as np
 
 from dart_drake.episode import episode_summary, goal_segment_metrics, run_episode
 from dart_drake.metrics import compute_metrics
-from dart_drake.names import METHODS
+from dart_drake.names import METHODS, PAPER_METHODS
 from dart_drake.scenario import ConfigError, DumpScenario, LoadScenario, Scenario
 
 CONDITIONS = ("nominal", "noise_1mm", "delay_20ms", "push", "mass_x0.5", "mass_x1.5",
@@ -168,7 +168,8 @@ def run_robustness(scenario: Scenario, methods=None, conditions=None,
 
     Args:
         scenario: the base scenario.
-        methods: subset of METHODS (default all); lmpc without a policy is reported n/a.
+        methods: subset of METHODS (default the paper's three, `PAPER_METHODS`); lmpc
+            without a policy is reported n/a.
         conditions: subset of CONDITIONS (default `default_conditions(station)`).
         durations: episode lengths (default `RobustnessDurations()`).
         policy: LMPC policy file (default: the shipped one).
@@ -178,7 +179,7 @@ def run_robustness(scenario: Scenario, methods=None, conditions=None,
         {"station", "durations", "rows": [{"condition", "method", ...figures}]}; an n/a
         row has status "n/a" and the reason.
     """
-    methods = tuple(methods or METHODS)
+    methods = tuple(methods or PAPER_METHODS)
     conditions = tuple(conditions or default_conditions(scenario.station))
     for m in methods:
         if m not in METHODS:
