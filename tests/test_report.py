@@ -101,12 +101,19 @@ def test_table_has_means_spreads_success_and_the_paper_column(sweep_dir):
     assert rows[("cube", 1.5, 0.2)]["pmpc_settling_time_s_paper"] == ""  # not in the paper
 
     table = (sweep_dir / "table.md").read_text()
-    assert "| cube | 1 | 0.2 | 2.00 ± 0.82 | 7.43 | n/a | 17.02 | n/a | 2.57 |" in table
+    # mean ± std [95 % bootstrap interval of the mean]: of 1, 2, 3 s, the interval spans
+    # all three (a resample of three 1 s has probability 1/27 > 2.5 %).
+    assert ("| cube | 1 | 0.2 | 2.00 ± 0.82 [1.00, 3.00] | 7.43 | n/a | 17.02 | n/a | 2.57 |"
+            in table)
+    assert (float(cube["pmpc_settling_time_s_ci_low"]),
+            float(cube["pmpc_settling_time_s_ci_high"])) == (1.0, 3.0)
     assert "| cube | 1 | 0.2 | 50% (2/4) +1 error | 0% (0/1) | n/a |" in table
-    assert "| cylinder | 2 | 0.05 | n/a | 4.66 | 5.00 ± 0.00 | 15.82 |" in table
+    assert "| cylinder | 2 | 0.05 | n/a | 4.66 | 5.00 ± 0.00 [5.00, 5.00] | 15.82 |" in table
     # The 5 mm band has no paper column; a cell says how many episodes reached it.
-    assert "## Settling time into a 5 mm band (s)" in table
-    assert "| cube | 1 | 0.2 | 2.00 ± 0.50 (2 of 3) | - | n/a | - | n/a | - |" in table
+    assert "## Settling time, ours: into a 5 mm band (s)" in table
+    assert "## Settling time, the paper's: into 1.01 x the episode's own e_ss (s)" in table
+    assert ("| cube | 1 | 0.2 | 2.00 ± 0.50 [1.50, 2.50] (2 of 3) | - | n/a | - | n/a | - |"
+            in table)
     assert cube["pmpc_settling_time_5mm_s_n"] == "2"
     assert cube["pmpc_settling_time_5mm_s_paper"] == ""
 
@@ -142,7 +149,7 @@ def test_steady_command_rate_per_cell_and_old_summaries_without_it(tmp_path):
     table = (tmp_path / "table.md").read_text()
     section = table[table.index("## Tilt command rate RMS, last 20 % (rad/s)"):]
     assert section.splitlines()[4] == (
-        "| cube | 1 | 0.2 | 0.025 ± 0.015 (2 of 3) | - | n/a | - | n/a | - |")
+        "| cube | 1 | 0.2 | 0.025 ± 0.015 [0.010, 0.040] (2 of 3) | - | n/a | - | n/a | - |")
     row = _csv_rows(tmp_path / "table.csv")[cube]
     assert float(row["pmpc_steady_command_rate_rms_mean"]) == pytest.approx(0.025)
     assert float(row["pmpc_steady_command_rate_rms_std"]) == pytest.approx(0.015)
@@ -270,3 +277,17 @@ def test_method_summary_counts_lost_episodes_as_infinite_error():
                            "settling_5mm_within_2s": 1, "steady_command_rate_max": 0.5}
     assert out["rmpc"]["ess_within_2mm"] == 1 and out["rmpc"]["settling_5mm_within_2s"] == 1
     assert math.isnan(out["rmpc"]["steady_command_rate_max"])
+
+
+def test_bootstrap_interval_is_reproducible_and_covers_the_mean():
+    from dart_drake.evaluation.stats import bootstrap_interval
+    values = np.random.default_rng(5).normal(2.0, 1.0, size=20)
+    low, high = bootstrap_interval(values)
+    assert (low, high) == bootstrap_interval(values)  # a fixed resampling seed
+    assert low < values.mean() < high
+    # About +-1.96 sigma / sqrt(n) wide (0.44 here); a percentile bootstrap is a bit narrower.
+    assert 0.6 * 2 * 1.96 / math.sqrt(20) < high - low < 1.2 * 2 * 1.96 / math.sqrt(20)
+    assert bootstrap_interval([0.3]) == (0.3, 0.3)
+    assert all(math.isnan(v) for v in bootstrap_interval([]))
+    m_low, m_high = bootstrap_interval(values, np.median)
+    assert m_low < np.median(values) < m_high

@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from dart_drake.evaluation.paper_table import paper_cell  # noqa: E402
+from dart_drake.evaluation.stats import RESAMPLES, SEED, bootstrap_interval  # noqa: E402
 from dart_drake.files import read_json  # noqa: E402
 from dart_drake.names import METHODS, PAPER_METHODS, SHAPES  # noqa: E402
 from dart_drake.scenario import ConfigError, LoadScenario, TrayConfig  # noqa: E402
@@ -42,12 +43,13 @@ from dart_drake.scenario import ConfigError, LoadScenario, TrayConfig  # noqa: E
 METHOD_COLORS = {"pmpc": "C0", "rmpc": "C1", "lmpc": "C2", "pmpc_nominal": "C7"}
 # (summary key, title, number format, PaperCell attribute)
 METRICS = (
-    ("settling_time_s", "Settling time (s)", "{:.2f}", "settling_time_s"),
+    ("settling_time_s", "Settling time, the paper's: into 1.01 x the episode's own e_ss (s)",
+     "{:.2f}", "settling_time_s"),
     ("steady_state_error_m", "Steady-state error (m)", "{:.4f}", "steady_state_error_m"),
     ("control_effort", "Control effort", "{:.1f}", "control_effort"),
     # Not in the paper: its settling time's band is 1 % of the episode's own e_ss, so a
     # sub-millimetre e_ss makes any creep count as unsettled; a fixed band reads plainly.
-    ("settling_time_5mm_s", "Settling time into a 5 mm band (s)", "{:.2f}", None),
+    ("settling_time_5mm_s", "Settling time, ours: into a 5 mm band (s)", "{:.2f}", None),
     # Not in the paper: chatter of the tilt command at rest (`metrics.command_rate_rms`).
     ("steady_command_rate_rms", "Tilt command rate RMS, last 20 % (rad/s)", "{:.3f}", None),
 )
@@ -65,7 +67,9 @@ class CellStats:
         errors: episodes that raised.
         ok: episodes that ran to the end.
         successes: finished episodes with final error <= 1 cm.
-        metrics: summary key -> (mean, std, n) over the ok episodes with a finite value.
+        metrics: summary key -> (mean, std, n, low, high) over the ok episodes with a
+            finite value; [low, high] is the 95 % bootstrap interval of the mean
+            (`stats.bootstrap_interval`).
     """
 
     finished: int = 0
@@ -128,7 +132,8 @@ def aggregate(summaries) -> dict:
             if v is not None and math.isfinite(v):
                 values.setdefault((key, method, name), []).append(float(v))
     for (key, method, name), vs in values.items():
-        cells[key][method].metrics[name] = (float(np.mean(vs)), float(np.std(vs)), len(vs))
+        cells[key][method].metrics[name] = (float(np.mean(vs)), float(np.std(vs)), len(vs),
+                                            *bootstrap_interval(vs))
     return cells
 
 
@@ -148,8 +153,8 @@ def _methods(cells) -> list[str]:
 def _mean_std(cell: CellStats | None, name: str, fmt: str) -> str:
     if cell is None or name not in cell.metrics:
         return NA
-    mean, std, n = cell.metrics[name]
-    text = f"{fmt.format(mean)} ± {fmt.format(std)}"
+    mean, std, n, low, high = cell.metrics[name]
+    text = f"{fmt.format(mean)} ± {fmt.format(std)} [{fmt.format(low)}, {fmt.format(high)}]"
     # Some episodes ran to the end without a finite value (e.g. never inside the band).
     return text + (f" ({n} of {cell.ok})" if n < cell.ok else "")
 
@@ -205,9 +210,10 @@ def render_table(summaries) -> tuple[str, str]:
     methods = _methods(cells)
     lines = ["# Table II analogue", "",
              _provenance(summaries), "",
-             ("Ours: mean ± std over the goals (episodes that ran to the end, finite "
-              "values). Paper: Table II of the DART paper (MuJoCo, dual arm; means only; its "
-              "control effort weights are unpublished, ours are "
+             ("Ours: mean ± std [95 % bootstrap interval of the mean] over the goals "
+              "(episodes that ran to the end, finite values; percentile bootstrap, "
+              f"{RESAMPLES} resamples, seed {SEED}). Paper: Table II of the DART paper "
+              "(MuJoCo, dual arm; means only; its control effort weights are unpublished, ours are "
               "`dart_drake.metrics.EFFORT_WEIGHTS`)."), ""]
     header = ["Object", "Mass (kg)", "Friction"]
     for name, title, fmt, attr in METRICS:
@@ -243,7 +249,8 @@ def render_table(summaries) -> tuple[str, str]:
     fields = ["object", "mass_kg", "friction"]
     for m in methods:
         for name, *_ in METRICS:
-            fields += [f"{m}_{name}_{s}" for s in ("mean", "std", "n", "paper")]
+            fields += [f"{m}_{name}_{s}"
+                       for s in ("mean", "std", "ci_low", "ci_high", "n", "paper")]
         fields += [f"{m}_success_rate", f"{m}_episodes", f"{m}_errors"]
     with io.StringIO(newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -254,9 +261,10 @@ def render_table(summaries) -> tuple[str, str]:
                 cell = cells[key].get(m)
                 paper = paper_cell(*key, m)
                 for name, _, _, attr in METRICS:
-                    mean, std, n = (cell.metrics.get(name, ("", "", 0)) if cell
-                                    else ("", "", 0))
+                    mean, std, n, low, high = (cell.metrics.get(name, ("", "", 0, "", ""))
+                                               if cell else ("", "", 0, "", ""))
                     row.update({f"{m}_{name}_mean": mean, f"{m}_{name}_std": std,
+                                f"{m}_{name}_ci_low": low, f"{m}_{name}_ci_high": high,
                                 f"{m}_{name}_n": n,
                                 f"{m}_{name}_paper": getattr(paper, attr)
                                 if paper and attr else ""})
@@ -505,7 +513,7 @@ def plot_overviews(out_dir, summaries) -> list[Path]:
                 if name == "success_rate":
                     means[j] = cell.success_rate
                 elif name in cell.metrics:
-                    means[j], stds[j], _ = cell.metrics[name]
+                    means[j], stds[j] = cell.metrics[name][:2]
             if np.any(np.isfinite(means)):
                 any_ours = True
                 ax.bar(x + offset, np.nan_to_num(means), width, yerr=stds,
