@@ -59,6 +59,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
     ("docs/mpc.md", ["docs/mpc/precision", "docs/mpc/precision_tanh",
                      "docs/mpc/precision_qru02"], 8),
     ("README.md", ["docs/mpc/precision", "docs/results/sweep"], 4),
+    ("docs/results/README.md", ["docs/results/sweep"], 0),
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value
