@@ -67,14 +67,16 @@ def test_lmpc_is_deterministic_with_a_fixed_seed():
 
 
 @pytest.mark.parametrize("version,names,obs_dim,refusal,moved", [
-    ("lmpc_v1", ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y"), 50, "obs_dim 50",
+    ("lmpc_v1", ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y"), 50,
+     r"prediction_error false \(adapter true\), .*adapted .*leak 0.0 \(adapter 0.1\)",
      [0, 1, 2, 3]),
     ("lmpc_v4", ("mu_x", "mu_y"), 58, r"leak 0.0 \(adapter 0.1\)", [2, 3]),
 ])
 def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim, refusal,
                                                         moved):
     """assets/policies/lmpc_v1/ and lmpc_v4/ load into the adapters of their presets, and
-    not into the default adapter (v1: observation layout v1; v4: trained without the leak)."""
+    not into the default adapter (v1: observation layout v1, other entries adapted, no leak;
+    v4: trained without the leak)."""
     from dart_drake.controllers import MakeMpcModel
     from dart_drake.systems.policy import PolicyError
     from dart_drake.systems.ppo_adapter import PpoParameterAdapter

@@ -139,11 +139,12 @@ def test_constructor_errors(model):
         PpoParameterAdapter(PhysicsObjectTrayModel(), PpoAdapterConfig(), constant_policy())
     with pytest.raises(PolicyError, match="obs_dim 40 .* 50 entries"):
         PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy(obs_dim=40))
-    with pytest.raises(PolicyError, match="trained for parameters"):
+    with pytest.raises(PolicyError,
+                       match=r'ppo_adapter.adapted \["p0", .*\(adapter \["drive_scale_x", '):
         PpoParameterAdapter(model, PpoAdapterConfig(),
                             constant_policy(parameter_names=[f"p{i}" for i in range(10)]))
     spec = PpoAdapterConfig(position_scale=0.05).observation_spec()
-    with pytest.raises(PolicyError, match="observation"):
+    with pytest.raises(PolicyError, match=r"ppo_adapter.position_scale 0.05 \(adapter 0.1\)"):
         PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy(observation=spec))
     # A matching spec is accepted.
     PpoParameterAdapter(model, PpoAdapterConfig(),
@@ -198,7 +199,9 @@ def test_adapted_subset_moves_only_those_entries(model):
         np.testing.assert_allclose(got[idx], psi, rtol=1e-14, atol=0)
         others = np.setdiff1d(np.arange(N_PSI), idx)
         np.testing.assert_array_equal(got[others], nominal[others])
-    with pytest.raises(PolicyError, match="act_dim 10 but the adapter moves 3"):
+    with pytest.raises(PolicyError, match=r'ppo_adapter.adapted \["drive_scale_x", '
+                                          r'"drive_scale_y", "mu_x", .*\(adapter '
+                                          r'\["drive_scale_x", "mu_x", "mu_y"\]\)'):
         PpoParameterAdapter(model, config, constant_policy())
     with pytest.raises(ValueError, match="adapted.*'mass'"):
         PpoParameterAdapter(model, PpoAdapterConfig(adapted=["mass"]), constant_policy())
@@ -442,6 +445,52 @@ def test_default_policy_path(tmp_path, monkeypatch):
     np.testing.assert_array_equal(handle(obs), PolicyHandle(net, meta)(obs))
 
 
+def test_a_policy_of_other_settings_is_refused_naming_each_difference(tmp_path, model):
+    """Every setting the policy was trained with that differs from the adapter's is named
+    with both values (observation, adapted entries, update rule), however many there are;
+    a setting the policy's file predates reads as its default."""
+    trained = PpoAdapterConfig(use_external_action=True, update_every=25, step_bound=0.1,
+                               smoothing=0.0, leak=0.1, history=3, prediction_error=True,
+                               adapted=["mu_x", "mu_y"])
+    metadata = PpoParameterAdapter(model, trained).policy_metadata()
+    net = PolicyNetwork(metadata["obs_dim"], metadata["act_dim"])
+    path = save_policy(tmp_path / "p.pt", net, metadata)
+    # The same settings: accepted.
+    dut = PpoParameterAdapter(model, dataclasses.replace(
+        trained, use_external_action=False), load_policy(path))
+    assert dut.policy.path == path
+    with pytest.raises(PolicyError) as error:
+        PpoParameterAdapter(model, PpoAdapterConfig(), load_policy(path))
+    message = str(error.value)
+    assert str(path) in message
+    for expected in ("ppo_adapter.prediction_error true (adapter false)",
+                     "ppo_adapter.history 3 (adapter 4)",
+                     'ppo_adapter.adapted ["mu_x", "mu_y"] (adapter ["drive_scale_x", ',
+                     "ppo_adapter.update_every 25 (adapter 8)",
+                     "ppo_adapter.step_bound 0.1 (adapter 0.02)",
+                     "ppo_adapter.smoothing 0.0 (adapter 0.5)",
+                     "ppo_adapter.leak 0.1 (adapter 0.0)"):
+        assert expected in message, (expected, message)
+    # Exactly those seven: the settings that agree are not listed.
+    assert message.count("(adapter ") == 7, message
+    # One difference alone is named alone.
+    with pytest.raises(PolicyError, match=r"settings than this adapter's: ppo_adapter.leak "
+                                          r"0.1 \(adapter 0.0\); use the scenario"):
+        PpoParameterAdapter(model, dataclasses.replace(trained, use_external_action=False,
+                                                       leak=0.0), load_policy(path))
+    # An observation entry only the policy knows is a difference too.
+    spec = dict(PpoAdapterConfig().observation_spec(), future_scale=2.0)
+    with pytest.raises(PolicyError, match=r"ppo_adapter.future_scale 2.0 \(adapter null\)"):
+        PpoParameterAdapter(model, PpoAdapterConfig(), constant_policy(observation=spec))
+    # A file from before leak and excitation_speed were recorded was trained without them.
+    old = dict(metadata, info={k: v for k, v in metadata["info"].items()
+                               if k not in ("leak", "excitation_speed")})
+    old_path = save_policy(tmp_path / "old.pt", net, old)
+    with pytest.raises(PolicyError, match=r"ppo_adapter.leak 0.0 \(adapter 0.1\)"):
+        PpoParameterAdapter(model, dataclasses.replace(trained, use_external_action=False),
+                            load_policy(old_path))
+
+
 def test_adapter_runs_a_loaded_policy_like_the_handle(tmp_path, model):
     dut0 = PpoParameterAdapter(model, PpoAdapterConfig(use_external_action=True))
     net, _ = random_policy(seed=4)
@@ -558,10 +607,12 @@ def test_prediction_error_layout_is_part_of_the_policy_contract(tmp_path, model)
     net, meta = random_policy(obs_dim=58)
     path = save_policy(tmp_path / "v2.pt", net, dict(meta, observation=v2.observation_spec()))
     PpoParameterAdapter(model, v2, load_policy(path))  # fits
-    with pytest.raises(PolicyError, match="obs_dim 58"):
+    with pytest.raises(PolicyError, match=r"ppo_adapter.prediction_error true \(adapter "
+                                          r"false\)"):
         PpoParameterAdapter(model, v1, load_policy(path))
     scaled = PpoAdapterConfig(prediction_error=True, prediction_error_scale=0.05)
-    with pytest.raises(PolicyError, match="prediction_error_scale"):
+    with pytest.raises(PolicyError, match=r"ppo_adapter.prediction_error_scale 0.02 \(adapter "
+                                          r"0.05\)"):
         PpoParameterAdapter(model, scaled, load_policy(path))
     with pytest.raises(ValueError, match="prediction_error must be a bool"):
         PpoAdapterConfig(prediction_error="yes")

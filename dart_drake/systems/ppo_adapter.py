@@ -50,6 +50,7 @@ or action skips the update: psi and the history are held and ``num_skipped`` cou
 """
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -298,6 +299,12 @@ class PpoParameterAdapter(LeafSystem):
         return self._n_act
 
     @property
+    def policy(self):
+        """The policy it runs (a `PolicyHandle` or a callable; None with
+        ``use_external_action``)."""
+        return self._policy
+
+    @property
     def adapted_names(self) -> tuple[str, ...]:
         """Names of the psi entries the action moves, in action order."""
         return self._act_names
@@ -321,9 +328,62 @@ class PpoParameterAdapter(LeafSystem):
                          "state_names": list(STATE_NAMES), "input_names": list(INPUT_NAMES),
                          **info}}
 
+    def trained_settings_differences(self, metadata) -> list[str]:
+        """Each adapter setting a policy's metadata records with another value than this
+        adapter's, as ``"ppo_adapter.NAME TRAINED (adapter OURS)"`` (JSON values).
+
+        Compared: the observation (layout, i.e. ``prediction_error``, ``history`` and the
+        scales), the adapted entries (``parameter_names``) and the update rule (``info``).
+        A setting a policy predates reads as its default (off); a policy without an
+        observation or info record (made by hand, not trained) is compared on the rest.
+        """
+        c = self._config
+        trained, ours = {}, {}
+        spec = metadata.get("observation")
+        if spec is not None:
+            layouts = {OBSERVATION_LAYOUT: False, OBSERVATION_LAYOUT_V2: True}
+            layout = spec.get("layout")
+            if layout in layouts:
+                trained["prediction_error"] = layouts[layout]
+                ours["prediction_error"] = c.prediction_error
+            else:
+                trained["observation.layout"] = layout
+                ours["observation.layout"] = c.observation_spec()["layout"]
+            mine = c.observation_spec()
+            # With the layout the same every entry must agree (one only the policy knows
+            # reads as absent, null, here); across layouts, the ones both have.
+            same_layout = spec.get("layout") == mine["layout"]
+            for name in [*spec, *(name for name in mine if name not in spec)]:
+                if name != "layout" and (same_layout or (name in spec and name in mine)):
+                    trained[name], ours[name] = spec.get(name), mine.get(name)
+        trained["adapted"] = list(metadata.get("parameter_names", []))
+        ours["adapted"] = list(self._act_names)
+        info = metadata.get("info")
+        if info is not None:
+            defaults = PpoAdapterConfig().update_rule()
+            for name, value in c.update_rule().items():
+                trained[name], ours[name] = info.get(name, defaults[name]), value
+
+        def same(a, b) -> bool:
+            numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                          for v in (a, b))
+            return (math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+                    if numbers else a == b)
+
+        return [f"ppo_adapter.{name} {json.dumps(trained[name])} "
+                f"(adapter {json.dumps(ours[name])})"
+                for name in trained if not same(trained[name], ours[name])]
+
     def _check_policy(self, policy) -> None:
         from dart_drake.systems.policy import PolicyError
         where = f"policy {policy.describe()}"
+        differences = self.trained_settings_differences(policy.metadata)
+        if differences:
+            raise PolicyError(f"{where}: trained with other adapter settings than this "
+                              f"adapter's: {', '.join(differences)}; use the scenario it was "
+                              f"trained with (its ppo_adapter block, or a preset that names "
+                              f"this policy)")
+        # What the settings do not explain (a hand-made handle, another model's psi).
         if policy.obs_dim != self._obs_dim:
             raise PolicyError(
                 f"{where}: obs_dim {policy.obs_dim} but the adapter's observation has "
@@ -332,28 +392,6 @@ class PpoParameterAdapter(LeafSystem):
         if policy.act_dim != self._n_act:
             raise PolicyError(f"{where}: act_dim {policy.act_dim} but the adapter moves "
                               f"{self._n_act} parameters {list(self._act_names)}")
-        if tuple(policy.parameter_names) != self._act_names:
-            raise PolicyError(f"{where}: trained for parameters {list(policy.parameter_names)}, "
-                              f"the adapter moves {list(self._act_names)}")
-        spec = policy.metadata.get("observation")
-        if spec is not None and spec != self._config.observation_spec():
-            raise PolicyError(f"{where}: trained with observation {spec}, the adapter builds "
-                              f"{self._config.observation_spec()}")
-        info = policy.metadata.get("info")
-        if info is None:  # A hand-made handle, not a trained policy: nothing recorded.
-            return
-        # A policy saved before a setting existed was trained with its default (off).
-        defaults = PpoAdapterConfig().update_rule()
-        mismatched = {}
-        for name, value in self._config.update_rule().items():
-            trained = info.get(name, defaults[name])
-            if not math.isclose(float(trained), float(value), rel_tol=1e-9, abs_tol=1e-12):
-                mismatched[name] = (trained, value)
-        if mismatched:
-            detail = ", ".join(f"{name} {trained} (adapter {value})"
-                               for name, (trained, value) in mismatched.items())
-            raise PolicyError(f"{where}: trained with a different update rule: {detail}; "
-                              f"use the scenario it was trained with (its ppo_adapter block)")
 
     # ---- computation -------------------------------------------------------------------
     def _inputs(self, context):
