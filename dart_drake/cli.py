@@ -498,7 +498,8 @@ def cmd_train(args) -> int:
                           f"{config.workers}")
     scenario = _load(args)  # Bad input is reported before anything starts.
     scenario_file = _scenario_file_for_workers(args, scenario, Path(args.out))
-    summary = train(config, Path(args.out), scenario_file=scenario_file, resume=args.resume)
+    summary = train(config, Path(args.out), scenario_file=scenario_file, resume=args.resume,
+                    command=args.command_line)
     print(f"trained {summary['timesteps']} steps in {summary['wall_time_s']:.1f} s; "
           f"policy: {summary['policy']}")
     return 0
@@ -774,6 +775,8 @@ def main(argv=None) -> int:
         print(f"dart-drake: error: {e}", file=sys.stderr)
         return 2
     from dart_drake.systems.policy import PolicyError
+    # What ran, as typed (`dart-drake train` records it with the policy).
+    args.command_line = ["dart-drake", *(sys.argv[1:] if argv is None else argv)]
     try:
         return args.func(args)
     except (ConfigError, PolicyError) as e:

@@ -48,6 +48,8 @@ def test_write_model_card_copies_the_policy_and_states_the_verdict(tmp_path):
         (sweep / "episodes" / f"e{i}.json").write_text(json.dumps(row))
     card = write_model_card(train, sweep, "cmd", "eval", out)
     assert (out / "lmpc_policy.pt").read_bytes() == b"weights"
+    # The run's recipe ships beside the policy.
+    assert (out / "lmpc_train.json").read_text() == (train / "train.json").read_text()
     assert "**Target (LMPC beats unadapted PMPC on settling time and steady-state error): met**" \
         in card.read_text()
     assert json.loads((out / "lmpc_evaluation.json").read_text())["overall"]["lmpc"]

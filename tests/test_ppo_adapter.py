@@ -491,6 +491,29 @@ def test_a_policy_of_other_settings_is_refused_naming_each_difference(tmp_path, 
                             load_policy(old_path))
 
 
+def test_provenance_is_kept_and_reads_as_none_where_a_file_has_none(tmp_path):
+    net, meta = random_policy()
+    recipe = {"command": ["dart-drake", "train", "--smoke"], "seed": 3,
+              "versions": {"torch": "x"}}
+    path = save_policy(tmp_path / "p.pt", net, dict(meta, provenance=recipe))
+    loaded = load_policy(path)
+    assert loaded.provenance == recipe
+    loaded.provenance["seed"] = 4  # a copy
+    assert loaded.provenance["seed"] == 3
+    assert load_policy(save_policy(tmp_path / "plain.pt", net, meta)).provenance is None
+    with pytest.raises(PolicyError, match="provenance"):
+        save_policy(tmp_path / "bad.pt", net, dict(meta, provenance=["not", "a", "mapping"]))
+
+
+@pytest.mark.parametrize("path", ["lmpc_policy.pt", "lmpc_v1/lmpc_policy.pt",
+                                  "lmpc_v4/lmpc_policy.pt"])
+def test_the_shipped_policies_predate_provenance_and_still_load(path):
+    from dart_drake.parser import assets_dir
+    handle = load_policy(assets_dir() / "policies" / path)
+    assert handle.provenance is None and "provenance" not in handle.metadata
+    assert handle.metadata["info"]["update_every"] == 25
+
+
 def test_adapter_runs_a_loaded_policy_like_the_handle(tmp_path, model):
     dut0 = PpoParameterAdapter(model, PpoAdapterConfig(use_external_action=True))
     net, _ = random_policy(seed=4)

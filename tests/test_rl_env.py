@@ -79,16 +79,46 @@ def test_env_passes_gymnasium_check_env():
 
 def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     pytest.importorskip("stable_baselines3")
+    import json
+
     from dart_drake.cli import main
+    from dart_drake.scenario import LoadScenario
     from dart_drake.systems.policy import load_policy
-    assert main(["train", "--smoke", "--out", str(tmp_path)]) == 0
+    argv = ["train", "--smoke", "--out", str(tmp_path), "--seed", "3", "--reward-w-fine", "2",
+            "--scenario", "lmpc_v4"]
+    assert main(argv) == 0
     policy = load_policy(tmp_path / "policy.pt")
-    # default.yaml's adapter moves the 2 friction entries of the 10; the observation holds
+    # The policy records its whole recipe, and train.json beside it the same one.
+    recipe = policy.provenance
+    assert json.loads((tmp_path / "train.json").read_text())["recipe"] == recipe
+    assert recipe["command"] == ["dart-drake", *argv]
+    assert recipe["seed"] == 3 and recipe["timesteps"] == 256  # the smoke run's step budget
+    assert recipe["timesteps_done"] >= 256
+    assert recipe["reward_weights"]["w_fine"] == 2.0 and recipe["reward_weights"]["w_fit"] == 0
+    assert recipe["train_config"]["n_steps"] == 128
+    adapter = LoadScenario("lmpc_v4").ppo_adapter
+    assert recipe["adapter"]["leak"] == adapter.leak == 0.0
+    assert recipe["adapter"]["adapted"] == ["mu_x", "mu_y"]
+    assert recipe["adapter"]["update_every"] == 25 and "policy" not in recipe["adapter"]
+    assert recipe["env"]["episode_seconds"] == 0.8 and recipe["env"]["station"] == "gimbal"
+    assert recipe["env"]["nominal_friction"] == 0.1
+    assert recipe["scenario"] == "lmpc_v4"
+    assert LoadScenario(data=recipe["scenario_yaml"]).ppo_adapter == adapter
+    commit = recipe["git_commit"]
+    assert commit == "unknown" or (len(commit) == 40 and int(commit, 16) >= 0)
+    for name in ("drake", "torch", "stable-baselines3", "numpy", "python"):
+        assert recipe["versions"][name] not in ("", None), name
+    import stable_baselines3
+    import torch
+    assert recipe["versions"]["torch"].split("+")[0] == torch.__version__.split("+")[0]
+    assert recipe["versions"]["stable-baselines3"] == stable_baselines3.__version__
+    policy = load_policy(tmp_path / "policy.pt")
+    # lmpc_v4's adapter moves the 2 friction entries of the 10; the observation holds
     # 4 frames of 12 (layout v2: with the prediction error) and all 10 psi entries.
     assert policy.obs_dim == 58 and policy.act_dim == 2
     assert policy.parameter_names == ("mu_x", "mu_y")
-    # It records the update rule it was trained with (the default's leak among it).
-    assert policy.metadata["info"]["leak"] == 0.1
+    # It records the update rule it was trained with (lmpc_v4's: without the default's leak).
+    assert policy.metadata["info"]["leak"] == 0.0
     assert (tmp_path / "progress.csv").exists()
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
 

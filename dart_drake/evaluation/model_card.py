@@ -1,7 +1,8 @@
 """The shipped LMPC policy's model card, written from a training run and an evaluation sweep.
 
 ``python -m dart_drake.evaluation.model_card --train DIR --eval SWEEP_DIR --command "..."`` copies
-``DIR/policy.pt`` and ``DIR/learning_curve.png`` into ``assets/policies/`` and writes
+``DIR/policy.pt``, ``DIR/learning_curve.png`` and the run's recipe ``DIR/train.json`` (as
+``lmpc_train.json``) into ``assets/policies/`` and writes
 ``assets/policies/MODEL_CARD.md``: the exact command, seed, timesteps, wall time, the
 learning curve and LMPC against PMPC with the same unadapted nominal model on every
 configuration of the evaluation sweep (`dart-drake sweep --methods pmpc,lmpc`), and what
@@ -197,7 +198,8 @@ def verdict(comparison: dict) -> str:
 
 def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
                      out_dir=None) -> Path:
-    """Copies the policy and learning curve and writes MODEL_CARD.md; returns its path."""
+    """Copies the policy, its learning curve and train.json and writes MODEL_CARD.md;
+    returns its path."""
     train_dir, eval_dir = Path(train_dir), Path(eval_dir)
     if out_dir is None:
         root = assets_dir()
@@ -218,6 +220,7 @@ def write_model_card(train_dir, eval_dir, command: str, eval_command: str,
         info["verdict"] = verdict(comparison)
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
+    shutil.copyfile(train_json, out_dir / "lmpc_train.json")  # The recipe ships beside it.
     if (train_dir / "learning_curve.png").exists():
         shutil.copyfile(train_dir / "learning_curve.png", out_dir / "lmpc_learning_curve.png")
     write_json(out_dir / "lmpc_evaluation.json", comparison, "model card directory")

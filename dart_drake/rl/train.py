@@ -5,7 +5,9 @@ Vectorised envs run in subprocesses (each builds its own Drake diagrams); the ru
 ``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the final SB3 model
 ``DIR/ppo_final.zip`` and the actor exported (`from_sb3`) as ``DIR/policy.pt`` in
 dart_drake's safe format (`dart_drake.systems.policy`), which ``dart-drake run --method lmpc
---policy DIR/policy.pt`` uses.
+--policy DIR/policy.pt`` uses. The
+policy's metadata and ``DIR/train.json`` hold the same recipe (`dart_drake.rl.provenance`:
+command, settings, step budget, seed, commit, library versions).
 """
 
 import dataclasses as dc
@@ -143,18 +145,21 @@ def from_sb3(model, metadata: dict, vec_normalize=None, backend: str = "numpy"
     return PolicyHandle(network, meta, backend=backend)
 
 
-def _make_env_fn(rank: int, seed: int, episode_seconds: float, scenario_file,
-                 reward_weights: dict | None = None):
+def training_env_config(config: TrainConfig):
+    """The `TrainingEnvConfig` of a run's workers: its episode length and reward weights."""
+    from dart_drake.rl.env import TrainingEnvConfig
+    from dart_drake.systems.reward import RewardConfig
+    return TrainingEnvConfig(episode_seconds=config.episode_seconds,
+                             reward=RewardConfig(**config.reward_weights()))
+
+
+def _make_env_fn(rank: int, seed: int, env_config, scenario_file):
     def _init():
         from stable_baselines3.common.monitor import Monitor
 
-        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
+        from dart_drake.rl.env import make_training_env
         from dart_drake.scenario import LoadScenario
-        from dart_drake.systems.reward import RewardConfig
-        base = LoadScenario(scenario_file)
-        env = make_training_env(base, TrainingEnvConfig(
-            episode_seconds=episode_seconds,
-            reward=RewardConfig(**(reward_weights or {}))))
+        env = make_training_env(LoadScenario(scenario_file), env_config)
         env.reset(seed=seed + 1000 * rank)
         return Monitor(env)
     return _init
@@ -203,8 +208,10 @@ def plot_learning_curve(csv_path: Path, out: Path) -> Path | None:
 
 
 def train(config: TrainConfig, out_dir: Path, scenario_file="default",
-          resume: bool = False) -> dict:
-    """Trains PPO and exports the policy. Returns a summary dict (also DIR/train.json)."""
+          resume: bool = False, command=None) -> dict:
+    """Trains PPO and exports the policy. Returns a summary dict (also DIR/train.json) whose
+    ``recipe`` (`training_recipe`; `command` is the command line, when run from one) the
+    policy's metadata holds too, as ``provenance``."""
     try:
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
@@ -215,15 +222,16 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
                           "(pip install dart_drake[train])") from e
     import torch
 
+    from dart_drake.rl.provenance import training_recipe
     from dart_drake.systems.policy import save_policy
     out_dir = Path(out_dir)
     check_writable(out_dir, "training directory", directory=True)
     torch.set_num_threads(1)
-    fns = [_make_env_fn(i, config.seed, config.episode_seconds, scenario_file,
-                        config.reward_weights()) for i in range(config.workers)]
+    env_config = training_env_config(config)
+    fns = [_make_env_fn(i, config.seed, env_config, scenario_file)
+           for i in range(config.workers)]
     vec = SubprocVecEnv(fns, start_method="spawn") if config.workers > 1 else DummyVecEnv(fns)
-    eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, config.episode_seconds,
-                                         scenario_file, config.reward_weights())])
+    eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, env_config, scenario_file)])
     checkpoints = out_dir / "checkpoints"
     latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
                     key=lambda p: int(p.stem.split("_")[-2])) if resume else []
@@ -251,19 +259,26 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     ]
     if config.max_wall_minutes > 0:
         callbacks.append(_WallTimeLimit(60.0 * config.max_wall_minutes))
+    # The adapter's own metadata (observation layout, psi names) goes with the weights, and
+    # the recipe, taken before training (the commit and versions it starts from).
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.scenario import LoadScenario
+    scenario = LoadScenario(scenario_file)
+    probe = MakeClosedLoop(dc.replace(scenario, station="gimbal"), "lmpc",
+                           external_action=True)  # Kept: it owns the adapter.
+    recipe = training_recipe(
+        config, scenario=scenario, scenario_source=scenario_file,
+        adapter_config=probe.parameter_source.config, env_config=env_config, command=command,
+        resumed_from=latest[-1] if latest else None)
     start = time.perf_counter()
     model.learn(total_timesteps=config.timesteps, callback=callbacks,
                 progress_bar=config.progress_bar, reset_num_timesteps=not latest)
     wall = time.perf_counter() - start
     model.save(out_dir / "ppo_final.zip")
-    # The adapter's own metadata (observation layout, psi names) goes with the weights.
-    from dart_drake.closed_loop import MakeClosedLoop
-    from dart_drake.scenario import LoadScenario
-    probe = MakeClosedLoop(dc.replace(LoadScenario(scenario_file), station="gimbal"), "lmpc",
-                           external_action=True)
+    recipe["timesteps_done"] = int(model.num_timesteps)
     metadata = probe.parameter_source.policy_metadata(
         seed=config.seed, timesteps=int(model.num_timesteps), wall_time_s=wall)
-    handle = from_sb3(model, metadata)
+    handle = from_sb3(model, {**metadata, "provenance": recipe})
     policy_path = save_policy(out_dir / "policy.pt", handle)
     curve = plot_learning_curve(out_dir / "progress.csv", out_dir / "learning_curve.png")
     vec.close()
@@ -271,7 +286,7 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     summary = {"timesteps": int(model.num_timesteps), "wall_time_s": wall,
                "steps_per_second": model.num_timesteps / wall if wall else float("nan"),
                "policy": str(policy_path), "learning_curve": str(curve) if curve else None,
-               "config": dc.asdict(config)}
+               "config": dc.asdict(config), "recipe": recipe}
     write_json(out_dir / "train.json", summary, "training directory")
     return summary
 
@@ -294,11 +309,13 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from dart_drake.episode import run_episode
+    from dart_drake.rl.env import TrainingEnvConfig
     from dart_drake.scenario import LoadScenario
     from dart_drake.systems.policy import default_policy_path
 
     def rate(workers: int) -> float:
-        fns = [_make_env_fn(i, 0, 1e3, scenario_file) for i in range(workers)]
+        fns = [_make_env_fn(i, 0, TrainingEnvConfig(episode_seconds=1e3), scenario_file)
+               for i in range(workers)]
         vec = (SubprocVecEnv(fns, start_method="spawn") if workers > 1 else DummyVecEnv(fns))
         try:
             vec.reset()
@@ -318,7 +335,7 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
         log = run_episode(scenario, "lmpc", policy=path)
         rtf, used = log.sim_time_s / log.wall_time_s, str(path)
     else:
-        from dart_drake.rl.env import TrainingEnvConfig, make_training_env
+        from dart_drake.rl.env import make_training_env
         env = make_training_env(scenario, TrainingEnvConfig(episode_seconds=seconds))
         env.reset(seed=0)
         start = time.perf_counter()

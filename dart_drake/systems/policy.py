@@ -26,7 +26,10 @@ Metadata (a JSON object): ``obs_dim``, ``act_dim``, ``hidden_sizes`` (list of in
 ``activation`` ("tanh" | "relu"), ``parameter_names`` (the psi names the actions adapt, one
 per action), ``obs_mean`` / ``obs_std`` (lists of obs_dim, or null), ``obs_clip`` (float or
 null), ``action_scale`` (float or list of act_dim), and optionally ``observation`` (the
-layout the policy was trained with, checked by the adapter) and ``info`` (anything JSON).
+layout the policy was trained with, checked by the adapter), ``info`` (anything JSON) and
+``provenance`` (a JSON object: how the policy was made, the recipe `dart-drake train`
+records, `dart_drake.rl.provenance`; files written before it existed have none, which reads
+as None).
 """
 
 import json
@@ -147,6 +150,10 @@ def validate_metadata(metadata: Mapping, where="metadata") -> dict:
     if clip is not None and (isinstance(clip, bool) or not isinstance(clip, (int, float)) or
                              not math.isfinite(clip) or clip <= 0):
         _fail(where, f"metadata 'obs_clip' must be a number > 0 or null, got {clip!r}")
+    provenance = meta.get("provenance")
+    if provenance is not None and not isinstance(provenance, Mapping):
+        _fail(where, f"metadata 'provenance' must be a JSON object or absent, got "
+                     f"{type(provenance).__name__}")
     scale = meta.setdefault("action_scale", 1.0)
     if isinstance(scale, list):
         _float_list(scale, act_dim, "action_scale", where, positive=True)
@@ -220,6 +227,13 @@ class PolicyHandle:
     def metadata(self) -> dict:
         """A copy of the (validated) metadata."""
         return json.loads(json.dumps(self._metadata))
+
+    @property
+    def provenance(self) -> dict | None:
+        """How the policy was made (the training recipe, a copy), or None for a file
+        written before policies recorded it."""
+        recipe = self._metadata.get("provenance")
+        return None if recipe is None else json.loads(json.dumps(recipe))
 
     @property
     def network(self) -> PolicyNetwork:

@@ -1,0 +1,105 @@
+"""What a trained policy was made from: the recipe `dart-drake train` records.
+
+`training_recipe` gathers the command line, the PPO settings, the step budget and seed, the
+reward weights, the adapter settings, the env config, the scenario, the git commit of the
+code and the library versions. `train` stores it in the policy file's metadata
+(``provenance``, read back as `PolicyHandle.provenance`) and in ``train.json`` beside it,
+so a policy says how to make it again.
+"""
+
+import dataclasses as dc
+import importlib.metadata
+import platform
+import subprocess
+from pathlib import Path
+
+#: The distributions whose versions a recipe records (the simulator, the learner, numpy).
+LIBRARIES = ("drake", "torch", "stable-baselines3", "gymnasium", "numpy")
+UNKNOWN = "unknown"
+
+
+def library_versions() -> dict:
+    """{"python": ..., and each of `LIBRARIES`: its installed version or "unknown"}."""
+    versions = {"python": platform.python_version()}
+    for name in LIBRARIES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = UNKNOWN
+    return versions
+
+
+def _git(folder: Path, *args) -> str | None:
+    try:
+        done = subprocess.run(["git", "-C", str(folder), *args], capture_output=True,
+                              text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):  # No git, or it hung.
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
+
+
+def git_state(package_dir: Path | None = None) -> dict:
+    """{"git_commit": the commit of the checkout the package runs from, or "unknown",
+    "git_dirty": whether tracked files differ from it (None when unknown)}.
+
+    Only a checkout that tracks this package counts: an installed wheel has no commit,
+    even when its environment lies inside some other work tree.
+    """
+    package_dir = Path(package_dir or Path(__file__).resolve().parents[1]).resolve()
+    top = _git(package_dir, "rev-parse", "--show-toplevel")
+    commit = _git(package_dir, "rev-parse", "HEAD")
+    tracked = False
+    if top and commit:
+        try:
+            init = (package_dir / "__init__.py").relative_to(Path(top).resolve())
+        except ValueError:
+            init = None
+        tracked = init is not None and _git(Path(top), "ls-files", "--error-unmatch",
+                                            str(init)) is not None
+    if not tracked:
+        return {"git_commit": UNKNOWN, "git_dirty": None}
+    status = _git(Path(top), "status", "--porcelain", "--untracked-files=no")
+    return {"git_commit": commit, "git_dirty": None if status is None else bool(status)}
+
+
+def training_recipe(config, *, scenario, scenario_source: str, adapter_config, env_config,
+                    command=None, resumed_from=None, timesteps_done=None) -> dict:
+    """The recipe of a training run, JSON-able.
+
+    Args:
+        config: The run's `TrainConfig`.
+        scenario: The scenario the envs are built from (recorded in full, as YAML).
+        scenario_source: What ``--scenario`` named (a preset or a file).
+        adapter_config: The `PpoAdapterConfig` the policy is trained for.
+        env_config: The `TrainingEnvConfig` of the workers (its reward goes to
+            ``reward_weights``).
+        command: The command line (a list of words) when run from it, else None.
+        resumed_from: The checkpoint the run continued from, if any.
+        timesteps_done: The environment steps taken (None until training has ended).
+    """
+    from dart_drake.scenario import DumpScenario
+    env = dc.asdict(env_config)
+    reward = env.pop("reward")
+    adapter = dc.asdict(adapter_config)
+    # Not settings of the policy: which policy file a loop loads, and the training mode.
+    for name in ("policy", "use_external_action"):
+        adapter.pop(name, None)
+    if isinstance(scenario_source, Path):
+        scenario_source = str(scenario_source)
+    return {
+        "command": None if command is None else [str(word) for word in command],
+        "timesteps": int(config.timesteps),
+        "timesteps_done": None if timesteps_done is None else int(timesteps_done),
+        "max_wall_minutes": float(config.max_wall_minutes),
+        "seed": int(config.seed),
+        "workers": int(config.workers),
+        "train_config": dc.asdict(config),
+        "reward_weights": reward,
+        "adapter": adapter,
+        "env": env,
+        "scenario": scenario_source,
+        "scenario_yaml": DumpScenario(scenario),
+        "resumed_from": None if resumed_from is None else str(resumed_from),
+        **git_state(),
+        "versions": library_versions(),
+    }
