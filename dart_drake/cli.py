@@ -35,11 +35,15 @@ DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to 
 METHOD_HELP = ("pmpc: MPC on the physics model; pmpc_nominal: the same on the nominal model "
                "(model.nominal_friction), not adapted; rmpc: plus a residual learnt online "
                "by recursive least squares; lmpc: plus parameters adapted by the trained PPO "
-               "policy (--policy)")
+               "policy (the scenario's ppo_adapter.policy, or --policy)")
 PROTOCOL_HELP = ("given: every method's model has the object's parameters (as the "
                  "scenario's model block sets them); paper: the paper's protocol, rmpc and "
                  "lmpc start from the nominal model as pmpc_nominal does (default: the "
                  "scenario's model.protocol)")
+POLICY_HELP = ("LMPC policy file written by `dart-drake train` (a path or a "
+               "package://dart_drake/... URL) instead of the one the scenario names "
+               "(ppo_adapter.policy: each preset names the policy trained for its adapter "
+               "settings; the default preset the shipped assets/policies/lmpc_policy.pt)")
 EPILOG = """\
 examples:
   dart-drake run                                    the default episode -> results/run
@@ -211,6 +215,8 @@ def _flag_overlay(args, station_default: str | None = None) -> dict:
     for key in ("duration", "seed"):
         if getattr(args, key, None) is not None:
             overlay[key] = getattr(args, key)
+    if getattr(args, "policy", None):
+        overlay["ppo_adapter"] = {"policy": args.policy}
     return overlay
 
 
@@ -244,21 +250,22 @@ def _write_json(path, data) -> None:
 
 
 def _check_policy(policy, methods) -> None:
-    """--policy only with lmpc, and only a file that can be a policy (a torch zip)."""
+    """--policy only with lmpc, and only a file that can be a policy (a torch zip). It
+    overrides the scenario's ``ppo_adapter.policy`` (`_flag_overlay`)."""
     if not policy:
         return
     if "lmpc" not in methods:
         raise ConfigError(f"--policy {policy!r} is only used by --method lmpc (this runs "
                           f"{', '.join(methods)})")
-    path = Path(policy)
-    if path.is_file():
-        with open(path, "rb") as f:
-            head = f.read(4)
-        if head != b"PK\x03\x04":
-            raise ConfigError(f"--policy {policy!r} is not a policy file: it cannot be a "
-                              f"safe (weights-only) torch file, which is a zip archive such "
-                              f"as `dart-drake train` writes (e.g. "
-                              f"assets/policies/lmpc_policy.pt)")
+    from dart_drake.controllers import resolve_policy
+    path = resolve_policy(policy, "--policy")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head != b"PK\x03\x04":
+        raise ConfigError(f"--policy {policy!r} is not a policy file: it cannot be a "
+                          f"safe (weights-only) torch file, which is a zip archive such "
+                          f"as `dart-drake train` writes (e.g. "
+                          f"assets/policies/lmpc_policy.pt)")
 
 
 # ------------------------------------------------------------------------------ run
@@ -266,10 +273,13 @@ def cmd_run(args) -> int:
     from dart_drake.evaluation.run_report import run_and_report
     _check_policy(args.policy, [args.method])
     scenario = _load(args)
+    if args.method == "lmpc":  # A policy file that is not there is bad input, said first.
+        from dart_drake.controllers import policy_file
+        policy_file(scenario)
     check_writable(args.json, "--json file")
     check_writable(args.record, "--record file")
     summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
-                             meshcat=args.meshcat, record=args.record, policy=args.policy,
+                             meshcat=args.meshcat, record=args.record,
                              keep_serving=args.keep_serving)
     _write_json(args.json, summary)
     return 0 if summary["status"] == "ok" else 1
@@ -379,14 +389,14 @@ def cmd_bench_train(args) -> int:
     from dart_drake.rl.train import bench_train
     check_writable(args.json, "--json file")
     _check_policy(args.policy, ["lmpc"])
-    scenario = _load(args)
+    scenario = _load(args)  # --policy is in it (`_flag_overlay`).
     with tempfile.TemporaryDirectory(prefix="dart_drake_bench_") as tmp:
         scenario_file = args.scenario
-        if args.scenario_text:
+        if args.scenario_text or args.policy:
             from dart_drake.scenario import DumpScenario
             scenario_file = str(Path(tmp) / "scenario.yaml")
             Path(scenario_file).write_text(DumpScenario(scenario))
-        result = bench_train(scenario_file, seconds=args.seconds, policy=args.policy)
+        result = bench_train(scenario_file, seconds=args.seconds)
     _print_figures(result)
     _write_json(args.json, result)
     return 0
@@ -401,7 +411,8 @@ def cmd_bench_robustness(args) -> int:
     )
     check_writable(args.json, "--json file")
     _check_policy(args.policy, args.methods or METHODS)
-    # The cheap station unless asked for (the suite is long), whatever the scenario says.
+    # The cheap station unless asked for (the suite is long), whatever the scenario says;
+    # --policy is in it (`_flag_overlay`).
     scenario = _load(args, station_default="gimbal")
     durations = RobustnessDurations.quick() if args.quick else RobustnessDurations()
     for name, value in (("single", args.duration), ("sequence", args.sequence_duration)):
@@ -412,7 +423,7 @@ def cmd_bench_robustness(args) -> int:
         if c not in CONDITIONS:
             raise ConfigError(f"--conditions: {c!r} is not one of {', '.join(CONDITIONS)}")
     result = run_robustness(scenario, methods=args.methods, conditions=conditions,
-                            durations=durations, policy=args.policy,
+                            durations=durations,
                             progress=lambda text: print(f"running {text}", file=sys.stderr))
     result["quick"] = bool(args.quick)
     result["table"] = format_table(result)
@@ -578,8 +589,7 @@ def _add_bench(sub) -> None:
                    help="goal-sequence episode length, s (default: 60; --quick: 7.5)")
     p.add_argument("--quick", action="store_true",
                    help="short episodes: a smoke run, not a measurement")
-    p.add_argument("--policy", metavar="FILE",
-                   help="LMPC policy file (default: the shipped policy)")
+    p.add_argument("--policy", metavar="FILE", help=POLICY_HELP)
     _json_arg(p, "the table and rows")
     p.set_defaults(func=cmd_bench_robustness)
 
@@ -589,8 +599,7 @@ def _add_bench(sub) -> None:
     _add_scenario_file_args(p.add_argument_group("scenario"))
     p.add_argument("--seconds", type=float, default=5.0, metavar="S",
                    help="simulated seconds of the LMPC episode (default: 5)")
-    p.add_argument("--policy", metavar="FILE",
-                   help="LMPC policy file (default: the shipped policy)")
+    p.add_argument("--policy", metavar="FILE", help=POLICY_HELP)
     _json_arg(p)
     p.set_defaults(func=cmd_bench_train)
 
@@ -619,8 +628,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--method", default="pmpc", choices=METHODS, metavar="METHOD",
                      help=f"{METHOD_HELP} (default: pmpc)")
     run.add_argument("--policy", metavar="FILE",
-                     help="LMPC policy file written by `dart-drake train` (default: the "
-                          "shipped assets/policies/lmpc_policy.pt); only with --method lmpc")
+                     help=f"{POLICY_HELP}; only with --method lmpc")
     _add_scenario_args(run, friendly=True)
     o = run.add_argument_group("output")
     o.add_argument("--out", default="results/run", metavar="DIR",
@@ -745,8 +753,7 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario", "The base scenario of every episode (the grid sets object, goal and "
                     "seed); with --scenario-text the result goes to OUT/base_scenario.yaml, "
                     "which the workers load."), "the base scenario")
-    sw.add_argument("--policy", metavar="FILE",
-                    help="LMPC policy file (default: the shipped policy)")
+    sw.add_argument("--policy", metavar="FILE", help=POLICY_HELP)
     sw.add_argument("--max-episodes", type=int, metavar="N",
                     help="run at most this many of the missing episodes, then stop")
     sw.add_argument("--log-rate", type=float, metavar="HZ",

@@ -22,6 +22,7 @@ from dart_drake.controllers import (
     estimate_is_inexact,
     mpc_config,
     noise_seed,
+    policy_file,
     rls_config,
 )
 from dart_drake.names import METHODS
@@ -65,7 +66,9 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         method: one of `dart_drake.names.METHODS` ("pmpc", "pmpc_nominal", "rmpc",
             "lmpc"); which model each starts from: `controllers.nominal_model_config`.
         meshcat: optional Meshcat for visualization.
-        policy: LMPC only: a policy file path (default: the shipped policy).
+        policy: LMPC only: a policy file or a loaded `PolicyHandle` instead of the one
+            the scenario names (``ppo_adapter.policy``, `controllers.policy_file`); the
+            command line's ``--policy`` sets that field instead, so logs record it.
         external_action: LMPC only: the adapter takes its action from an exported
             ``action`` input (training) and exports its ``observation``.
         prebuild_callback: called as ``prebuild_callback(builder)`` with the
@@ -82,7 +85,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         # Before anything is built: a missing or corrupt file is reported at once. (Imported
         # here: torch loads only for a loop that runs a policy.)
         from dart_drake.systems.policy import load_policy
-        policy_handle = load_policy(policy)
+        policy_handle = load_policy(policy_file(scenario) if policy is None else policy)
     builder = DiagramBuilder()
     station, info = MakeTrayStationWithInfo(scenario, meshcat)  # Validates the scenario.
     builder.AddNamedSystem("station", station)

@@ -4,10 +4,11 @@
 physics plus the RLS residual for RMPC, the learned psi model for LMPC); `mpc_config`,
 `rls_config` and `noise_seed` are the MPC, RLS and estimator settings at the loop's timing.
 `MakeClosedLoop` builds the loop from these; benchmarks and tests use them to build one
-controller alone.
+controller alone. `policy_file` is the LMPC policy the scenario names.
 """
 
 import dataclasses as dc
+from pathlib import Path
 
 import numpy as np
 
@@ -15,6 +16,7 @@ from dart_drake.dynamics.learned import LearnedObjectTrayModel
 from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
 from dart_drake.dynamics.residual import ResidualObjectTrayModel
 from dart_drake.names import METHODS
+from dart_drake.parser import PACKAGE_URL_PREFIX, resolve_package_url
 from dart_drake.scenario import ConfigError, Scenario, reachable_half_extents
 
 
@@ -103,3 +105,29 @@ def MakeMpcModel(scenario: Scenario, method: str):
                                             scenario.mpc.time_step, scenario.mpc.integrator)
         return ResidualObjectTrayModel(nominal, scenario.rls_model, nominal_parameters=theta)
     return LearnedObjectTrayModel(nominal_model_config(scenario, method), scenario.learned_model)
+
+
+def resolve_policy(value: str, field: str = "ppo_adapter.policy") -> Path:
+    """The policy file `value` names: a ``package://dart_drake/...`` URL or a path.
+
+    Raises:
+        ConfigError: naming `field` and `value` when it names no file.
+    """
+    if value.startswith("package://"):
+        try:
+            path = resolve_package_url(value)
+        except ValueError as e:
+            raise ConfigError(f"{field} {value!r}: {e}") from None
+        where = f" ({path})"
+    else:
+        path, where = Path(value).expanduser(), ""
+    if not path.is_file():
+        raise ConfigError(f"{field} {value!r}: no such policy file{where} (give a "
+                          f"{PACKAGE_URL_PREFIX}... URL or a path to a file `dart-drake "
+                          f"train` wrote)")
+    return path
+
+
+def policy_file(scenario: Scenario) -> Path:
+    """The LMPC policy file ``scenario.ppo_adapter.policy`` names (`resolve_policy`)."""
+    return resolve_policy(scenario.ppo_adapter.policy)

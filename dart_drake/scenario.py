@@ -471,7 +471,7 @@ def _load_layers(filename, data: str | None, chain: tuple) -> Scenario:
         parent = _load_layers(base_path, None, chain + (key,))
     else:
         parent = Scenario()
-    scenario = _apply_layer(parent, data, raw, where)
+    scenario = _apply_layer(parent, data, raw, where, folder=folder)
     scenario.base = ""  # Every value is now explicit; dumping it needs no base.
     return scenario
 
@@ -529,8 +529,11 @@ def _parse_layer(text: str, where: str) -> dict:
 
 
 def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
-                 overlay: bool = False) -> Scenario:
-    """`parent` with the YAML layer `text` (parsed: `raw`) laid over it, not validated."""
+                 overlay: bool = False, folder: Path | None = None) -> Scenario:
+    """`parent` with the YAML layer `text` (parsed: `raw`) laid over it, not validated. A
+    relative ``ppo_adapter.policy`` path of the layer is taken from `folder` (the layer
+    file's; default: the working directory) and stored absolute, so the scenario's dump
+    names the same file wherever it is loaded (a sweep's or training's workers)."""
     if raw is None:
         raw = _parse_layer(text, where)
     if overlay and "base" in raw:
@@ -543,6 +546,11 @@ def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
                                    retain_map_defaults=True)
     except Exception as e:  # Drake raises RuntimeError naming the offending key.
         raise ConfigError(f"cannot load scenario {where}: {e}") from e
+    adapter = raw.get("ppo_adapter") or {}
+    policy = adapter.get("policy") if isinstance(adapter, dict) else None
+    if (isinstance(policy, str) and policy.strip() and not policy.startswith("package://")
+            and not Path(policy).expanduser().is_absolute()):
+        scenario.ppo_adapter.policy = str((folder or Path.cwd()) / policy)
     layer_object = raw.get("object") or {}
     if "shape" in layer_object and layer_object["shape"] != parent.object.shape:
         sizes = SHAPE_SIZES.get(layer_object["shape"])

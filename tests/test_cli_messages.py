@@ -130,6 +130,42 @@ def test_a_text_file_as_policy(capsys, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_policy_that_is_not_there_names_the_flag_or_the_field(capsys, tmp_path):
+    """--policy, or the scenario's ppo_adapter.policy, naming no file: one line with the
+    flag or field and the value, before anything is written."""
+    out = tmp_path / "o"
+    line = _error_line(capsys, ["run", "--method", "lmpc", "--policy", "gone.pt",
+                                "--out", str(out)])
+    assert line.startswith("dart-drake: error: --policy 'gone.pt': no such policy file"), line
+    missing = tmp_path / "gone.pt"
+    line = _error_line(capsys, ["run", "--method", "lmpc", "--scenario-text",
+                                f"{{ppo_adapter: {{policy: {missing}}}}}", "--out", str(out)])
+    assert f"ppo_adapter.policy '{missing}': no such policy file" in line, line
+    preset = tmp_path / "mine.yaml"
+    preset.write_text("ppo_adapter: {policy: package://dart_drake/policies/v0/gone.pt}\n")
+    line = _error_line(capsys, ["run", "--method", "lmpc", "--scenario", str(preset),
+                                "--out", str(out)])
+    assert "ppo_adapter.policy 'package://dart_drake/policies/v0/gone.pt'" in line, line
+    line = _error_line(capsys, ["sweep", "--quick", "--methods", "lmpc", "--scenario",
+                                str(preset), "--out", str(out)])
+    assert "ppo_adapter.policy 'package://dart_drake/policies/v0/gone.pt'" in line, line
+    assert not out.exists()
+
+
+def test_policy_overrides_the_presets_and_a_misfit_names_each_setting(capsys, tmp_path):
+    """--policy replaces the policy lmpc_v4 names: lmpc_v1's does not fit lmpc_v4's adapter,
+    and the one line says which settings differ, with both values."""
+    line = _error_line(capsys, ["run", "--method", "lmpc", "--scenario", "lmpc_v4",
+                                "--station", "gimbal", "--policy",
+                                "assets/policies/lmpc_v1/lmpc_policy.pt",
+                                "--out", str(tmp_path / "o")])
+    assert "lmpc_v1/lmpc_policy.pt" in line
+    assert "ppo_adapter.prediction_error false (adapter true)" in line
+    assert ('ppo_adapter.adapted ["drive_scale_x", "drive_scale_y", "mu_x", "mu_y"] '
+            '(adapter ["mu_x", "mu_y"])') in line
+    assert "leak" not in line  # both 0.0
+
+
 def test_a_policy_with_a_method_that_takes_none(capsys, tmp_path):
     line = _error_line(capsys, ["run", "--method", "rmpc", "--policy",
                                 "assets/policies/lmpc_policy.pt", "--out", str(tmp_path)])

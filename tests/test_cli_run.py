@@ -52,6 +52,28 @@ def test_run_says_what_it_runs_shows_progress_and_what_it_wrote(tmp_path, capsys
                ("episode.npz", "error.png", "tilt.png", "path.png"))
 
 
+def test_a_preset_runs_its_own_policy_and_policy_overrides_it(tmp_path, capsys):
+    """`run --scenario lmpc_v4 --method lmpc` runs lmpc_v4's policy (not the default one,
+    which that adapter refuses); `--policy` puts another file in its place, and the
+    episode's scenario records which one ran."""
+    import shutil
+    argv = ["run", "--scenario", "lmpc_v4", "--method", "lmpc", "--station", "gimbal",
+            "--duration", "0.2"]
+    out = tmp_path / "v4"
+    assert main(argv + ["--out", str(out)]) == 0
+    url = "package://dart_drake/policies/lmpc_v4/lmpc_policy.pt"
+    assert capsys.readouterr().out.splitlines()[0].endswith(f"policy {url} -> {out}")
+    log = EpisodeLog.load(out / "episode.npz")
+    assert LoadScenario(data=log.scenario_yaml).ppo_adapter.policy == url
+    copy = tmp_path / "copy.pt"
+    from dart_drake.controllers import policy_file
+    shutil.copyfile(policy_file(LoadScenario("lmpc_v4")), copy)
+    out = tmp_path / "copy"
+    assert main(argv + ["--policy", str(copy), "--out", str(out)]) == 0
+    log = EpisodeLog.load(out / "episode.npz")
+    assert LoadScenario(data=log.scenario_yaml).ppo_adapter.policy == str(copy)
+
+
 def test_progress_and_reporting_leave_the_episode_unchanged(tmp_path):
     # run_and_report runs the closed loop inside a diagram with the progress system beside
     # it: the log must be run_episode's, array for array.

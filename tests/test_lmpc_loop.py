@@ -28,6 +28,26 @@ def test_the_shipped_policy_loads_and_fits_the_default_adapter():
     assert card.exists() and "dart-drake train" in card.read_text()
 
 
+@pytest.mark.parametrize("preset, folder", [
+    ("default", ""), ("unknown_friction", ""), ("lmpc_v1", "lmpc_v1/"),
+    ("unknown_friction_lmpc_v1", "lmpc_v1/"), ("lmpc_v4", "lmpc_v4/"),
+    ("unknown_friction_lmpc_v4", "lmpc_v4/")])
+def test_each_preset_loads_its_own_policy(preset, folder):
+    """The closed loop of a preset runs the policy its ppo_adapter.policy names: the file
+    under assets/policies/ trained for that preset's adapter settings."""
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.controllers import policy_file
+    from dart_drake.parser import assets_dir
+    s = LoadScenario(preset)
+    expected = assets_dir() / "policies" / folder / "lmpc_policy.pt"
+    assert s.ppo_adapter.policy == f"package://dart_drake/policies/{folder}lmpc_policy.pt"
+    assert policy_file(s) == expected
+    s.station = "gimbal"
+    running = MakeClosedLoop(s, "lmpc").parameter_source.policy
+    assert running.path == expected
+    assert running.metadata == load_policy(expected).metadata
+
+
 def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
     runs = run_replicas(_scenario("dual_arm", 6.0), "lmpc")
     check_bound(runs, ess, 5e-3, "e_ss")
@@ -76,7 +96,8 @@ def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim,
                                                         moved):
     """assets/policies/lmpc_v1/ and lmpc_v4/ load into the adapters of their presets, and
     not into the default adapter (v1: observation layout v1, other entries adapted, no leak;
-    v4: trained without the leak)."""
+    v4: trained without the leak); the preset's adapter block names its own policy, so an
+    episode with it runs that policy."""
     from dart_drake.controllers import MakeMpcModel
     from dart_drake.systems.policy import PolicyError
     from dart_drake.systems.ppo_adapter import PpoParameterAdapter
@@ -92,8 +113,10 @@ def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim,
         PpoParameterAdapter(MakeMpcModel(default, "lmpc"), default.ppo_adapter, policy)
     s = _scenario("gimbal", 1.0)
     s.ppo_adapter = LoadScenario(version).ppo_adapter
-    log = run_episode(s, "lmpc", policy=path)
+    log = run_episode(s, "lmpc")
     assert log.status == "ok"
+    assert LoadScenario(data=log.scenario_yaml).ppo_adapter.policy == (
+        f"package://dart_drake/policies/{version}/lmpc_policy.pt")
     # Only the adapted entries moved.
     changed = np.any(log.parameters != log.parameters[0], axis=0)
     assert list(np.nonzero(changed)[0]) == moved

@@ -455,9 +455,9 @@ def test_a_policy_of_other_settings_is_refused_naming_each_difference(tmp_path, 
     metadata = PpoParameterAdapter(model, trained).policy_metadata()
     net = PolicyNetwork(metadata["obs_dim"], metadata["act_dim"])
     path = save_policy(tmp_path / "p.pt", net, metadata)
-    # The same settings: accepted.
+    # The same settings: accepted (the policy field is not a setting of the policy).
     dut = PpoParameterAdapter(model, dataclasses.replace(
-        trained, use_external_action=False), load_policy(path))
+        trained, use_external_action=False, policy="elsewhere.pt"), load_policy(path))
     assert dut.policy.path == path
     with pytest.raises(PolicyError) as error:
         PpoParameterAdapter(model, PpoAdapterConfig(), load_policy(path))

@@ -47,6 +47,23 @@ def test_each_condition_changes_only_what_it_names():
         condition_scenario(base, "wind", d)
 
 
+def test_lmpc_is_na_when_the_scenarios_policy_is_not_there(tmp_path):
+    """LMPC runs the policy the scenario names; without that file its rows are n/a, saying
+    which field and value; a policy passed to the suite replaces the scenario's."""
+    from dart_drake.evaluation.robustness import run_robustness
+    base = LoadScenario("lmpc_v4", scenario_text=f"{{station: gimbal, ppo_adapter: "
+                                                  f"{{policy: {tmp_path / 'gone.pt'}}}}}")
+    assert lmpc_available(LoadScenario("lmpc_v4")) and not lmpc_available(base)
+    result = run_robustness(base, methods=["lmpc"], conditions=["nominal"])
+    (row,) = result["rows"]
+    assert row["status"] == "n/a"
+    assert f"ppo_adapter.policy '{tmp_path / 'gone.pt'}'" in row["reason"]
+    result = run_robustness(base, methods=["lmpc"], conditions=["nominal"],
+                            durations=RobustnessDurations(single=0.1),
+                            policy=str(tmp_path / "also_gone.pt"))
+    assert "also_gone.pt" in result["rows"][0]["reason"]
+
+
 def test_quick_bench_prints_the_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "robustness.json"
     rc = main(["bench", "robustness", "--quick", "--conditions", "push,goal_sequence",

@@ -70,6 +70,44 @@ def test_a_user_file_runs_lmpc_with_the_shipped_policy(tmp_path):
     assert loop.parameter_source.adapted_names == ("mu_x", "mu_y")
 
 
+def test_a_policy_path_is_taken_from_its_file_and_an_overlays_from_the_working_dir(
+        tmp_path, monkeypatch):
+    """ppo_adapter.policy: a relative path in a file is the file's neighbour (as base is),
+    in an overlay the working directory's; it is stored absolute, so a dump handed to a
+    worker elsewhere names the same file. URLs and absolute paths are kept as given."""
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    path = _file(folder, "ppo_adapter: {policy: v9/policy.pt}\n")
+    monkeypatch.chdir(tmp_path)
+    s = LoadScenario(path)
+    assert s.ppo_adapter.policy == str(folder / "v9" / "policy.pt")
+    assert DumpScenario(LoadScenario(data=DumpScenario(s))) == DumpScenario(s)
+    child = _file(tmp_path, "base: runs/mine.yaml\n", "child.yaml")  # inherited as is
+    assert LoadScenario(child).ppo_adapter.policy == str(folder / "v9" / "policy.pt")
+    overlaid = LoadScenario(path, scenario_text="{ppo_adapter: {policy: other.pt}}")
+    assert overlaid.ppo_adapter.policy == str(tmp_path / "other.pt")
+    for value in ("package://dart_drake/policies/lmpc_v4/lmpc_policy.pt", "/abs/p.pt"):
+        text = ScenarioOverlay({"ppo_adapter": {"policy": value}})
+        assert LoadScenario(path, scenario_text=text).ppo_adapter.policy == value
+    with pytest.raises(ConfigError, match="ppo_adapter: PpoAdapterConfig.policy must name"):
+        LoadScenario(scenario_text="{ppo_adapter: {policy: ''}}")
+
+
+def test_a_policy_that_is_not_there_names_the_field_and_the_value(tmp_path):
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.controllers import policy_file
+    for value, needle in ((str(tmp_path / "gone.pt"), "no such policy file"),
+                          ("package://dart_drake/policies/gone.pt", "no such policy file"),
+                          ("package://elsewhere/p.pt", "only package://dart_drake/")):
+        s = LoadScenario(scenario_text=ScenarioOverlay({"ppo_adapter": {"policy": value},
+                                                        "station": "gimbal"}))
+        with pytest.raises(ConfigError, match=f"^ppo_adapter.policy '{value}': {needle}"):
+            policy_file(s)
+        with pytest.raises(ConfigError, match=f"^ppo_adapter.policy '{value}'"):
+            MakeClosedLoop(s, "lmpc")
+        MakeClosedLoop(s, "pmpc")  # Only LMPC needs it.
+
+
 def test_overlays_apply_in_order_after_the_file(tmp_path):
     path = _file(tmp_path, "base: paper\nduration: 3.0\nobject: {mass: 2.0}\n")
     s = LoadScenario(path, scenario_text=["{object: {mass: 3.0}, seed: 4}",

@@ -98,6 +98,7 @@ def test_episode_ids_are_stable_file_names():
     (["--goals", "0"], "--goals"),
     (["--duration", "-1"], "--duration"),
     (["--workers", "0"], "--workers"),
+    (["--methods", "pmpc,lmpc", "--policy", "gone.pt"], "--policy 'gone.pt': no such policy"),
 ])
 def test_bad_input_exits_2_with_one_line_naming_it(argv, needle, capsys, tmp_path):
     assert main(["sweep", "--quick", "--out", str(tmp_path / "s")] + argv) == 2
@@ -152,9 +153,10 @@ def test_a_manifest_from_before_a_new_setting_still_matches_its_scenario(tmp_pat
 # ------------------------------------------------------------------------------ sweeps
 def test_quick_sweep_writes_episodes_table_and_figures_and_records_failures(tmp_path):
     out = tmp_path / "quick"
-    # LMPC with a missing policy fails in every episode; the PMPC episodes must complete.
+    # LMPC with a policy its adapter refuses (lmpc_v1's, for the default preset's adapter)
+    # fails in every episode; the PMPC episodes must complete.
     assert main(["sweep", "--quick", "--methods", "pmpc,lmpc", "--duration", "0.3",
-                 "--workers", "2", "--policy", str(tmp_path / "missing.pt"),
+                 "--workers", "2", "--policy", "assets/policies/lmpc_v1/lmpc_policy.pt",
                  "--out", str(out)]) == 0
     episodes = out / "episodes"
     for shape in ("cube", "cylinder", "sphere"):
@@ -166,11 +168,14 @@ def test_quick_sweep_writes_episodes_table_and_figures_and_records_failures(tmp_
         assert len(log.t) == 151 and log.goal.tolist() == summary["goal"]
         failed = read_json(episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.json")
         assert failed["status"] == "error" and "PolicyError" in failed["error"]
-        assert "missing.pt" in failed["error"] and "Traceback" in failed["traceback"]
+        assert "lmpc_v1" in failed["error"] and "Traceback" in failed["traceback"]
         assert not (episodes / f"{episode_id('lmpc', shape, 1.0, 0.2, 0)}.npz").exists()
     assert not list(episodes.glob(".*")), "no temporary files left"
     manifest = (out / "sweep.yaml").read_text()
     assert "quick: true" in manifest and "station: gimbal" in manifest
+    # The scenario every episode ran records the policy --policy named.
+    policy = LoadScenario(out / "scenario.yaml").ppo_adapter.policy
+    assert policy.endswith("assets/policies/lmpc_v1/lmpc_policy.pt") and policy.startswith("/")
     for f in FIGURES:
         assert (out / "figures" / f).stat().st_size > 1000, f
     table = (out / "table.md").read_text()

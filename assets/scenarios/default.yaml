@@ -54,7 +54,8 @@ ppo_adapter:
   # 18 configurations' model error lives there), and a leak of 0.1 per update pulls eta
   # back towards nominal, so a constant action holds mu at most 1 logit unit from it
   # (0.039-0.23 around 0.1) instead of drifting to its bound. The earlier policies run
-  # with their own presets: lmpc_v1, lmpc_v4.
+  # with their own presets, which name them: lmpc_v1, lmpc_v4 (`--policy` overrides).
+  policy: package://dart_drake/policies/lmpc_policy.pt
   update_every: 25
   step_bound: 0.1
   smoothing: 0.0

@@ -2,9 +2,11 @@
 # assets/policies/lmpc_v1/ (its MODEL_CARD.md): observation layout v1 (no prediction
 # error), drive scales and friction adapted, no leak. The default scenario until run v9
 # replaced that policy (docs/results' LMPC column was made with these settings).
-#   dart-drake run --method lmpc --scenario lmpc_v1 --policy assets/policies/lmpc_v1/lmpc_policy.pt
+# It names that policy, so `--policy` is not needed:
+#   dart-drake run --method lmpc --scenario lmpc_v1
 base: default
 ppo_adapter:
+  policy: package://dart_drake/policies/lmpc_v1/lmpc_policy.pt
   prediction_error: false
   adapted: [drive_scale_x, drive_scale_y, mu_x, mu_y]
   leak: 0.0

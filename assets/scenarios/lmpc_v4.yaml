@@ -2,9 +2,11 @@
 # assets/policies/lmpc_v4/ (its MODEL_CARD.md): the observation holds the model's one-step
 # velocity prediction error (layout v2) and only the friction entries are adapted, as in
 # the default, but without the default's leak towards nominal.
-#   dart-drake run --method lmpc --scenario lmpc_v4 --policy assets/policies/lmpc_v4/lmpc_policy.pt
+# It names that policy, so `--policy` is not needed:
+#   dart-drake run --method lmpc --scenario lmpc_v4
 base: default
 ppo_adapter:
+  policy: package://dart_drake/policies/lmpc_v4/lmpc_policy.pt
   prediction_error: true
   adapted: [mu_x, mu_y]
   leak: 0.0

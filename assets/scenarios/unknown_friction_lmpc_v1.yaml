@@ -2,6 +2,7 @@
 # adapter settings of assets/policies/lmpc_v1/: the setting that policy was evaluated in.
 base: unknown_friction
 ppo_adapter:
+  policy: package://dart_drake/policies/lmpc_v1/lmpc_policy.pt
   prediction_error: false
   adapted: [drive_scale_x, drive_scale_y, mu_x, mu_y]
   leak: 0.0

@@ -2,6 +2,7 @@
 # adapter settings of assets/policies/lmpc_v4/: the setting that policy is evaluated in.
 base: unknown_friction
 ppo_adapter:
+  policy: package://dart_drake/policies/lmpc_v4/lmpc_policy.pt
   prediction_error: true
   adapted: [mu_x, mu_y]
   leak: 0.0

@@ -72,12 +72,14 @@ def describe_object(obj) -> str:
 
 
 def describe_run(scenario, method: str) -> str:
-    """The line `dart-drake run` starts with: what runs, on what, towards which goal."""
+    """The line `dart-drake run` starts with: what runs, on what, towards which goal (and
+    for LMPC, with which policy)."""
     goal = f"goal ({scenario.goal[0]:.3f}, {scenario.goal[1]:.3f}) m"
     if scenario.goals:
         goal += f" then {len(scenario.goals)} more"
+    policy = f", policy {scenario.ppo_adapter.policy}" if method == "lmpc" else ""
     return (f"{method.upper()} on {scenario.station}: {describe_object(scenario.object)}, "
-            f"{goal}, {scenario.duration:g} s simulated, seed {scenario.seed}")
+            f"{goal}, {scenario.duration:g} s simulated, seed {scenario.seed}{policy}")
 
 
 # (summary key, unit, what None means) of the lines `dart-drake run` prints.

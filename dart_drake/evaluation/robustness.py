@@ -1,8 +1,8 @@
 """The robustness suite (`dart-drake bench robustness`): each method under disturbances.
 
-For each method (pmpc, rmpc; lmpc when a policy is available, else "n/a") and each
-condition, one closed-loop episode of the scenario (default: the 1 kg, mu 0.1 cube to the
-0.1 m goal) is run and its steady-state error and settling time are reported
+For each method (pmpc, rmpc; lmpc when the policy the scenario names exists, else "n/a")
+and each condition, one closed-loop episode of the scenario (default: the 1 kg, mu 0.1 cube
+to the 0.1 m goal) is run and its steady-state error and settling time are reported
 (`dart_drake.metrics`, on the true object position):
 
 * ``nominal``: nothing changed (the reference row);
@@ -108,12 +108,15 @@ def condition_scenario(base: Scenario, condition: str,
     return s  # Validated where the episode is built (`MakeClosedLoop`).
 
 
-def lmpc_available(policy=None) -> bool:
-    """Whether LMPC can run: a policy file was given or the shipped one exists."""
-    if policy is not None:
-        return True
-    from dart_drake.systems.policy import default_policy_path
-    return default_policy_path().is_file()
+def lmpc_available(scenario: Scenario | None = None) -> bool:
+    """Whether LMPC can run with `scenario` (default: the default preset): the policy file
+    its ``ppo_adapter.policy`` names exists."""
+    from dart_drake.controllers import policy_file
+    try:
+        policy_file(scenario if scenario is not None else LoadScenario("default"))
+    except ConfigError:
+        return False
+    return True
 
 
 def _bounded(log, scenario: Scenario) -> bool:
@@ -169,10 +172,10 @@ def run_robustness(scenario: Scenario, methods=None, conditions=None,
     Args:
         scenario: the base scenario.
         methods: subset of METHODS (default the paper's three, `PAPER_METHODS`); lmpc
-            without a policy is reported n/a.
+            is reported n/a when the policy file is missing (`lmpc_available`).
         conditions: subset of CONDITIONS (default `default_conditions(station)`).
         durations: episode lengths (default `RobustnessDurations()`).
-        policy: LMPC policy file (default: the shipped one).
+        policy: LMPC policy file instead of the scenario's ``ppo_adapter.policy``.
         progress: optional callable(str) told about each episode as it starts.
 
     Returns:
@@ -188,6 +191,9 @@ def run_robustness(scenario: Scenario, methods=None, conditions=None,
         if c not in CONDITIONS:
             raise ConfigError(f"conditions must be among {CONDITIONS}, got {c!r}")
     durations = durations or RobustnessDurations()
+    if policy is not None:
+        scenario = dc.replace(scenario, ppo_adapter=dc.replace(scenario.ppo_adapter,
+                                                               policy=str(policy)))
     for name in ("single", "sequence", "long_run"):
         value = getattr(durations, name)
         if not (math.isfinite(value) and value > 0):
@@ -197,14 +203,14 @@ def run_robustness(scenario: Scenario, methods=None, conditions=None,
         s = condition_scenario(scenario, condition, durations)
         for method in methods:
             row = {"condition": condition, "method": method}
-            if method == "lmpc" and not lmpc_available(policy):
-                row.update(status="n/a", reason="no LMPC policy (assets/policies/"
-                                                 "lmpc_policy.pt)")
+            if method == "lmpc" and not lmpc_available(s):
+                row.update(status="n/a", reason=f"no LMPC policy: ppo_adapter.policy "
+                                                 f"{s.ppo_adapter.policy!r} names no file")
                 rows.append(row)
                 continue
             if progress:
                 progress(f"{condition} / {method}: {s.duration:g} s on {s.station}")
-            log = run_episode(s, method, policy=policy if method == "lmpc" else None)
+            log = run_episode(s, method)
             row.update(evaluate(s, condition, log))
             rows.append(row)
     return {"station": scenario.station, "durations": dc.asdict(durations), "rows": rows}

@@ -16,7 +16,7 @@ from dart_drake.systems.sim_progress import SimulationProgress
 
 
 def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool = False,
-                   record: str | None = None, policy=None, *, keep_serving: bool = False,
+                   record: str | None = None, *, keep_serving: bool = False,
                    progress: bool = True, out=print) -> dict:
     """`dart-drake run`: one episode, told as it goes, and everything it produced on disk.
 
@@ -48,7 +48,7 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
             out(f"Meshcat: {mc.web_url()} (open it in a browser; the episode runs at real "
                 f"time; {after})")
         mc.StartRecording()
-    loop = MakeClosedLoop(scenario, method, meshcat=mc, policy=policy)
+    loop = MakeClosedLoop(scenario, method, meshcat=mc)  # LMPC: ppo_adapter.policy
     out(f"{describe_run(scenario, method)} -> {out_dir}")
 
     # The closed loop inside a diagram that adds a progress callback beside it (no ports,
@@ -73,7 +73,7 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
     builder.AddNamedSystem("progress", SimulationProgress(period, on_progress))
     outer = builder.Build()
     outer.set_name(f"{loop.diagram.get_name()}_with_progress")
-    log = run_episode(scenario, method, policy=policy, loop=dc.replace(loop, diagram=outer),
+    log = run_episode(scenario, method, loop=dc.replace(loop, diagram=outer),
                       realtime=bool(meshcat))
     if bar is not None:
         bar.close(log.sim_time_s)

@@ -107,7 +107,8 @@ class SweepConfig:
         ray_address: an existing Ray cluster to join ("" starts a local Ray).
         quick: the manifest's record that `QUICK` was applied (see `SweepConfig.create`).
         scenario: base scenario file or preset name.
-        policy: LMPC policy file ("" = the shipped ``assets/policies/lmpc_policy.pt``).
+        policy: LMPC policy file instead of the one the scenario names ("" = the
+            scenario's ``ppo_adapter.policy``); `base_scenario` sets that field with it.
         max_episodes: run at most this many of the missing episodes, then stop (0 = all):
             a long sweep in pieces.
         log_rate_hz: store each episode's log thinned to this rate
@@ -235,7 +236,6 @@ class EpisodeTask:
     goal: tuple
     seed: int
     scenario_yaml: str
-    policy: str = ""
     log_rate_hz: float = 0.0
 
     def labels(self) -> dict:
@@ -254,9 +254,12 @@ class EpisodeResult:
 
 
 def base_scenario(config: SweepConfig):
-    """The scenario every episode derives from: the base file with station and duration."""
-    from dart_drake.scenario import LoadScenario
-    scenario = LoadScenario(config.scenario)
+    """The scenario every episode derives from: the base file with station and duration,
+    and ``policy`` as its ``ppo_adapter.policy`` (so scenario.yaml records the policy)."""
+    from dart_drake.scenario import LoadScenario, ScenarioOverlay
+    overlays = ([ScenarioOverlay({"ppo_adapter": {"policy": config.policy}})]
+                if config.policy else [])
+    scenario = LoadScenario(config.scenario, scenario_text=overlays)
     scenario.station = config.station  # Both checked by SweepConfig.validate.
     scenario.duration = config.duration
     return scenario
@@ -287,6 +290,9 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
     config.validate()
     base = base if base is not None else base_scenario(config)
     _check_radius_on_tray(config, base)
+    if "lmpc" in config.methods:
+        from dart_drake.controllers import policy_file
+        policy_file(base)  # A missing policy is bad input, not one error per episode.
     methods, shapes = _unique(config.methods), _unique(config.objects)
     masses, frictions = _unique(config.masses), _unique(config.frictions)
     tasks = []
@@ -306,7 +312,7 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
                             episode_id=episode_id(method, shape, mass, friction, index),
                             method=method, shape=shape, mass=float(mass),
                             friction=float(friction), goal_index=index, goal=tuple(goal),
-                            seed=seed, scenario_yaml=text, policy=config.policy,
+                            seed=seed, scenario_yaml=text,
                             log_rate_hz=float(config.log_rate_hz)))
     return tasks
 
@@ -338,7 +344,7 @@ def run_sweep_episode(task: EpisodeTask) -> EpisodeResult:
         from dart_drake.episode import episode_summary, run_episode
         from dart_drake.scenario import LoadScenario
         scenario = LoadScenario(data=task.scenario_yaml)
-        loop = MakeClosedLoop(scenario, task.method, policy=task.policy or None)
+        loop = MakeClosedLoop(scenario, task.method)
         build_time = time.perf_counter() - started
         log = run_episode(scenario, task.method, loop=loop)
         summary = episode_summary(log)
@@ -696,19 +702,24 @@ def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
     episodes of `FULL_SWEEP_SECONDS`) on that station.
 
     The same `episodes` episodes (goal-major: methods and shapes interleaved; pmpc and rmpc,
-    and lmpc when its policy is shipped) run once per worker count, each in a fresh
-    directory, timed from the pool's start (worker start-up included). The projection takes
-    each episode of the 1-worker run as its build time + its simulation wall time scaled by
-    `FULL_SWEEP_SECONDS` / `seconds` (unscaled for an episode that ended early: it would end
-    as early in a full run), averaged, times `FULL_SWEEP_EPISODES`, divided by the measured
-    speed-up of each worker count over the first.
+    and lmpc when the policy the scenario names exists) run once per worker count, each in a
+    fresh directory, timed from the pool's start (worker start-up included). The projection
+    takes each episode of the 1-worker run as its build time + its simulation wall time
+    scaled by `FULL_SWEEP_SECONDS` / `seconds` (unscaled for an episode that ended early: it
+    would end as early in a full run), averaged, times `FULL_SWEEP_EPISODES`, divided by the
+    measured speed-up of each worker count over the first.
     """
+    from dart_drake.controllers import policy_file
     from dart_drake.scenario import DumpScenario
-    from dart_drake.systems.policy import default_policy_path
     if seconds <= 0 or episodes < 1:
         raise ConfigError(f"bench sweep needs --seconds > 0 and --episodes >= 1, got "
                           f"{seconds!r}, {episodes!r}")
-    methods = ["pmpc", "rmpc"] + (["lmpc"] if default_policy_path().is_file() else [])
+    methods = ["pmpc", "rmpc"]
+    try:
+        policy_file(scenario)
+        methods.append("lmpc")
+    except ConfigError:  # No such policy: LMPC is left out of the timing.
+        pass
     result = {"station": scenario.station, "episode_seconds": seconds,
               "episodes": episodes, "methods": ",".join(methods)}
     costs, rates = [], {}

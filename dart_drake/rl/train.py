@@ -5,7 +5,7 @@ Vectorised envs run in subprocesses (each builds its own Drake diagrams); the ru
 ``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the final SB3 model
 ``DIR/ppo_final.zip`` and the actor exported (`from_sb3`) as ``DIR/policy.pt`` in
 dart_drake's safe format (`dart_drake.systems.policy`), which ``dart-drake run --method lmpc
---policy DIR/policy.pt`` uses. The
+--policy DIR/policy.pt`` uses (or a scenario naming it in ``ppo_adapter.policy``). The
 policy's metadata and ``DIR/train.json`` hold the same recipe (`dart_drake.rl.provenance`:
 command, settings, step budget, seed, commit, library versions).
 """
@@ -291,16 +291,15 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     return summary
 
 
-def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
-                policy=None) -> dict:
+def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0) -> dict:
     """`dart-drake bench train`: training throughput and the LMPC loop's speed.
 
     Prints env steps per second through SB3's vector envs with 1 worker (in process,
     ``DummyVecEnv``) and 2 workers (``SubprocVecEnv``, one process each, as `train` runs),
     stepping random actions for ``steps`` steps per worker after one warm-up episode reset,
-    and the real-time factor of an LMPC episode of ``seconds`` on the gimbal station with
-    ``policy`` (default: the shipped policy; with none shipped, the adapter held at zero
-    action through the training loop's external action port).
+    and the real-time factor of an LMPC episode of ``seconds`` on the gimbal station with the
+    policy the scenario names (``ppo_adapter.policy``; when there is no such file, the
+    adapter held at zero action through the training loop's external action port).
 
     Returns:
         {"env_steps_per_s_1_worker", "env_steps_per_s_2_workers", "speedup_2_workers",
@@ -308,10 +307,10 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from dart_drake.controllers import policy_file
     from dart_drake.episode import run_episode
     from dart_drake.rl.env import TrainingEnvConfig
     from dart_drake.scenario import LoadScenario
-    from dart_drake.systems.policy import default_policy_path
 
     def rate(workers: int) -> float:
         fns = [_make_env_fn(i, 0, TrainingEnvConfig(episode_seconds=1e3), scenario_file)
@@ -330,9 +329,12 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
     one, two = rate(1), rate(2)
     base = LoadScenario(scenario_file)
     scenario = dc.replace(base, station="gimbal", duration=float(seconds))
-    path = policy if policy is not None else default_policy_path()
-    if Path(path).exists():
-        log = run_episode(scenario, "lmpc", policy=path)
+    try:
+        path = policy_file(scenario)
+    except ConfigError:
+        path = None
+    if path is not None:
+        log = run_episode(scenario, "lmpc")
         rtf, used = log.sim_time_s / log.wall_time_s, str(path)
     else:
         from dart_drake.rl.env import make_training_env

@@ -44,7 +44,6 @@ from torch import nn
 FORMAT = "dart_drake.policy"
 VERSION = 1
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
-DEFAULT_POLICY_NAME = "lmpc_policy.pt"
 BACKENDS = ("numpy", "torch")
 
 
@@ -53,9 +52,10 @@ class PolicyError(ValueError):
 
 
 def default_policy_path() -> Path:
-    """The shipped policy, ``assets/policies/lmpc_policy.pt``."""
-    from dart_drake.parser import assets_dir
-    return assets_dir() / "policies" / DEFAULT_POLICY_NAME
+    """The shipped policy, ``assets/policies/lmpc_policy.pt`` (`DEFAULT_POLICY_URL`, the
+    default of ``PpoAdapterConfig.policy``)."""
+    from dart_drake.parser import DEFAULT_POLICY_URL, resolve_package_url
+    return resolve_package_url(DEFAULT_POLICY_URL)
 
 
 class PolicyNetwork(nn.Module):

@@ -58,6 +58,7 @@ from pydrake.systems.framework import LeafSystem
 
 from dart_drake.dynamics.base import INPUT_NAMES, NUM_INPUTS, NUM_STATES, STATE_NAMES
 from dart_drake.dynamics.learned import LearnedObjectTrayModel
+from dart_drake.parser import DEFAULT_POLICY_URL
 
 #: Identifies the observation definition above (stored in policy metadata).
 OBSERVATION_LAYOUT = "dart_drake.ppo_adapter.v1"
@@ -103,6 +104,11 @@ class PpoAdapterConfig:
             adaptive control). 0 (default) = off.
         leak: 0 <= leak < 1, fraction of eta - eta_nominal removed per update (the
             sigma-modification in the module docstring). 0 (default) = off.
+        policy: The policy file the closed loop's adapter runs: a
+            ``package://dart_drake/...`` URL or a path (in a scenario file relative to the
+            file, in an overlay to the working directory). A policy fits only the settings
+            it was trained with, so each preset names its own; the adapter itself takes a
+            loaded policy (`dart_drake.controllers.policy_file` resolves this).
     """
 
     update_every: int = 8
@@ -121,6 +127,7 @@ class PpoAdapterConfig:
     prediction_error_scale: float = 0.02
     excitation_speed: float = 0.0
     leak: float = 0.0
+    policy: str = DEFAULT_POLICY_URL
 
     def __post_init__(self):
         self.validate()
@@ -153,6 +160,9 @@ class PpoAdapterConfig:
             if not getattr(self, name) < 1.0:
                 raise ValueError(f"PpoAdapterConfig.{name} must be < 1, got "
                                  f"{getattr(self, name)!r}")
+        if not isinstance(self.policy, str) or not self.policy.strip():
+            raise ValueError(f"PpoAdapterConfig.policy must name a policy file (a "
+                             f"package://dart_drake/ URL or a path), got {self.policy!r}")
 
     def update_rule(self) -> dict:
         """The settings that decide what an action does to psi; a policy is trained for
