@@ -141,6 +141,16 @@ def test_a_manifest_from_before_a_new_setting_still_matches_its_scenario(tmp_pat
     assert not _same_scenario(older.replace("step_bound:", "step_size:"), text)
     # The default's leak is 0.1: a manifest without it is not the default scenario.
     assert not _same_scenario(older, DumpScenario(LoadScenario("default")))
+    # Written before scenarios named their policy: the resuming command's policy stands (the
+    # files do not record which --policy ran); a manifest that names one must match it.
+    unnamed = "\n".join(line for line in text.splitlines() if "policy:" not in line) + "\n"
+    assert unnamed != text and _same_scenario(unnamed, text)
+    assert not _same_scenario(unnamed.replace("step_bound: 0.1", "step_bound: 0.2"), text)
+    v4 = DumpScenario(LoadScenario("lmpc_v4"))
+    v4_policy = next(line for line in v4.splitlines() if "policy:" in line)
+    v1_policy = next(line for line in text.splitlines() if "policy:" in line)
+    assert v4_policy != v1_policy
+    assert not _same_scenario(text.replace(v1_policy, v4_policy), text)
     out = tmp_path / "s"
     out.mkdir()
     config = _tiny(out)

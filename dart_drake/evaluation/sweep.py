@@ -420,9 +420,17 @@ def _same_scenario(old_yaml: str, new_yaml: str) -> bool:
     episodes ran with (a new setting defaults to the old behaviour), so it still matches."""
     if old_yaml == new_yaml:
         return True
+    from pydrake.common.yaml import yaml_load
+
     from dart_drake.scenario import DumpScenario, LoadScenario
     try:
-        return DumpScenario(LoadScenario(data=old_yaml)) == new_yaml
+        old = LoadScenario(data=old_yaml)
+        if "policy" not in (yaml_load(data=old_yaml).get("ppo_adapter") or {}):
+            # Written before scenarios named their policy: its LMPC episodes ran the sweep's
+            # --policy, which the files do not record reliably; the command resuming it
+            # vouches for the policy.
+            old.ppo_adapter.policy = LoadScenario(data=new_yaml).ppo_adapter.policy
+        return DumpScenario(old) == new_yaml
     except ConfigError:  # A key that no longer exists: not the same scenario.
         return False
 
