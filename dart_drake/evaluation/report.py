@@ -546,9 +546,7 @@ def check_report(out_dir) -> list[str]:
         ConfigError: `out_dir` has no episode files.
     """
     out_dir = Path(out_dir)
-    summaries = load_summaries(out_dir)
-    if not summaries:
-        raise ConfigError(f"no episode results in {str(out_dir / 'episodes')!r}")
+    summaries = _sweep_summaries(out_dir)
     problems = []
     for name, text in zip(("table.md", "table.csv"), render_table(summaries), strict=True):
         path = out_dir / name
@@ -563,6 +561,13 @@ def check_report(out_dir) -> list[str]:
     return problems
 
 
+def _sweep_summaries(out_dir: Path) -> list[dict]:
+    summaries = load_summaries(out_dir)
+    if not summaries:
+        raise ConfigError(f"no episode results in {str(out_dir / 'episodes')!r}")
+    return summaries
+
+
 def _read_exact(path: Path) -> str:
     with open(path, newline="") as f:
         return f.read()
@@ -575,9 +580,7 @@ def build_report(out_dir) -> list[Path]:
         ConfigError: `out_dir` has no episode files.
     """
     out_dir = Path(out_dir)
-    summaries = load_summaries(out_dir)
-    if not summaries:
-        raise ConfigError(f"no episode results in {str(out_dir / 'episodes')!r}")
+    summaries = _sweep_summaries(out_dir)
     (out_dir / "figures").mkdir(parents=True, exist_ok=True)
     files = write_table(out_dir, summaries)
     files.append(plot_fig3(out_dir, summaries))
