@@ -185,7 +185,7 @@ def test_reward_fine_term_adds_a_5mm_wide_gaussian_only_when_weighted():
 
 def test_training_workers_get_the_reward_weights(monkeypatch):
     import dart_drake.rl.env as env_module
-    from dart_drake.rl.train import TrainConfig, _make_env_fn
+    from dart_drake.rl.train import TrainConfig, _make_env_fn, training_env_config
     seen = []
 
     class _Env:
@@ -197,8 +197,9 @@ def test_training_workers_get_the_reward_weights(monkeypatch):
         return _Env()
     monkeypatch.setattr(env_module, "make_training_env", fake_make_training_env)
     monkeypatch.setattr("stable_baselines3.common.monitor.Monitor", lambda env: env)
-    weights = TrainConfig(reward_w_psi=0.7, reward_w_fine=12.0, reward_w_fit=300.0)
-    _make_env_fn(1, 5, 2.5, "default", weights.reward_weights())()
+    config = TrainConfig(episode_seconds=2.5, reward_w_psi=0.7, reward_w_fine=12.0,
+                         reward_w_fit=300.0)
+    _make_env_fn(1, 5, training_env_config(config), "default")()
     config, seed = seen
     assert (config.reward.w_psi, config.reward.w_fine, config.reward.w_fit) == (0.7, 12, 300)
     assert config.episode_seconds == 2.5 and seed == 1005
