@@ -20,7 +20,7 @@ LAYERS = (
               "dart_drake.dynamics.")),
     ("systems", ("dart_drake.systems", "dart_drake.systems.")),
     ("scenario", ("dart_drake.scenario", "dart_drake.station", "dart_drake.controllers",
-                  "dart_drake.files")),
+                  "dart_drake.files", "dart_drake.ray_cluster")),
     ("closed_loop", ("dart_drake.closed_loop",)),
     ("episode", ("dart_drake.episode", "dart_drake.metrics")),
     ("rl", ("dart_drake.rl", "dart_drake.rl.")),

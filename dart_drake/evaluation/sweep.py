@@ -42,7 +42,6 @@ needs no shared file system.
 import dataclasses as dc
 import datetime
 import difflib
-import importlib.util
 import json
 import logging
 import math
@@ -70,9 +69,9 @@ from dart_drake.grid import (
     sample_goal,
 )
 from dart_drake.names import METHODS, SHAPES, STATIONS
+from dart_drake.ray_cluster import BACKENDS, check_ray_installed, ray_session
 from dart_drake.scenario import ConfigError
 
-BACKENDS = ("local", "ray")
 # The paper's evaluation: 3 methods x 18 configurations x 20 goals, 20 s each.
 FULL_SWEEP_EPISODES = (len(METHODS) * len(SHAPES) * len(MASSES) * len(FRICTIONS)
                        * GOALS_PER_CONFIGURATION)
@@ -180,9 +179,8 @@ class SweepConfig:
         if not math.isfinite(self.log_rate_hz) or self.log_rate_hz < 0:
             raise ConfigError(f"--log-rate must be >= 0 Hz (0 = the full log), got "
                               f"{self.log_rate_hz!r}")
-        if self.backend == "ray" and importlib.util.find_spec("ray") is None:
-            raise ConfigError("--backend ray needs the 'ray' package: pip install "
-                              "'dart_drake[ray]'")
+        if self.backend == "ray":
+            check_ray_installed()
 
 
 def _check_members(flag: str, values, allowed) -> None:
@@ -573,22 +571,7 @@ def _drain(pool, queue, workers: int, episode_fn, on_result) -> None:
 
 def _run_ray(tasks, workers: int, address: str, episode_fn, on_result) -> None:
     """Runs `tasks` as Ray tasks (one CPU each) on a local Ray or the cluster at `address`."""
-    try:
-        import ray
-    except ImportError as e:
-        raise ConfigError("--backend ray needs the 'ray' package: pip install "
-                          "'dart_drake[ray]'") from e
-    owns_ray = not ray.is_initialized()
-    if owns_ray:
-        try:
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            raise ConfigError(f"cannot start or join Ray (--ray-address {address!r}): "
-                              f"{e}") from e
-    try:
+    with ray_session(address, workers) as ray:
         remote = ray.remote(num_cpus=1, max_retries=0)(episode_fn)
         capacity = max(1, int(ray.cluster_resources().get("CPU", workers)))
         queue, in_flight = deque(tasks), {}
@@ -604,9 +587,6 @@ def _run_ray(tasks, workers: int, address: str, episode_fn, on_result) -> None:
                 except Exception as e:  # noqa: BLE001 - RayTaskError, WorkerCrashedError...
                     result = error_result(task, e, started=started)
                 on_result(result)
-    finally:
-        if owns_ray:
-            ray.shutdown()
 
 
 # ------------------------------------------------------------------------------ sweep
