@@ -153,13 +153,17 @@ def training_env_config(config: TrainConfig):
                              reward=RewardConfig(**config.reward_weights()))
 
 
-def _make_env_fn(rank: int, seed: int, env_config, scenario_file):
+def _make_env_fn(rank: int, seed: int, env_config, scenario_file=None, scenario_yaml=None):
+    """The factory of worker `rank`'s env, from a scenario file or (for workers on other
+    machines) the scenario's YAML text."""
     def _init():
         from stable_baselines3.common.monitor import Monitor
 
         from dart_drake.rl.env import make_training_env
         from dart_drake.scenario import LoadScenario
-        env = make_training_env(LoadScenario(scenario_file), env_config)
+        scenario = (LoadScenario(data=scenario_yaml) if scenario_yaml is not None
+                    else LoadScenario(scenario_file))
+        env = make_training_env(scenario, env_config)
         env.reset(seed=seed + 1000 * rank)
         return Monitor(env)
     return _init
