@@ -25,6 +25,7 @@ from dart_drake.grid import (
     MASSES,
 )
 from dart_drake.names import METHODS, PROTOCOLS, SHAPES, STATIONS
+from dart_drake.ray_cluster import BACKENDS
 from dart_drake.scenario import ConfigError
 
 DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to a goal, with a "
@@ -501,12 +502,12 @@ def cmd_train(args) -> int:
                                    ("episode_seconds", args.episode_seconds),
                                    ("reward_w_psi", args.reward_w_psi),
                                    ("reward_w_fine", args.reward_w_fine),
-                                   ("reward_w_fit", args.reward_w_fit))
+                                   ("reward_w_fit", args.reward_w_fit),
+                                   ("backend", args.backend),
+                                   ("ray_address", args.ray_address))
                  if v is not None}
     config = dc.replace(config, **overrides)
-    if config.timesteps <= 0 or config.workers <= 0:
-        raise ConfigError(f"--timesteps and --workers must be > 0, got {config.timesteps}, "
-                          f"{config.workers}")
+    config.validate()
     scenario = _load(args)  # Bad input is reported before anything starts.
     scenario_file = _scenario_file_for_workers(args, scenario, Path(args.out))
     summary = train(config, Path(args.out), scenario_file=scenario_file, resume=args.resume,
@@ -699,6 +700,12 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--workers", type=int, metavar="N",
                     help="parallel environments (default: 2; --smoke: 1)")
     tr.add_argument("--seed", type=int, metavar="N", help="training seed (default: 0)")
+    tr.add_argument("--backend", choices=BACKENDS,
+                    help="where the workers run: local processes or Ray actors, one CPU "
+                         "each (default: local)")
+    tr.add_argument("--ray-address", metavar="ADDR",
+                    help="with --backend ray: join this Ray cluster (default: a local Ray "
+                         "with --workers CPUs)")
     tr.add_argument("--max-minutes", type=float, metavar="MIN",
                     help="stop after this much wall time (a budget; default: none)")
     tr.add_argument("--episode-seconds", type=float, metavar="S",
@@ -744,7 +751,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="dual_arm or gimbal, default dual_arm")
     sw.add_argument("--workers", type=int, metavar="N", help="parallel episodes, default 1")
     sw.add_argument("--out", metavar="DIR", help="sweep directory, default results/sweep")
-    sw.add_argument("--backend", choices=("local", "ray"), help="default local")
+    sw.add_argument("--backend", choices=BACKENDS, help="default local")
     sw.add_argument("--ray-address", metavar="ADDR",
                     help="join this Ray cluster (default: a local Ray)")
     sw.add_argument("--quick", action="store_true",

@@ -1,11 +1,26 @@
-"""`dart-drake train --backend ray`: the Ray vector env steps as SB3's subprocess one
-does."""
+"""`dart-drake train --backend ray`: the Ray vector env steps as SB3's subprocess one does,
+a smoke run on a local Ray, and one error line (exit status 2) for a bad backend or
+address."""
+
+import json
+import socket
 
 import numpy as np
 import pytest
 
 pytest.importorskip("ray", reason="the Ray backend needs `pip install 'ray==2.61.*'`")
 pytest.importorskip("stable_baselines3")
+
+from dart_drake.cli import main  # noqa: E402
+from dart_drake.scenario import ConfigError  # noqa: E402
+
+
+def _error_line(capsys, argv) -> str:
+    """Runs the CLI; asserts exit status 2 and one stderr line; returns it."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
 
 
 def _rollout(vec, steps: int, seed: int) -> dict:
@@ -89,3 +104,43 @@ def test_ray_vec_env_gives_the_subprocess_envs_rollouts():
     assert got_probe["wrapped"] == [True, True] and got_probe["probe_value"] == [7]
     assert got_probe["lengths"] == [[6, 6]] and not got_probe["has_probe"]
 
+
+@pytest.mark.slow
+def test_smoke_training_on_a_local_ray_writes_the_policy_and_records_the_backend(tmp_path):
+    from dart_drake.systems.policy import load_policy
+    argv = ["train", "--smoke", "--backend", "ray", "--workers", "2", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    policy = load_policy(tmp_path / "policy.pt")
+    train_json = json.loads((tmp_path / "train.json").read_text())
+    recipe = policy.provenance
+    assert train_json["recipe"] == recipe
+    assert recipe["command"] == ["dart-drake", *argv]
+    assert (recipe["backend"], recipe["ray_address"], recipe["workers"]) == ("ray", "", 2)
+    assert train_json["config"]["backend"] == "ray"
+    assert recipe["versions"]["ray"] not in ("", None, "unknown")
+    assert recipe["timesteps_done"] >= 256
+    assert policy.obs_dim > 0 and policy.act_dim > 0
+    assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
+
+
+def test_a_bad_backend_or_ray_address_is_one_line_with_exit_2(capsys, tmp_path):
+    out = ["--out", str(tmp_path)]
+    line = _error_line(capsys, ["train", "--backend", "slurm", *out])
+    assert "argument --backend: invalid choice: 'slurm'" in line
+    line = _error_line(capsys, ["train", "--ray-address", "10.0.0.1:6379", *out])
+    assert line == "dart-drake: error: --ray-address '10.0.0.1:6379' needs --backend ray"
+    with socket.socket() as s:  # A port nobody listens on.
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"127.0.0.1:{port}"
+    line = _error_line(capsys, ["train", "--smoke", "--backend", "ray", "--ray-address",
+                                address, *out])
+    assert line.startswith(f"dart-drake: error: cannot start or join Ray (--ray-address "
+                           f"'{address}'): nothing answers at {address} (")
+    line = _error_line(capsys, ["train", "--smoke", "--backend", "ray", "--ray-address",
+                                "no-port-here", *out])
+    assert "cannot start or join Ray (--ray-address 'no-port-here')" in line
+    assert not (tmp_path / "policy.pt").exists()
+    from dart_drake.rl.train import TrainConfig
+    with pytest.raises(ConfigError, match=r"--backend must be one of \('local', 'ray'\)"):
+        TrainConfig(backend="slurm").validate()

@@ -93,6 +93,7 @@ def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     assert json.loads((tmp_path / "train.json").read_text())["recipe"] == recipe
     assert recipe["command"] == ["dart-drake", *argv]
     assert recipe["seed"] == 3 and recipe["timesteps"] == 256  # the smoke run's step budget
+    assert (recipe["backend"], recipe["ray_address"]) == ("local", "")
     assert recipe["timesteps_done"] >= 256
     assert recipe["reward_weights"]["w_fine"] == 2.0 and recipe["reward_weights"]["w_fit"] == 0
     assert recipe["train_config"]["n_steps"] == 128

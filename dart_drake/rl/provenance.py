@@ -1,8 +1,9 @@
 """What a trained policy was made from: the recipe `dart-drake train` records.
 
 `training_recipe` gathers the command line, the PPO settings, the step budget and seed, the
-reward weights, the adapter settings, the env config, the scenario, the git commit of the
-code and the library versions. `train` stores it in the policy file's metadata
+workers and where they ran (``backend``, ``ray_address``), the reward weights, the adapter
+settings, the env config, the scenario, the git commit of the code and the library
+versions. `train` stores it in the policy file's metadata
 (``provenance``, read back as `PolicyHandle.provenance`) and in ``train.json`` beside it,
 so a policy says how to make it again.
 """
@@ -13,15 +14,16 @@ import platform
 import subprocess
 from pathlib import Path
 
-#: The distributions whose versions a recipe records (the simulator, the learner, numpy).
+#: The distributions whose versions a recipe records (the simulator, the learner, numpy;
+#: with ``--backend ray``, ray too).
 LIBRARIES = ("drake", "torch", "stable-baselines3", "gymnasium", "numpy")
 UNKNOWN = "unknown"
 
 
-def library_versions() -> dict:
-    """{"python": ..., and each of `LIBRARIES`: its installed version or "unknown"}."""
+def library_versions(names=LIBRARIES) -> dict:
+    """{"python": ..., and each of `names`: its installed version or "unknown"}."""
     versions = {"python": platform.python_version()}
-    for name in LIBRARIES:
+    for name in names:
         try:
             versions[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
@@ -93,6 +95,9 @@ def training_recipe(config, *, scenario, scenario_source: str, adapter_config, e
         "max_wall_minutes": float(config.max_wall_minutes),
         "seed": int(config.seed),
         "workers": int(config.workers),
+        # Where the workers ran: it does not change the rollouts, but says how to rerun.
+        "backend": config.backend,
+        "ray_address": config.ray_address,
         "train_config": dc.asdict(config),
         "reward_weights": reward,
         "adapter": adapter,
@@ -101,5 +106,6 @@ def training_recipe(config, *, scenario, scenario_source: str, adapter_config, e
         "scenario_yaml": DumpScenario(scenario),
         "resumed_from": None if resumed_from is None else str(resumed_from),
         **git_state(),
-        "versions": library_versions(),
+        "versions": library_versions(
+            LIBRARIES + (("ray",) if config.backend == "ray" else ())),
     }

@@ -1,15 +1,18 @@
 """`dart-drake train`: stable-baselines3 PPO for the LMPC parameter adapter.
 
-Vectorised envs run in subprocesses (each builds its own Drake diagrams); the run writes
-``DIR/progress.csv`` (SB3's CSV logger), ``DIR/learning_curve.png``, periodic checkpoints
-``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the final SB3 model
-``DIR/ppo_final.zip`` and the actor exported (`from_sb3`) as ``DIR/policy.pt`` in
-dart_drake's safe format (`dart_drake.systems.policy`), which ``dart-drake run --method lmpc
---policy DIR/policy.pt`` uses (or a scenario naming it in ``ppo_adapter.policy``). The
-policy's metadata and ``DIR/train.json`` hold the same recipe (`dart_drake.rl.provenance`:
-command, settings, step budget, seed, commit, library versions).
+Vectorised envs run in subprocesses, or with ``backend="ray"`` in Ray actors on a local Ray
+or a joined cluster (`dart_drake.rl.ray_vec_env`); each builds its own Drake diagrams. The
+run writes ``DIR/progress.csv`` (SB3's CSV logger), ``DIR/learning_curve.png``, periodic
+checkpoints ``DIR/checkpoints/ppo_*.zip`` (``--resume`` continues from the newest), the
+final SB3 model ``DIR/ppo_final.zip`` and the actor exported (`from_sb3`) as
+``DIR/policy.pt`` in dart_drake's safe format (`dart_drake.systems.policy`), which
+``dart-drake run --method lmpc --policy DIR/policy.pt`` uses (or a scenario naming it in
+``ppo_adapter.policy``). The policy's metadata and ``DIR/train.json`` hold the same recipe
+(`dart_drake.rl.provenance`: command, settings, step budget, seed, backend, commit, library
+versions).
 """
 
+import contextlib
 import dataclasses as dc
 import time
 from pathlib import Path
@@ -17,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dart_drake.files import check_writable, write_json
+from dart_drake.ray_cluster import BACKENDS, check_ray_installed, ray_session
 from dart_drake.scenario import ConfigError
 
 
@@ -30,6 +34,9 @@ class TrainConfig:
     ``reward_w_psi``, ``reward_w_fine`` and ``reward_w_fit`` are the reward's cost of
     adapting, the weight of its 5 mm-wide precision term and its cost of the model's
     prediction error (`RewardConfig.w_psi`, ``w_fine``, ``w_fit``; 0 = off).
+    ``backend`` is where the ``workers`` envs run: "local" (subprocesses; one worker runs
+    in process) or "ray" (one Ray actor each, one CPU each; on the cluster at
+    ``ray_address``, or a local Ray when it is ""). Either gives the same rollouts.
     """
 
     timesteps: int = 200_000
@@ -54,6 +61,20 @@ class TrainConfig:
     reward_w_psi: float = 0.0
     reward_w_fine: float = 0.0
     reward_w_fit: float = 0.0
+    backend: str = "local"
+    ray_address: str = ""
+
+    def validate(self) -> None:
+        """Raises `ConfigError` for a bad value (before anything starts)."""
+        if self.timesteps <= 0 or self.workers <= 0:
+            raise ConfigError(f"--timesteps and --workers must be > 0, got {self.timesteps}, "
+                              f"{self.workers}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address and self.backend != "ray":
+            raise ConfigError(f"--ray-address {self.ray_address!r} needs --backend ray")
+        if self.backend == "ray":
+            check_ray_installed()
 
     def reward_weights(self) -> dict:
         """The `RewardConfig` fields this run sets."""
@@ -169,6 +190,38 @@ def _make_env_fn(rank: int, seed: int, env_config, scenario_file=None, scenario_
     return _init
 
 
+@contextlib.contextmanager
+def training_vec_env(config: TrainConfig, scenario, env_config, scenario_file):
+    """The run's SB3 vector env of ``config.workers`` envs on ``config.backend``, closed at
+    the end (with the local Ray, if it started one).
+
+    Raises:
+        ConfigError: Ray cannot be started or joined, or the cluster has fewer CPUs than
+            workers (the actors would wait for them forever).
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    with contextlib.ExitStack() as stack:
+        if config.backend == "ray":
+            ray = stack.enter_context(ray_session(config.ray_address, config.workers))
+            cpus = ray.cluster_resources().get("CPU", 0)
+            if cpus < config.workers:
+                raise ConfigError(f"--workers {config.workers} needs {config.workers} CPUs on "
+                                  f"the Ray cluster (--ray-address {config.ray_address!r}), "
+                                  f"it has {cpus:g}")
+            from dart_drake.rl.ray_vec_env import RayVecEnv
+            from dart_drake.scenario import DumpScenario
+            text = DumpScenario(scenario)
+            vec = RayVecEnv([_make_env_fn(i, config.seed, env_config, scenario_yaml=text)
+                             for i in range(config.workers)])
+        else:
+            fns = [_make_env_fn(i, config.seed, env_config, scenario_file)
+                   for i in range(config.workers)]
+            vec = (SubprocVecEnv(fns, start_method="spawn") if config.workers > 1
+                   else DummyVecEnv(fns))
+        stack.callback(vec.close)
+        yield vec
+
+
 def _WallTimeLimit(seconds: float):
     """An SB3 callback that ends training once ``seconds`` of wall time have passed (the
     rollout being collected is dropped; every completed update is kept)."""
@@ -220,64 +273,65 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
         from stable_baselines3.common.logger import configure
-        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+        from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise ConfigError("training needs stable-baselines3 and gymnasium "
                           "(pip install dart_drake[train])") from e
     import torch
 
+    from dart_drake.closed_loop import MakeClosedLoop
     from dart_drake.rl.provenance import training_recipe
+    from dart_drake.scenario import LoadScenario
     from dart_drake.systems.policy import save_policy
+    config.validate()
     out_dir = Path(out_dir)
     check_writable(out_dir, "training directory", directory=True)
     torch.set_num_threads(1)
     env_config = training_env_config(config)
-    fns = [_make_env_fn(i, config.seed, env_config, scenario_file)
-           for i in range(config.workers)]
-    vec = SubprocVecEnv(fns, start_method="spawn") if config.workers > 1 else DummyVecEnv(fns)
-    eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, env_config, scenario_file)])
-    checkpoints = out_dir / "checkpoints"
-    latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
-                    key=lambda p: int(p.stem.split("_")[-2])) if resume else []
-    if latest:
-        model = PPO.load(latest[-1], env=vec, device="cpu")
-        print(f"resuming from {latest[-1]}")
-    else:
-        model = PPO(
-            "MlpPolicy", vec, learning_rate=config.learning_rate, n_steps=config.n_steps,
-            batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
-            gae_lambda=config.gae_lambda, clip_range=config.clip_range,
-            ent_coef=config.ent_coef, vf_coef=config.vf_coef, seed=config.seed,
-            device="cpu", verbose=0,
-            policy_kwargs=dict(net_arch=dict(pi=list(config.net_arch),
-                                             vf=list(config.net_arch)),
-                               activation_fn=torch.nn.Tanh))
-    model.set_logger(configure(str(out_dir), ["csv", "stdout"] if not config.progress_bar
-                               else ["csv"]))
-    per_worker = max(1, config.checkpoint_every // config.workers)
-    callbacks = [
-        CheckpointCallback(save_freq=per_worker, save_path=str(checkpoints), name_prefix="ppo"),
-        EvalCallback(eval_env, n_eval_episodes=config.eval_episodes,
-                     eval_freq=max(1, config.eval_every // config.workers),
-                     log_path=str(out_dir / "eval"), deterministic=True, verbose=0),
-    ]
-    if config.max_wall_minutes > 0:
-        callbacks.append(_WallTimeLimit(60.0 * config.max_wall_minutes))
-    # The adapter's own metadata (observation layout, psi names) goes with the weights, and
-    # the recipe, taken before training (the commit and versions it starts from).
-    from dart_drake.closed_loop import MakeClosedLoop
-    from dart_drake.scenario import LoadScenario
     scenario = LoadScenario(scenario_file)
-    probe = MakeClosedLoop(dc.replace(scenario, station="gimbal"), "lmpc",
-                           external_action=True)  # Kept: it owns the adapter.
-    recipe = training_recipe(
-        config, scenario=scenario, scenario_source=scenario_file,
-        adapter_config=probe.parameter_source.config, env_config=env_config, command=command,
-        resumed_from=latest[-1] if latest else None)
-    start = time.perf_counter()
-    model.learn(total_timesteps=config.timesteps, callback=callbacks,
-                progress_bar=config.progress_bar, reset_num_timesteps=not latest)
-    wall = time.perf_counter() - start
+    with training_vec_env(config, scenario, env_config, scenario_file) as vec:
+        eval_env = DummyVecEnv([_make_env_fn(99, config.seed + 7, env_config, scenario_file)])
+        checkpoints = out_dir / "checkpoints"
+        latest = sorted(checkpoints.glob("ppo_*_steps.zip"),
+                        key=lambda p: int(p.stem.split("_")[-2])) if resume else []
+        if latest:
+            model = PPO.load(latest[-1], env=vec, device="cpu")
+            print(f"resuming from {latest[-1]}")
+        else:
+            model = PPO(
+                "MlpPolicy", vec, learning_rate=config.learning_rate, n_steps=config.n_steps,
+                batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+                gae_lambda=config.gae_lambda, clip_range=config.clip_range,
+                ent_coef=config.ent_coef, vf_coef=config.vf_coef, seed=config.seed,
+                device="cpu", verbose=0,
+                policy_kwargs=dict(net_arch=dict(pi=list(config.net_arch),
+                                                 vf=list(config.net_arch)),
+                                   activation_fn=torch.nn.Tanh))
+        model.set_logger(configure(str(out_dir), ["csv", "stdout"] if not config.progress_bar
+                                   else ["csv"]))
+        per_worker = max(1, config.checkpoint_every // config.workers)
+        callbacks = [
+            CheckpointCallback(save_freq=per_worker, save_path=str(checkpoints),
+                               name_prefix="ppo"),
+            EvalCallback(eval_env, n_eval_episodes=config.eval_episodes,
+                         eval_freq=max(1, config.eval_every // config.workers),
+                         log_path=str(out_dir / "eval"), deterministic=True, verbose=0),
+        ]
+        if config.max_wall_minutes > 0:
+            callbacks.append(_WallTimeLimit(60.0 * config.max_wall_minutes))
+        # The adapter's own metadata (observation layout, psi names) goes with the weights,
+        # and the recipe, taken before training (the commit and versions it starts from).
+        probe = MakeClosedLoop(dc.replace(scenario, station="gimbal"), "lmpc",
+                               external_action=True)  # Kept: it owns the adapter.
+        recipe = training_recipe(
+            config, scenario=scenario, scenario_source=scenario_file,
+            adapter_config=probe.parameter_source.config, env_config=env_config,
+            command=command, resumed_from=latest[-1] if latest else None)
+        start = time.perf_counter()
+        model.learn(total_timesteps=config.timesteps, callback=callbacks,
+                    progress_bar=config.progress_bar, reset_num_timesteps=not latest)
+        wall = time.perf_counter() - start
+        eval_env.close()
     model.save(out_dir / "ppo_final.zip")
     recipe["timesteps_done"] = int(model.num_timesteps)
     metadata = probe.parameter_source.policy_metadata(
@@ -285,8 +339,6 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     handle = from_sb3(model, {**metadata, "provenance": recipe})
     policy_path = save_policy(out_dir / "policy.pt", handle)
     curve = plot_learning_curve(out_dir / "progress.csv", out_dir / "learning_curve.png")
-    vec.close()
-    eval_env.close()
     summary = {"timesteps": int(model.num_timesteps), "wall_time_s": wall,
                "steps_per_second": model.num_timesteps / wall if wall else float("nan"),
                "policy": str(policy_path), "learning_curve": str(curve) if curve else None,
