@@ -528,6 +528,21 @@ def _parse_layer(text: str, where: str) -> dict:
     return raw
 
 
+def LayerSets(text: str, key: str) -> bool:
+    """Whether the scenario YAML `text` sets the dotted `key` (e.g. "ppo_adapter.policy"),
+    as opposed to leaving it to its base or default (a dump written before the key existed).
+
+    Raises:
+        ConfigError: `text` is not a YAML mapping.
+    """
+    node = _parse_layer(text, "<string>")
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
 def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
                  overlay: bool = False, folder: Path | None = None) -> Scenario:
     """`parent` with the YAML layer `text` (parsed: `raw`) laid over it, not validated. A

@@ -223,3 +223,14 @@ def test_training_and_the_sweep_give_each_shape_the_grids_size():
         obj = LoadScenario(data=task.scenario_yaml).object
         assert (obj.size, obj.length) == SHAPE_SIZES[obj.shape]
     assert seen == SHAPE_SIZES and {t.shape for t in tasks} == set(SHAPE_SIZES)
+
+
+def test_layer_sets_names_the_keys_a_layer_sets():
+    from dart_drake.scenario import LayerSets
+    text = "mpc: {horizon: 20}\nppo_adapter:\n  leak: 0.0\n"
+    assert LayerSets(text, "mpc.horizon") and LayerSets(text, "ppo_adapter.leak")
+    assert LayerSets(text, "mpc")
+    assert not LayerSets(text, "ppo_adapter.policy") and not LayerSets(text, "mpc.horizon.x")
+    assert not LayerSets("", "mpc")
+    with pytest.raises(ConfigError, match="YAML mapping"):
+        LayerSets("- 1\n- 2\n", "mpc")

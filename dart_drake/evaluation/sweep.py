@@ -418,12 +418,10 @@ def _same_scenario(old_yaml: str, new_yaml: str) -> bool:
     episodes ran with (a new setting defaults to the old behaviour), so it still matches."""
     if old_yaml == new_yaml:
         return True
-    from pydrake.common.yaml import yaml_load
-
-    from dart_drake.scenario import DumpScenario, LoadScenario
+    from dart_drake.scenario import DumpScenario, LayerSets, LoadScenario
     try:
         old = LoadScenario(data=old_yaml)
-        if "policy" not in (yaml_load(data=old_yaml).get("ppo_adapter") or {}):
+        if not LayerSets(old_yaml, "ppo_adapter.policy"):
             # Written before scenarios named their policy: its LMPC episodes ran the sweep's
             # --policy, which the files do not record reliably; the command resuming it
             # vouches for the policy.
