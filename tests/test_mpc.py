@@ -302,6 +302,24 @@ def _gimbal(duration=0.6, **mpc):
     return scenario
 
 
+def test_plan_quality_measures_the_mpcs_plans_against_a_converged_drake_reference():
+    """The default run's bench check (the CasADi pairings are the slow test below): the
+    replayed plans are within the MPC's tolerances of a tight Drake solve."""
+    from dart_drake.episode import run_episode
+    from dart_drake.evaluation.benchmarks import mpc_plan_quality
+    scenario = _gimbal()
+    result = mpc_plan_quality(scenario, run_episode(scenario, "pmpc"), max_states=5,
+                              casadi=False)
+    assert result["compared_states"] == 4
+    assert result["drake_replay_failures"] == 0 and result["drake_tight_failures"] == 0
+    # The reference is the lower of the two costs at each instant: the gaps are >= 0 and
+    # the tight solve's gap is the reference's (0) or within its own tolerance of it.
+    assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"] <= 0.01
+    assert 0.0 <= result["drake_tight_cost_gap_median"] <= 1e-4
+    assert result["cost_gap_median"] == result["drake_replay_cost_gap_median"]
+
+
+@pytest.mark.slow
 def test_bench_mpc_measures_plans_against_converged_references():
     pytest.importorskip("casadi")
     from dart_drake.evaluation.benchmarks import CASADI_CONFIGS, bench_mpc
