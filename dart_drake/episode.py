@@ -360,6 +360,7 @@ def episode_summary(log: EpisodeLog) -> dict:
         counts = log.mpc_status[:, mpc.status_index("num_solves")]
         first = np.r_[True, np.diff(counts) > 0] & (counts > 0)
         solve_ms = solve_ms[first]
+    summary["mpc_solve_s_total"] = float(np.sum(solve_ms)) / 1e3
     summary["mpc_solve_ms_median"] = float(np.median(solve_ms)) if len(solve_ms) else math.nan
     summary["mpc_solve_ms_p99"] = (float(np.percentile(solve_ms, 99)) if len(solve_ms)
                                    else math.nan)

@@ -106,6 +106,9 @@ def test_run_json_has_the_keys(tmp_path):
     assert RUN_KEYS <= set(data), RUN_KEYS - set(data)
     assert (data["status"], rc) == ("ok", 0)
     assert data["steady_command_rate_rms"] >= 0.0  # finite: the last 0.2 s span 4 updates
+    # The MPC's summed solve time (the report's time split): at least one median solve, at
+    # most the simulation's whole wall time.
+    assert data["mpc_solve_ms_median"] / 1e3 <= data["mpc_solve_s_total"] <= data["wall_time_s"]
     for name in ("error.png", "tilt.png", "path.png", "episode.npz"):
         assert (out / name).exists()
 

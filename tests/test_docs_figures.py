@@ -33,7 +33,7 @@ def test_report_check_fails_on_an_edited_table(tmp_path, capsys):
     (copy / "episodes").mkdir(parents=True)
     for f in (sweep / "episodes").glob("*.json"):
         (copy / "episodes" / f.name).write_text(f.read_text())
-    for name in ("table.md", "table.csv"):
+    for name in ("table.md", "table.csv", "runs.jsonl"):
         (copy / name).write_bytes((sweep / name).read_bytes())
     assert main(["report", str(copy), "--check"]) == 0
     md = (copy / "table.md").read_text()
@@ -46,7 +46,7 @@ def test_report_check_fails_on_an_edited_table(tmp_path, capsys):
 
 def _method_rows(table_md: Path) -> list[str]:
     text = table_md.read_text()
-    section = text[text.index("## Per method, all configurations"):]
+    section = text[text.index("## Per method, all configurations"):].split("\n## ")[0]
     return [line for line in section.splitlines()
             if line.startswith(("| PMPC", "| RMPC", "| LMPC"))]
 

@@ -173,10 +173,9 @@ COMMITTED_SWEEP = ROOT / "docs" / "results" / "sweep"
 
 @pytest.mark.skipif(not (COMMITTED_SWEEP / "episodes").is_dir(), reason="no committed sweep")
 def test_the_committed_sweep_still_reports_with_the_command_rate_missing(tmp_path):
-    from dart_drake.evaluation.report import write_table
+    from dart_drake.evaluation.report import load_runs, render_table
     summaries = load_summaries(COMMITTED_SWEEP)
-    write_table(tmp_path, summaries)
-    table = (tmp_path / "table.md").read_text()
+    table = render_table(summaries, load_runs(COMMITTED_SWEEP))[0]
     committed = (COMMITTED_SWEEP / "table.md").read_text()
     assert set(committed.splitlines()) <= set(table.splitlines())
     section = table[table.index("## Tilt command rate RMS"):].split("\n## ")[0]
@@ -291,3 +290,30 @@ def test_bootstrap_interval_is_reproducible_and_covers_the_mean():
     assert all(math.isnan(v) for v in bootstrap_interval([]))
     m_low, m_high = bootstrap_interval(values, np.median)
     assert m_low < np.median(values) < m_high
+
+
+def test_time_section_splits_each_methods_wall_time():
+    from dart_drake.evaluation.report import time_section, time_summary
+    rows = [
+        {"method": "pmpc", "episode_wall_time_s": 10.0, "build_time_s": 2.0,
+         "wall_time_s": 7.0, "mpc_solve_s_total": 3.0},
+        {"method": "pmpc", "episode_wall_time_s": 30.0, "build_time_s": 2.0,
+         "wall_time_s": 27.0, "mpc_solve_s_total": 9.0},
+        {"method": "rmpc", "episode_wall_time_s": 20.0, "build_time_s": 1.0,
+         "wall_time_s": 18.0},  # written before mpc_solve_s_total existed
+        {"method": "rmpc", "status": "error"},  # no time recorded: not counted
+    ]
+    out = time_summary(rows)
+    assert out["pmpc"]["episodes"] == 2 and out["pmpc"]["median_s"] == 20.0
+    assert out["pmpc"]["total_h"] == pytest.approx(40.0 / 3600)
+    for key, share in (("build_share", 0.1), ("mpc_share", 0.3),
+                       ("simulation_rest_share", 0.55), ("other_share", 0.05)):
+        assert out["pmpc"][key] == pytest.approx(share), key
+    assert out["rmpc"]["episodes"] == 1 and math.isnan(out["rmpc"]["mpc_share"])
+    assert out["rmpc"]["build_share"] == pytest.approx(0.05)
+    lines = time_section(rows, runs=[{"wall_time_s": 1800.0, "workers": 2, "ran": 3}])
+    assert "The sweep ran 3 episodes in 1 invocation (`runs.jsonl`): 0.50 h of wall time " \
+           "with 2 worker(s), 600.0 s per episode." in lines
+    assert "| PMPC | 2 | 0.01 | 20.0 | 10 % | 30 % | 55 % | 5 % |" in lines
+    assert "| RMPC | 1 | 0.01 | 20.0 | 5 % | n/a | n/a | 5 % |" in lines
+    assert not any("The sweep ran" in line for line in time_section(rows))

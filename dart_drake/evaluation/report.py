@@ -23,6 +23,7 @@ shape, otherwise the shape's configuration with the most episodes (named in the 
 import csv
 import dataclasses as dc
 import io
+import json
 import math
 import warnings
 from pathlib import Path
@@ -194,17 +195,26 @@ def _provenance(summaries) -> str:
             f"summed episode wall time {wall / 3600:.2f} h.")
 
 
+def load_runs(out_dir) -> list[dict]:
+    """The sweep invocations recorded in ``out_dir/runs.jsonl`` (none if it is missing)."""
+    path = Path(out_dir) / "runs.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
 def write_table(out_dir, summaries) -> list[Path]:
     """Writes ``table.md`` and ``table.csv``; returns their paths."""
     out_dir = Path(out_dir)
     paths = [out_dir / "table.md", out_dir / "table.csv"]
-    for path, text in zip(paths, render_table(summaries), strict=True):
+    for path, text in zip(paths, render_table(summaries, load_runs(out_dir)), strict=True):
         path.write_text(text, newline="")
     return paths
 
 
-def render_table(summaries) -> tuple[str, str]:
-    """The text of ``table.md`` and of ``table.csv`` for `summaries`."""
+def render_table(summaries, runs=()) -> tuple[str, str]:
+    """The text of ``table.md`` and of ``table.csv`` for `summaries` (and the sweep's
+    invocations `runs`, `load_runs`, for the time section)."""
     cells = aggregate(summaries)
     keys = configurations(summaries)
     methods = _methods(cells)
@@ -244,6 +254,7 @@ def render_table(summaries) -> tuple[str, str]:
             f"{row['ess_median_mm']:.2f} | {row['ess_within_2mm']} | "
             f"{row['settling_5mm_median_s']:.2f} | {row['settling_5mm_within_2s']} | "
             f"{_number(row['steady_command_rate_max'], '.3g')} |")
+    lines += ["", *time_section(summaries, runs)]
     md = "\n".join(lines) + "\n"
 
     fields = ["object", "mass_kg", "friction"]
@@ -274,6 +285,57 @@ def render_table(summaries) -> tuple[str, str]:
                 row[f"{m}_errors"] = cell.errors if cell else 0
             writer.writerow(row)
         return md, f.getvalue()
+
+
+def time_summary(summaries) -> dict:
+    """Per method, where the episodes' wall time went: ``episodes`` (with a time), the
+    summed ``total_h`` and the ``median_s`` per episode (build, simulation and writing the
+    files), and the shares of the total in building the diagram, the MPC's solves, the rest
+    of the simulation (plant, QP, estimator, loggers) and the rest (saving, summaries);
+    nan where the files predate a figure (``mpc_solve_s_total``)."""
+    out = {}
+    found = {s.get("method", "") for s in summaries}
+    for m in [m for m in METHODS if m in found] + sorted(found - set(METHODS)):
+        rows = [s for s in summaries if s.get("method") == m and s.get("episode_wall_time_s")]
+        total = sum(s["episode_wall_time_s"] for s in rows)
+        build, sim, mpc = (sum(s[key] for s in rows)
+                           if rows and all(s.get(key) is not None for s in rows) else math.nan
+                           for key in ("build_time_s", "wall_time_s", "mpc_solve_s_total"))
+        parts = np.array([build, mpc, sim - mpc, total - build - sim])
+        shares = parts / total if total > 0 else np.full(4, math.nan)
+        out[m] = {"episodes": len(rows), "total_h": total / 3600.0,
+                  "median_s": (float(np.median([s["episode_wall_time_s"] for s in rows]))
+                               if rows else math.nan),
+                  **dict(zip(("build_share", "mpc_share", "simulation_rest_share",
+                              "other_share"), map(float, shares), strict=True))}
+    return out
+
+
+def time_section(summaries, runs=()) -> list[str]:
+    """The ``## Time`` lines of ``table.md``: `time_summary` per method, and the sweep's
+    invocations (their wall time and workers) when `runs` are known."""
+    lines = ["## Time", ""]
+    if runs:
+        wall = sum(r.get("wall_time_s") or 0.0 for r in runs)
+        workers = sorted({r.get("workers") for r in runs if r.get("workers")})
+        ran = sum(r.get("ran") or 0 for r in runs)
+        lines += [f"The sweep ran {ran} episodes in {len(runs)} invocation"
+                  f"{'s' if len(runs) > 1 else ''} (`runs.jsonl`): {wall / 3600:.2f} h of wall "
+                  f"time with {', '.join(map(str, workers)) or '?'} worker(s), "
+                  f"{wall / ran:.1f} s per episode." if ran else
+                  f"`runs.jsonl`: {len(runs)} invocations, no episode run.", ""]
+    lines += ["Per episode, over the episodes that recorded their wall time (on the machine "
+              "that ran them): building the diagram, the MPC's solves, the rest of the "
+              "simulation (plant, QP, estimator, loggers), the rest (saving the files).", "",
+              "| Method | Episodes | Summed wall time (h) | Median per episode (s) | Build | "
+              "MPC solves | Rest of simulation | Other |", "|" + "---|" * 8]
+    pct = lambda x: NA if math.isnan(x) else f"{100 * x:.0f} %"  # noqa: E731
+    for m, row in time_summary(summaries).items():
+        lines.append(f"| {m.upper()} | {row['episodes']} | {row['total_h']:.2f} | "
+                     f"{_number(row['median_s'], '.1f')} | {pct(row['build_share'])} | "
+                     f"{pct(row['mpc_share'])} | {pct(row['simulation_rest_share'])} | "
+                     f"{pct(row['other_share'])} |")
+    return lines
 
 
 def _number(value: float, fmt: str) -> str:
@@ -548,7 +610,8 @@ def check_report(out_dir) -> list[str]:
     out_dir = Path(out_dir)
     summaries = _sweep_summaries(out_dir)
     problems = []
-    for name, text in zip(("table.md", "table.csv"), render_table(summaries), strict=True):
+    for name, text in zip(("table.md", "table.csv"),
+                          render_table(summaries, load_runs(out_dir)), strict=True):
         path = out_dir / name
         if not path.is_file():
             problems.append(f"{path}: missing (run `dart-drake report {out_dir}`)")

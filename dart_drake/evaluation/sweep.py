@@ -82,7 +82,8 @@ QUICK = {"station": "gimbal", "duration": 2.0, "goals": 1, "masses": [1.0],
          "frictions": [0.2]}
 # Summary keys that measure the machine rather than the episode (they differ run to run).
 TIMING_KEYS = frozenset({"wall_time_s", "realtime_factor", "mpc_solve_ms_median",
-                         "mpc_solve_ms_p99", "build_time_s", "episode_wall_time_s"})
+                         "mpc_solve_ms_p99", "mpc_solve_s_total", "build_time_s",
+                         "episode_wall_time_s"})
 
 
 @dc.dataclass
