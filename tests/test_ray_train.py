@@ -43,6 +43,7 @@ def _comparable(info: dict) -> dict:
     return info
 
 
+@pytest.mark.slow  # 25-50 s of the default run; CI runs it with the slow tests
 def test_ray_vec_env_gives_the_subprocess_envs_rollouts():
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import SubprocVecEnv

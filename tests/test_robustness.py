@@ -64,6 +64,7 @@ def test_lmpc_is_na_when_the_scenarios_policy_is_not_there(tmp_path):
     assert "also_gone.pt" in result["rows"][0]["reason"]
 
 
+@pytest.mark.slow  # 25-50 s of the default run; CI runs it with the slow tests
 def test_quick_bench_prints_the_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "robustness.json"
     rc = main(["bench", "robustness", "--quick", "--conditions", "push,goal_sequence",

@@ -265,6 +265,7 @@ def _comparable(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if k not in TIMING_KEYS}
 
 
+@pytest.mark.slow  # 25-50 s of the default run; CI runs it with the slow tests
 def test_ray_backend_gives_the_same_episodes_as_local(tmp_path):
     pytest.importorskip("ray", reason="the Ray backend needs `pip install 'ray==2.61.*'`")
     # Ipopt's CPU-time limit makes a solve's outcome depend on the machine's load; without
