@@ -366,7 +366,10 @@ def episode_summary(log: EpisodeLog) -> dict:
                                    else math.nan)
     summary.update(log.fault_counts())
     if log.scenario_yaml and log.method:
-        summary.update(model_record(LoadScenario(data=log.scenario_yaml), log.method))
+        try:
+            summary.update(model_record(LoadScenario(data=log.scenario_yaml), log.method))
+        except ConfigError:
+            pass  # A log of an older version (renamed settings): its model is not known.
     if log.weld_gap.size:
         summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
     return json_safe(summary)

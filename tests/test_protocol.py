@@ -95,3 +95,15 @@ def test_report_adds_pmpc_nominal_only_when_the_sweep_ran_it():
     assert "pmpc_nominal_steady_state_error_m_mean" in csv_text.splitlines()[0]
     assert "| PMPC_NOMINAL | 1 | 1 | 1 | 2.00 |" in md
     assert "PMPC_NOMINAL" not in render_table(rows[:1])[0]
+
+
+def test_summary_of_a_log_from_before_renamed_settings_leaves_the_model_out():
+    from pathlib import Path
+
+    from dart_drake.episode import EpisodeLog, episode_summary
+    episodes = Path(__file__).resolve().parent.parent / "docs" / "results" / "sweep" / "episodes"
+    log = EpisodeLog.load(sorted(episodes.glob("*.npz"))[0])
+    with pytest.raises(ConfigError, match="v_max_penalty"):
+        LoadScenario(data=log.scenario_yaml)  # the MPC's settings were renamed since
+    summary = episode_summary(log)
+    assert "model_friction" not in summary and summary["method"] == log.method
