@@ -34,9 +34,11 @@ DESCRIPTION = ("DART on Drake: two arms tilt a tray to drive an object on it to 
                "--mass, ...); `dart-drake scenario show` prints the result. Bad input: one "
                "line naming the field and value, exit status 2.")
 METHOD_HELP = ("pmpc: MPC on the physics model; pmpc_nominal: the same on the nominal model "
-               "(model.nominal_friction), not adapted; rmpc: plus a residual learnt online "
-               "by recursive least squares; lmpc: plus parameters adapted by the trained PPO "
-               "policy (the scenario's ppo_adapter.policy, or --policy)")
+               "(model.nominal_friction), not adapted; rmpc: the same with its friction "
+               "identified online by recursive least squares (friction_rls; with "
+               "friction_rls.enabled false, the paper's residual RLS); lmpc: plus "
+               "parameters adapted by the trained PPO policy (the scenario's "
+               "ppo_adapter.policy, or --policy)")
 PROTOCOL_HELP = ("given: every method's model has the object's parameters (as the "
                  "scenario's model block sets them); paper: the paper's protocol, rmpc and "
                  "lmpc start from the nominal model as pmpc_nominal does (default: the "

@@ -5,7 +5,8 @@
 estimator, the MPC and the method's parameter source:
 
 * ``pmpc``: constant nominal physics parameters;
-* ``rmpc``: a `ResidualObjectTrayModel` in the MPC with z from the `RlsEstimator`;
+* ``rmpc``: a `ResidualObjectTrayModel` in the MPC with z from the `RlsEstimator`, or
+  with ``friction_rls.enabled`` the physics model with mu from the `FrictionRlsEstimator`;
 * ``lmpc``: psi from the `PpoParameterAdapter` running a trained policy.
 
 It also logs the signals an `EpisodeLog` holds; `dart_drake.episode.run_episode` runs it.
@@ -20,6 +21,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from dart_drake.controllers import (
     MakeMpcModel,
     estimate_is_inexact,
+    friction_rls_config,
     mpc_config,
     noise_seed,
     policy_file,
@@ -29,6 +31,7 @@ from dart_drake.names import METHODS
 from dart_drake.scenario import ConfigError, Scenario
 from dart_drake.station import X_TG, MakeTrayStationWithInfo
 from dart_drake.systems.faults import MakeMpc
+from dart_drake.systems.friction_rls import FrictionRlsEstimator
 from dart_drake.systems.goal_schedule import GoalSchedule
 from dart_drake.systems.object_push import ObjectPush
 from dart_drake.systems.object_state import (
@@ -125,7 +128,11 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
             "nominal_parameters", ConstantVectorSource(model.nominal_parameters()))
         builder.Connect(source.get_output_port(0), mpc.GetInputPort("parameters"))
     elif method == "rmpc":
-        source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config(scenario)))
+        if scenario.friction_rls.enabled:
+            source = builder.AddNamedSystem("rls", FrictionRlsEstimator(
+                model, friction_rls_config(scenario)))
+        else:
+            source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config(scenario)))
         builder.Connect(estimator.GetOutputPort("object_state"),
                         source.GetInputPort("object_state"))
         builder.Connect(mpc.GetOutputPort("tilt_command"), source.GetInputPort("tilt_command"))

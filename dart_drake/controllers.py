@@ -1,7 +1,8 @@
 """What each controller of the closed loop is given, derived from the scenario.
 
 `MakeMpcModel` is the object model the MPC of a method optimises over (physics for PMPC,
-physics plus the RLS residual for RMPC, the learned psi model for LMPC); `mpc_config`,
+physics plus the RLS residual for RMPC, or physics alone with its friction identified online
+when ``friction_rls.enabled``, the learned psi model for LMPC); `mpc_config`,
 `rls_config` and `noise_seed` are the MPC, RLS and estimator settings at the loop's timing.
 `MakeClosedLoop` builds the loop from these; benchmarks and tests use them to build one
 controller alone. `policy_file` is the LMPC policy the scenario names.
@@ -74,6 +75,13 @@ def rls_config(scenario: Scenario):
                       command_lag=2 + scenario.estimator.delay_steps)
 
 
+def friction_rls_config(scenario: Scenario):
+    """The friction identifier's configuration in the closed loop: ``scenario.friction_rls``
+    at the plant rate with the loop's command lag (as `rls_config`)."""
+    return dc.replace(scenario.friction_rls, period=scenario.plant_config.time_step,
+                      command_lag=2 + scenario.estimator.delay_steps)
+
+
 def mpc_config(scenario: Scenario):
     """The MPC's configuration in the closed loop: ``scenario.mpc`` with an empty
     ``position_limit`` filled in from the area the object can occupy on the tray
@@ -93,6 +101,9 @@ def MakeMpcModel(scenario: Scenario, method: str):
     if method in ("pmpc", "pmpc_nominal"):
         return nominal
     if method == "rmpc":
+        if scenario.friction_rls.enabled:
+            # The friction identifier sets the physics model's own mu (its parameter port).
+            return nominal
         if scenario.rls_model.friction_law:
             nominal = PhysicsObjectTrayModel(dc.replace(
                 nominal_model_config(scenario, method),

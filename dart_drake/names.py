@@ -6,8 +6,9 @@ load.
 
 #: The controllers (`MakeClosedLoop`'s ``method``): the MPC on the physics model; the same
 #: on the nominal model (``model.nominal_friction``) with no adaptation, the baseline that
-#: shows what adaptation buys; plus a residual learnt online by recursive least squares;
-#: plus parameters adapted by a PPO policy.
+#: shows what adaptation buys; with its friction identified online by recursive least
+#: squares (or, ``friction_rls.enabled: false``, the paper's residual); plus parameters
+#: adapted by a PPO policy.
 METHODS = ("pmpc", "pmpc_nominal", "rmpc", "lmpc")
 
 #: The paper's methods (Table II's columns; the robustness bench's default).

@@ -30,6 +30,7 @@ from dart_drake.names import PROTOCOLS, STATIONS
 from dart_drake.objects import ObjectConfig, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.faults import MpcFaultConfig
+from dart_drake.systems.friction_rls import FrictionRlsConfig
 from dart_drake.systems.impedance_qp_config import ImpedanceQpConfig
 from dart_drake.systems.mpc import TrayTiltMpcConfig
 from dart_drake.systems.object_push import ObjectPushConfig
@@ -190,6 +191,8 @@ class Scenario:
         rls_model: RMPC's residual model (features).
         rls: RMPC's recursive-least-squares estimator (in the closed loop its period is
             the plant step and its command_lag 2 + estimator.delay_steps).
+        friction_rls: RMPC's friction identifier: with ``enabled``, RMPC plans on the
+            physics model with its friction identified online instead of the residual.
         learned_model: LMPC's learned-parameter model (bounds of psi).
         ppo_adapter: LMPC's PPO parameter adapter.
         push: an impulse on the object (disturbance tests); none by default.
@@ -220,6 +223,7 @@ class Scenario:
     mpc: TrayTiltMpcConfig = dc.field(default_factory=TrayTiltMpcConfig)
     rls_model: ResidualModelConfig = dc.field(default_factory=ResidualModelConfig)
     rls: RlsEstimatorConfig = dc.field(default_factory=RlsEstimatorConfig)
+    friction_rls: FrictionRlsConfig = dc.field(default_factory=FrictionRlsConfig)
     learned_model: LearnedModelConfig = dc.field(default_factory=LearnedModelConfig)
     ppo_adapter: PpoAdapterConfig = dc.field(default_factory=PpoAdapterConfig)
     push: ObjectPushConfig = dc.field(default_factory=ObjectPushConfig)
@@ -304,7 +308,8 @@ class Scenario:
             raise ConfigError(f"push.impulse must have 3 entries, got {self.push.impulse!r}")
         _check_positive("push.duration", self.push.duration)
         _check_positive("monitor.lift_off_height", self.monitor.lift_off_height)
-        for name in ("mpc", "rls_model", "rls", "learned_model", "ppo_adapter", "faults"):
+        for name in ("mpc", "rls_model", "rls", "friction_rls", "learned_model", "ppo_adapter",
+                     "faults"):
             try:
                 getattr(self, name).validate()
             except ConfigError:

@@ -1,5 +1,8 @@
 """RMPC in the closed loop: the RLS fixes a nominal model whose friction is wrong by 2x.
 
+The first test is the paper's estimator (the residual RLS, ``friction_rls.enabled: false``);
+the last one the default, which identifies the physics model's friction (docs/rmpc.md).
+
 Measured on the gimbal station (1 kg, true mu 0.1, the model's mu 0.2, goal 0.1 m, 6 s):
 PMPC plans a 0.35 rad tilt for an object it believes sticks twice as hard, the object
 overshoots and leaves the tray after ~0.8 s (cube and cylinder); RMPC's residual learns the
@@ -17,8 +20,9 @@ from replicas import check_bound, check_each, ess, run_replicas
 from dart_drake.scenario import LoadScenario
 
 
-def _scenario(shape, friction_scale=2.0, duration=6.0):
+def _scenario(shape, friction_scale=2.0, duration=6.0, residual=True):
     s = LoadScenario("default")
+    s.friction_rls.enabled = not residual  # the paper's residual RLS, or the friction RLS
     s.station = "gimbal"
     s.object.shape = shape
     s.object.size = 0.05 if shape == "cube" else 0.025
@@ -50,3 +54,27 @@ def test_rmpc_with_friction_wrong_by_2x_reaches_the_goal_and_beats_pmpc(shape):
         check_bound(rmpc, margin, 1e-3, "RMPC e_ss - PMPC e_ss")
     else:
         check_bound(rmpc, margin, 0.0, "RMPC e_ss - PMPC e_ss", strict=True)
+
+
+# ---- RMPC identifying the physics model's friction (friction_rls.enabled) --------------
+def _friction_scenario(shape, true_mu, model_mu, duration=6.0):
+    s = _scenario(shape, friction_scale=1.0, duration=duration, residual=False)
+    s.object.friction = true_mu
+    s.model.friction = model_mu
+    return s
+
+
+def _identified_mu(run):
+    return float(run.log.parameters[-1][0])  # the physics model's mu is its first entry
+
+
+@pytest.mark.parametrize("true_mu, model_mu", [(0.2, 0.1), (0.1, 0.2)],
+                         ids=["stickier_than_nominal", "friction_wrong_by_2x"])
+def test_friction_rmpc_identifies_the_friction_and_reaches_the_goal(true_mu, model_mu):
+    # The paper's premise on the gimbal: a cube whose friction the MPC is not given (the
+    # nominal 0.1 for a 0.2 object, and the 2x error of the test above) reaches the goal,
+    # and the friction the MPC ends up planning with is the object's within 25 %.
+    runs = run_replicas(_friction_scenario("cube", true_mu, model_mu), "rmpc")
+    check_bound(runs, ess, 3e-3, "friction RMPC e_ss")
+    check_bound(runs, lambda run: abs(_identified_mu(run) / true_mu - 1.0), 0.25,
+                "relative error of the identified mu", scale=1e2, unit="%")

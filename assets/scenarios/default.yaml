@@ -45,6 +45,15 @@ rls_model:
   # cannot move the stiction law's break-away threshold (measured: 2x-friction cube on the
   # gimbal, tests/test_rmpc_loop.py, 12 mm in one replica with the stiction law).
   friction_law: tanh
+friction_rls:
+  # RMPC identifies the physics model's own friction coefficient (sliding regression plus
+  # the floor a held object proves) and plans on the stiction law with it, instead of
+  # fitting the paper's residual z to a smooth law (rls and rls_model above, used with
+  # enabled: false). Measured on the dual-arm station under the paper's protocol (nominal
+  # mu 0.1), all 18 configurations, one goal each, development seed 2026, 10 s
+  # (docs/tuning.md): residual RMPC dropped 3 of 18 and stopped the mu 0.2 objects up to
+  # 6.3 mm short with chatter; this keeps 18 of 18, every e_ss <= 3.2 mm.
+  enabled: true
 ppo_adapter:
   # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
   # steps: updates between two solves never reach the plan. The step bound is raised so

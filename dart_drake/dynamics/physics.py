@@ -244,6 +244,20 @@ def sliding_friction(law: str, direction: str, drive, v, mu, n, stiction_ratio,
     return tuple(friction)
 
 
+def effective_gravity(model: ObjectTrayModel, config: "PhysicsModelConfig", X, u) -> tuple:
+    """(g_eff, w, alpha) in T at state X under command u (the module docstring): the specific
+    force gravity and the tray's rotation exert on the object's centre of mass, without
+    contact forces; (g_eff_x, g_eff_y) is the tangential drive and -g_eff_z the normal force
+    per unit mass. Also the tray's angular velocity and acceleration w, alpha."""
+    x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = X
+    roll_acc, pitch_acc = model.tilt_acceleration(X, u)
+    w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
+    alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
+    g_T = gravity_in_tray(roll, pitch, config.gravity)
+    fictitious = inertial_acceleration(w, alpha, (x, y, config.com_height()), (vx, vy, 0.0))
+    return [g_T[i] + fictitious[i] for i in range(3)], w, alpha
+
+
 def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig", X, u, *,
                              mu, stiction_ratio, stribeck_velocity, damping, tanh_eps,
                              rolling_inertia, drive_scale=None) -> tuple:
@@ -261,13 +275,8 @@ def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig
         drive_scale: (s_x, s_y) on the tangential drive, or None for none.
     """
     c = config
-    x, y, vx, vy, roll, pitch, roll_rate, pitch_rate = X
-    roll_acc, pitch_acc = model.tilt_acceleration(X, u)
-    w = tray_angular_velocity(roll, pitch, roll_rate, pitch_rate)
-    alpha = tray_angular_acceleration(roll, roll_rate, pitch_rate, roll_acc, pitch_acc)
-    g_T = gravity_in_tray(roll, pitch, c.gravity)
-    fictitious = inertial_acceleration(w, alpha, (x, y, c.com_height()), (vx, vy, 0.0))
-    g_eff = [g_T[i] + fictitious[i] for i in range(3)]
+    vx, vy = X[2], X[3]
+    g_eff, w, alpha = effective_gravity(model, config, X, u)
     n = -g_eff[2]
     if drive_scale is None:
         drive_x, drive_y = g_eff[0], g_eff[1]
