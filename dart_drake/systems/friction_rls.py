@@ -1,0 +1,346 @@
+"""Online identification of the physics model's friction coefficient (RMPC, "friction" features).
+
+The residual RLS (`dart_drake.systems.rls`) corrects a smooth friction law with a linear
+residual; it cannot move where stiction lets go. This estimator identifies the physics model's
+own Coulomb coefficient mu instead, so the MPC plans on the stiction law with the object's
+friction. Two kinds of evidence, both exact consequences of that law:
+
+* **Sliding** (speed >= ``min_speed`` at both ends of a period, no reversal): the friction per
+  unit mass the measurement implies, f = g_t - B v - a (g_t the tangential drive of
+  `effective_gravity`, a the finite-difference acceleration), is mu n S(s) along the motion
+  (S the Stribeck factor, n the normal force per unit mass). Projected on the direction of
+  motion this is one scalar linear regression, phi = n S(s), target f . v/|v|, updated by RLS
+  with forgetting and a covariance kept in [``p_min``, ``p0``].
+* **Holding** (slower than ``hold_speed`` for a window of ``hold_time``): stiction held the
+  object against the drive, so mu >= |sum g_t| / (r_s sum n) over the window
+  (`hold_bound`). The largest such bound (times ``hold_margin``) is a floor under the
+  estimate from then on: an object that a 0.15 rad tilt
+  does not move has mu > 0.15 whatever the sliding samples said.
+
+Caution: the output plans with mu_plan = max(floor, mu_hat - caution sqrt(P)), the low end of
+what the estimator still allows. A low friction is the dangerous error (the object slides
+farther than planned, towards the edge); as sliding data shrink P the plan tightens to mu_hat.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES
+from dart_drake.dynamics.physics import PhysicsObjectTrayModel, effective_gravity
+
+#: Entries of the ``diagnostics`` output, in order.
+DIAGNOSTIC_NAMES = ("mu_estimate", "mu_std", "mu_floor", "mu_planned", "num_updates",
+                    "num_hold_bounds", "innovation")
+#: Entries of the ``estimate`` state, in order.
+_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N = range(10)
+
+
+@dataclasses.dataclass
+class FrictionRlsConfig:
+    """Configuration of :class:`FrictionRlsEstimator` (loadable with ``yaml_load_typed``).
+
+    Attributes:
+        enabled: RMPC identifies the physics model's friction with this estimator instead
+            of the residual's z (``rls`` and ``rls_model``); read by `MakeClosedLoop`.
+        forgetting: Forgetting factor lambda in (0, 1] of the sliding regression.
+        p0: Prior variance of mu (the estimate starts at the model's nominal mu); also the
+            bound on the variance, so that it cannot wind up while nothing slides.
+        p_min: Floor on the variance (> 0).
+        period: Update period T, s; also the finite-difference interval of the velocities.
+        command_lag: As `RlsEstimatorConfig.command_lag` (used for the servo's acceleration
+            only with ``tilt_acceleration: command``).
+        tilt_acceleration: "measured" (the tilt rates' finite difference, as
+            `RlsEstimatorConfig`) or "command" (the model's servo under the lagged command).
+        min_speed: Sliding gate, m/s: a period is a sliding sample when the speed on the
+            sliding axes is at least this at both of its ends.
+        max_innovation: Clip of |target - phi mu| in the update, m/s^2 (0 = off).
+        hold_speed: Holding gate, m/s: slower than this on the sliding axes...
+        hold_time: ...for a window this long, s, and the window's drive gives a floor.
+        hold_margin: The floor is this fraction of `hold_bound` (in (0, 1]): the
+            simulator's regularised friction lets a held object creep a little.
+        mu_min, mu_max: Bounds on the estimate.
+        caution: Standard deviations below the estimate the plan uses (>= 0; 0 = plan
+            with the estimate).
+    """
+
+    enabled: bool = False
+    forgetting: float = 0.995
+    p0: float = 0.0025
+    p_min: float = 1e-8
+    period: float = 0.002
+    command_lag: int = 1
+    tilt_acceleration: str = "measured"
+    min_speed: float = 0.01
+    max_innovation: float = 0.0
+    hold_speed: float = 0.002
+    hold_time: float = 0.1
+    hold_margin: float = 0.9
+    mu_min: float = 0.01
+    mu_max: float = 1.0
+    caution: float = 1.0
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Checks every field.
+
+        Raises:
+            ValueError: naming the offending field and its value.
+        """
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if field.type is float and (isinstance(value, bool)
+                                        or not isinstance(value, (int, float))
+                                        or not math.isfinite(value)):
+                raise ValueError(f"FrictionRlsConfig.{field.name} must be a finite number, "
+                                 f"got {value!r}")
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"FrictionRlsConfig.enabled must be a bool, got {self.enabled!r}")
+        if not 0.0 < self.forgetting <= 1.0:
+            raise ValueError(f"FrictionRlsConfig.forgetting must be in (0, 1], "
+                             f"got {self.forgetting!r}")
+        if not 0.0 < self.hold_margin <= 1.0:
+            raise ValueError(f"FrictionRlsConfig.hold_margin must be in (0, 1], "
+                             f"got {self.hold_margin!r}")
+        for name in ("p0", "p_min", "period", "mu_max"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"FrictionRlsConfig.{name} must be > 0, "
+                                 f"got {getattr(self, name)!r}")
+        for name in ("min_speed", "max_innovation", "hold_speed", "hold_time", "mu_min",
+                     "caution"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"FrictionRlsConfig.{name} must be >= 0, "
+                                 f"got {getattr(self, name)!r}")
+        if self.p_min > self.p0:
+            raise ValueError(f"FrictionRlsConfig.p_min ({self.p_min!r}) must be <= p0 "
+                             f"({self.p0!r})")
+        if self.mu_min >= self.mu_max:
+            raise ValueError(f"FrictionRlsConfig.mu_min ({self.mu_min!r}) must be < mu_max "
+                             f"({self.mu_max!r})")
+        if (isinstance(self.command_lag, bool) or not isinstance(self.command_lag, int)
+                or self.command_lag < 0):
+            raise ValueError("FrictionRlsConfig.command_lag must be an int >= 0, "
+                             f"got {self.command_lag!r}")
+        if self.tilt_acceleration not in ("command", "measured"):
+            raise ValueError("FrictionRlsConfig.tilt_acceleration must be 'command' or "
+                             f"'measured', got {self.tilt_acceleration!r}")
+
+
+def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: float,
+                     min_speed: float) -> list[tuple[float, float]]:
+    """The sliding samples (phi, target) of one period, each with target = phi mu for the
+    model's friction law in the sliding regime (see the module docstring); [] when the
+    object did not slide for the whole period along an axis that has friction."""
+    c = model.config
+    if c.shape == "sphere":
+        return []
+    params = model.nominal_parameters()
+    ratio = params[model.parameter_index("stiction_ratio")]
+    v_s = params[model.parameter_index("stribeck_velocity")]
+    B = params[model.parameter_index("viscous_damping")]
+    g_eff, _, _ = effective_gravity(model, c, X_prev, u_used)
+    n = -g_eff[2]
+    if n <= 0.0:
+        return []
+    accel = (np.asarray(X[2:4]) - np.asarray(X_prev[2:4])) / period
+    v0, v1 = np.asarray(X_prev[2:4]), np.asarray(X[2:4])
+    friction = np.array([g_eff[0], g_eff[1]]) - B * v0 - accel
+
+    def stribeck(s):
+        return 1.0 + (ratio - 1.0) * math.exp(-s / v_s)
+
+    if c.shape == "cylinder":
+        # Slipping along its axis while rolling across, the contact's friction points along
+        # the slip and has the magnitude mu n; its y part is what the roll needs. The x part
+        # alone would read low whenever the roll accelerates.
+        if min(abs(v0[0]), abs(v1[0])) < min_speed or v0[0] * v1[0] <= 0.0:
+            return []
+        magnitude = float(np.linalg.norm(friction))
+        sign = math.copysign(1.0, friction[0] * (v0[0] + v1[0]))
+        return [(n * stribeck(0.5 * abs(v0[0] + v1[0])), sign * magnitude)]
+    if c.friction_direction == "per_axis":
+        samples = []
+        for j in (0, 1):
+            if min(abs(v0[j]), abs(v1[j])) < min_speed or v0[j] * v1[j] <= 0.0:
+                continue
+            sign = math.copysign(1.0, v0[j] + v1[j])
+            samples.append((n * stribeck(0.5 * abs(v0[j] + v1[j])), sign * friction[j]))
+        return samples
+    s0, s1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
+    if min(s0, s1) < min_speed or float(v0 @ v1) <= 0.0:
+        return []
+    v_mid = 0.5 * (v0 + v1)
+    s = float(np.linalg.norm(v_mid))
+    return [(n * stribeck(s), float(friction @ v_mid) / s)]
+
+
+def hold_drive(model: PhysicsObjectTrayModel, X, u_used) -> tuple[float, float, float]:
+    """(g_t on the sliding axes, n) at X, per unit mass: the drive a held object's friction
+    balances (x only for the cylinder; g_t_y is then 0) and the normal force."""
+    g_eff, _, _ = effective_gravity(model, model.config, X, u_used)
+    gy = 0.0 if model.config.shape == "cylinder" else float(g_eff[1])
+    return float(g_eff[0]), gy, float(-g_eff[2])
+
+
+def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float) -> float:
+    """|sum g_t| / (r_s sum n) over a window in which the object did not move: its momentum
+    did not change, so the friction's impulse balanced the drive's, and |friction| <= r_s mu
+    n at every instant gives this least mu (nan for a sphere or without contact). Summed
+    over the window, not taken per instant: a brief spike of the drive (the tray's angular
+    acceleration) does not move an object in a few milliseconds and proves nothing."""
+    if model.config.shape == "sphere" or normal_sum <= 0.0:
+        return math.nan
+    ratio = model.nominal_parameters()[model.parameter_index("stiction_ratio")]
+    return math.hypot(drive_sum[0], drive_sum[1]) / (ratio * normal_sum)
+
+
+def sliding_speed(model: PhysicsObjectTrayModel, X) -> float:
+    """Speed on the axes where friction acts (x only for the cylinder), m/s."""
+    if model.config.shape == "cylinder":
+        return abs(float(X[2]))
+    return math.hypot(float(X[2]), float(X[3]))
+
+
+class FrictionRlsEstimator(LeafSystem):
+    """Identifies the friction coefficient of a `PhysicsObjectTrayModel` online.
+
+    Every ``period`` s (first event at t = 0; also a forced discrete update) it reads X_k and
+    the tilt command u_k and applies the sliding regression and the holding floor of the
+    module docstring to the period X_{k-1} -> X_k.
+
+    Input ports:
+        object_state (8): X as in ``dart_drake.dynamics.base``.
+        tilt_command (2): (roll_cmd, pitch_cmd), rad.
+
+    State (discrete groups; H = max(1, command_lag)):
+        0 ``estimate`` (10): mu_hat, P, floor, time held in the current window (s),
+          updates, floors raised, last innovation (m/s^2), and the window's sums of the
+          drive (x, y) and of the normal force (m/s^2).
+        1 ``samples`` (8 + 2 H + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, samples stored (0..H).
+
+    Output ports:
+        parameters (model.num_parameters): the model's nominal parameters with mu replaced by
+            the planned mu = clip(max(floor, mu_hat - caution sqrt(P)), mu_min, mu_max).
+        diagnostics (7): see ``DIAGNOSTIC_NAMES``.
+
+    A sample with a non-finite entry is skipped and the estimator re-primes (as
+    `RlsEstimator`). For a sphere nothing is identified (friction does not enter its model).
+    """
+
+    def __init__(self, model: PhysicsObjectTrayModel, config: "FrictionRlsConfig | None" = None):
+        super().__init__()
+        self._config = dataclasses.replace(config) if config is not None else FrictionRlsConfig()
+        self._config.validate()
+        c = self._config
+        self._model = model
+        self._nominal = np.array(model.nominal_parameters(), dtype=float)
+        self._mu_index = model.parameter_index("mu")
+        mu0 = float(np.clip(self._nominal[self._mu_index], c.mu_min, c.mu_max))
+        self._history = max(1, c.command_lag)
+        self._estimate_index = self.DeclareDiscreteState(
+            np.array([mu0, c.p0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        self._samples_index = self.DeclareDiscreteState(
+            np.zeros(NUM_STATES + NUM_INPUTS * self._history + 1))
+        self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
+        self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.period, offset_sec=0.0,
+                                                update=self._update)
+        self.DeclareForcedDiscreteUpdateEvent(self._update)
+        self.DeclareVectorOutputPort("parameters", BasicVector(self._nominal.size),
+                                     self._calc_parameters,
+                                     {self.discrete_state_ticket(self._estimate_index)})
+        self.DeclareVectorOutputPort("diagnostics", BasicVector(len(DIAGNOSTIC_NAMES)),
+                                     self._calc_diagnostics,
+                                     {self.discrete_state_ticket(self._estimate_index)})
+
+    @property
+    def config(self) -> FrictionRlsConfig:
+        """A copy of the estimator's configuration."""
+        return dataclasses.replace(self._config)
+
+    @property
+    def model(self) -> PhysicsObjectTrayModel:
+        return self._model
+
+    def estimate_state_index(self):
+        """DiscreteStateIndex of the ``estimate`` group."""
+        return self._estimate_index
+
+    def planned_friction(self, estimate) -> float:
+        """The mu the MPC plans with, from an ``estimate`` state vector."""
+        c = self._config
+        mu = max(estimate[_FLOOR], estimate[_MU] - c.caution * math.sqrt(estimate[_P]))
+        return float(min(max(mu, c.mu_min), c.mu_max))
+
+    def _calc_parameters(self, context, output):
+        estimate = context.get_discrete_state(self._estimate_index).get_value()
+        params = self._nominal.copy()
+        params[self._mu_index] = self.planned_friction(estimate)
+        output.SetFromVector(params)
+
+    def _calc_diagnostics(self, context, output):
+        e = context.get_discrete_state(self._estimate_index).get_value()
+        output.SetFromVector([e[_MU], math.sqrt(e[_P]), e[_FLOOR], self.planned_friction(e),
+                              e[_UPDATES], e[_BOUNDS], e[_INNOVATION]])
+
+    def _update(self, context, discrete_state):
+        c = self._config
+        X = np.array(self._state_port.Eval(context), dtype=float)
+        u = np.array(self._command_port.Eval(context), dtype=float)
+        samples = context.get_discrete_state(self._samples_index).get_value()
+        samples_out = discrete_state.get_mutable_vector(self._samples_index)
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(u))):
+            samples_out.SetAtIndex(samples.size - 1, 0.0)
+            return
+        history = samples[NUM_STATES:-1]
+        stored = int(samples[-1])
+        samples_out.SetFromVector(np.concatenate(
+            [X, u, history[:-NUM_INPUTS], [min(stored + 1, self._history)]]))
+        if stored < self._history:
+            return
+        X_prev = samples[:NUM_STATES]
+        if c.tilt_acceleration == "measured":
+            tilt_accel = (X[6:8] - X_prev[6:8]) * (1.0 / c.period)
+            wn, zeta = self._model.servo_natural_frequency, self._model.servo_damping_ratio
+            u_used = X_prev[4:6] + (tilt_accel + 2.0 * zeta * wn * X_prev[6:8]) / wn**2
+        else:
+            lag = c.command_lag
+            u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
+        e = np.array(context.get_discrete_state(self._estimate_index).get_value())
+        for phi, target in friction_samples(self._model, X_prev, X, u_used, c.period,
+                                            c.min_speed):
+            if not (math.isfinite(phi) and math.isfinite(target)):
+                continue
+            innovation = target - phi * e[_MU]
+            clipped = innovation
+            if c.max_innovation > 0.0:
+                clipped = max(-c.max_innovation, min(c.max_innovation, innovation))
+            P = e[_P]
+            denom = c.forgetting + phi * phi * P
+            e[_MU] += P * phi * clipped / denom
+            e[_P] = min(max((P - (P * phi) ** 2 / denom) / c.forgetting, c.p_min), c.p0)
+            e[_UPDATES] += 1.0
+            e[_INNOVATION] = innovation
+        speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
+        if self._model.config.shape != "sphere" and speed < c.hold_speed:
+            gx, gy, n = hold_drive(self._model, X_prev, u_used)
+            e[_HELD] += c.period
+            e[_GX] += gx
+            e[_GY] += gy
+            e[_N] += n
+            if e[_HELD] >= c.hold_time - 1e-12:
+                bound = c.hold_margin * hold_bound(self._model, (e[_GX], e[_GY]), e[_N])
+                if math.isfinite(bound) and bound > e[_FLOOR]:
+                    e[_FLOOR] = min(bound, c.mu_max)
+                    e[_BOUNDS] += 1.0
+                e[_HELD] = 0.0
+                e[_GX:] = 0.0  # the next window
+        else:
+            e[_HELD] = 0.0
+            e[_GX:] = 0.0
+        e[_MU] = min(max(e[_MU], c.mu_min, e[_FLOOR]), c.mu_max)
+        discrete_state.get_mutable_vector(self._estimate_index).SetFromVector(e)
