@@ -164,12 +164,23 @@ def test_a_held_object_raises_the_floor_to_its_tilt():
     _step(estimator, context, X, u)  # 20 ms: the window's drive gives the floor
     d = _diagnostics(estimator, context)
     gx, gy, n = hold_drive(model, X, u)
-    expected = config.hold_margin * hold_bound(model, (10 * gx, 10 * gy), 10 * n)
-    assert expected == pytest.approx(0.9 * math.tan(roll), rel=1e-9)
+    expected = config.hold_margin * hold_bound(model, (10 * gx, 10 * gy), 10 * n, DT)
+    assert expected == pytest.approx(0.98 * math.tan(roll), rel=1e-9)
     assert d["mu_floor"] == pytest.approx(expected, rel=1e-12)
     assert d["mu_estimate"] == pytest.approx(expected, rel=1e-12)  # 0.1 lifted to the floor
     assert d["mu_planned"] == pytest.approx(expected, rel=1e-12)  # caution stops there
     assert d["num_hold_bounds"] == 1.0
+
+
+def test_the_velocity_gained_in_a_window_lowers_its_bound():
+    model = _model(mu=0.1)
+    # 10 samples of drive 1 m/s^2 on n = 10 m/s^2 in 20 ms: mu >= 0.1 at rest, but 1 mm/s
+    # gained is 0.05 m/s^2 of that drive spent on acceleration.
+    assert hold_bound(model, (10.0, 0.0), 100.0, DT) == pytest.approx(0.1, rel=1e-12)
+    assert hold_bound(model, (6.0, 8.0), 100.0, DT, (0.0, 1e-3)) == pytest.approx(
+        (10.0 - 0.5) / 100.0, rel=1e-12)
+    assert hold_bound(model, (0.1, 0.0), 100.0, DT, (1e-3, 0.0)) == 0.0
+    assert math.isnan(hold_bound(_model("sphere"), (10.0, 0.0), 100.0, DT))
 
 
 def test_a_brief_drive_spike_while_held_does_not_raise_the_floor():

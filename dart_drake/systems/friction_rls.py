@@ -12,10 +12,10 @@ friction. Two kinds of evidence, both exact consequences of that law:
   motion this is one scalar linear regression, phi = n S(s), target f . v/|v|, updated by RLS
   with forgetting and a covariance kept in [``p_min``, ``p0``].
 * **Holding** (slower than ``hold_speed`` for a window of ``hold_time``): stiction held the
-  object against the drive, so mu >= |sum g_t| / (r_s sum n) over the window
-  (`hold_bound`). The largest such bound (times ``hold_margin``) is a floor under the
-  estimate from then on: an object that a 0.15 rad tilt
-  does not move has mu > 0.15 whatever the sliding samples said.
+  object against the drive, so mu >= (|sum g_t| - |dv| / T) / (r_s sum n) over the window
+  (`hold_bound`; dv the velocity gained in it). The largest such bound (times
+  ``hold_margin``) is a floor under the estimate from then on: an object that a 0.15 rad
+  tilt does not move has mu > 0.15 whatever the sliding samples said.
 
 Caution: the output plans with mu_plan = max(floor, mu_hat - caution sqrt(P)), the low end of
 what the estimator still allows. A low friction is the dangerous error (the object slides
@@ -35,7 +35,7 @@ from dart_drake.dynamics.physics import PhysicsObjectTrayModel, effective_gravit
 DIAGNOSTIC_NAMES = ("mu_estimate", "mu_std", "mu_floor", "mu_planned", "num_updates",
                     "num_hold_bounds", "innovation")
 #: Entries of the ``estimate`` state, in order.
-_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N = range(10)
+(_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N, _VX, _VY) = range(12)
 
 
 @dataclasses.dataclass
@@ -55,12 +55,14 @@ class FrictionRlsConfig:
         tilt_acceleration: "measured" (the tilt rates' finite difference, as
             `RlsEstimatorConfig`) or "command" (the model's servo under the lagged command).
         min_speed: Sliding gate, m/s: a period is a sliding sample when the speed on the
-            sliding axes is at least this at both of its ends.
+            sliding axes is at least this at both of its ends. 0.03 rather than 0.01: with
+            the slow samples of a 2 kg mu 0.1 cylinder leaving and entering stiction its
+            planned mu fell to 0.017 and its command chattered (docs/rmpc.md).
         max_innovation: Clip of |target - phi mu| in the update, m/s^2 (0 = off).
         hold_speed: Holding gate, m/s: slower than this on the sliding axes...
         hold_time: ...for a window this long, s, and the window's drive gives a floor.
-        hold_margin: The floor is this fraction of `hold_bound` (in (0, 1]): the
-            simulator's regularised friction lets a held object creep a little.
+        hold_margin: The floor is this fraction of `hold_bound` (in (0, 1]), a margin for
+            the regularised friction of a simulator or the noise of a real estimate.
         mu_min, mu_max: Bounds on the estimate.
         caution: Standard deviations below the estimate the plan uses (>= 0; 0 = plan
             with the estimate).
@@ -73,11 +75,11 @@ class FrictionRlsConfig:
     period: float = 0.002
     command_lag: int = 1
     tilt_acceleration: str = "measured"
-    min_speed: float = 0.01
+    min_speed: float = 0.03
     max_innovation: float = 0.0
     hold_speed: float = 0.002
     hold_time: float = 0.1
-    hold_margin: float = 0.9
+    hold_margin: float = 0.98
     mu_min: float = 0.01
     mu_max: float = 1.0
     caution: float = 1.0
@@ -186,16 +188,21 @@ def hold_drive(model: PhysicsObjectTrayModel, X, u_used) -> tuple[float, float, 
     return float(g_eff[0]), gy, float(-g_eff[2])
 
 
-def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float) -> float:
-    """|sum g_t| / (r_s sum n) over a window in which the object did not move: its momentum
-    did not change, so the friction's impulse balanced the drive's, and |friction| <= r_s mu
-    n at every instant gives this least mu (nan for a sphere or without contact). Summed
-    over the window, not taken per instant: a brief spike of the drive (the tray's angular
-    acceleration) does not move an object in a few milliseconds and proves nothing."""
+def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float,
+               period: float, velocity_change=(0.0, 0.0)) -> float:
+    """The least mu that explains a window in which the object stayed (nearly) at rest: the
+    friction's impulse is the drive's less the momentum gained, period sum g_t - dv, and
+    |friction| <= r_s mu n at every instant, so mu >= (|sum g_t| - |dv| / period) /
+    (r_s sum n) (sums over the window's samples, per unit mass; nan for a sphere or without
+    contact). Summed over the window, not taken per instant: a brief spike of the drive (the
+    tray's angular acceleration) does not move an object in a few milliseconds and proves
+    nothing."""
     if model.config.shape == "sphere" or normal_sum <= 0.0:
         return math.nan
     ratio = model.nominal_parameters()[model.parameter_index("stiction_ratio")]
-    return math.hypot(drive_sum[0], drive_sum[1]) / (ratio * normal_sum)
+    dv = math.hypot(velocity_change[0], velocity_change[1])
+    impulse = math.hypot(drive_sum[0], drive_sum[1]) - dv / period
+    return max(impulse, 0.0) / (ratio * normal_sum)
 
 
 def sliding_speed(model: PhysicsObjectTrayModel, X) -> float:
@@ -217,9 +224,10 @@ class FrictionRlsEstimator(LeafSystem):
         tilt_command (2): (roll_cmd, pitch_cmd), rad.
 
     State (discrete groups; H = max(1, command_lag)):
-        0 ``estimate`` (10): mu_hat, P, floor, time held in the current window (s),
-          updates, floors raised, last innovation (m/s^2), and the window's sums of the
-          drive (x, y) and of the normal force (m/s^2).
+        0 ``estimate`` (12): mu_hat, P, floor, time held in the current window (s),
+          updates, floors raised, last innovation (m/s^2), the window's sums of the
+          drive (x, y) and of the normal force (m/s^2), and the velocity at its start (m/s;
+          x only for the cylinder).
         1 ``samples`` (8 + 2 H + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, samples stored (0..H).
 
     Output ports:
@@ -242,7 +250,7 @@ class FrictionRlsEstimator(LeafSystem):
         mu0 = float(np.clip(self._nominal[self._mu_index], c.mu_min, c.mu_max))
         self._history = max(1, c.command_lag)
         self._estimate_index = self.DeclareDiscreteState(
-            np.array([mu0, c.p0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            np.array([mu0, c.p0] + [0.0] * 10))
         self._samples_index = self.DeclareDiscreteState(
             np.zeros(NUM_STATES + NUM_INPUTS * self._history + 1))
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
@@ -325,15 +333,20 @@ class FrictionRlsEstimator(LeafSystem):
             e[_P] = min(max((P - (P * phi) ** 2 / denom) / c.forgetting, c.p_min), c.p0)
             e[_UPDATES] += 1.0
             e[_INNOVATION] = innovation
+        cylinder = self._model.config.shape == "cylinder"
         speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
         if self._model.config.shape != "sphere" and speed < c.hold_speed:
             gx, gy, n = hold_drive(self._model, X_prev, u_used)
+            if e[_HELD] == 0.0:
+                e[_VX], e[_VY] = X_prev[2], (0.0 if cylinder else X_prev[3])
             e[_HELD] += c.period
             e[_GX] += gx
             e[_GY] += gy
             e[_N] += n
             if e[_HELD] >= c.hold_time - 1e-12:
-                bound = c.hold_margin * hold_bound(self._model, (e[_GX], e[_GY]), e[_N])
+                dv = (X[2] - e[_VX], 0.0 if cylinder else X[3] - e[_VY])
+                bound = c.hold_margin * hold_bound(self._model, (e[_GX], e[_GY]), e[_N],
+                                                   c.period, dv)
                 if math.isfinite(bound) and bound > e[_FLOOR]:
                     e[_FLOOR] = min(bound, c.mu_max)
                     e[_BOUNDS] += 1.0

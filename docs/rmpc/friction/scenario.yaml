@@ -153,11 +153,11 @@ friction_rls:
   period: 0.002
   command_lag: 1
   tilt_acceleration: measured
-  min_speed: 0.01
+  min_speed: 0.03
   max_innovation: 0.0
   hold_speed: 0.002
   hold_time: 0.1
-  hold_margin: 0.9
+  hold_margin: 0.98
   mu_min: 0.01
   mu_max: 1.0
   caution: 1.0

@@ -8,11 +8,11 @@ seed: 2026
 duration: 10.0
 station: dual_arm
 workers: 2
-out: /tmp/dev/fr2
+out: /tmp/dev/fr4
 backend: local
 ray_address: ''
 quick: false
-scenario: /tmp/dev/fr2/base_scenario.yaml
+scenario: /tmp/dev/fr4/base_scenario.yaml
 policy: ''
 max_episodes: 0
 log_rate_hz: 10.0
