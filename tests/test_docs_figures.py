@@ -60,6 +60,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
     ("docs/mpc.md", ["docs/mpc/precision", "docs/mpc/precision_tanh",
                      "docs/mpc/precision_qru02"], 8),
     ("README.md", ["docs/mpc/precision", "docs/results/sweep", "docs/rmpc/friction"], 4),
+    ("README.md", ["docs/rmpc/heldout_7331"], 0),
     ("docs/results/README.md", ["docs/results/sweep"], 0),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331"], 0),
 ])
