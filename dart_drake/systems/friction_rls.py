@@ -30,6 +30,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES
 from dart_drake.dynamics.physics import PhysicsObjectTrayModel, effective_gravity
+from dart_drake.systems.rls import servo_command_for_measured_acceleration
 
 #: Entries of the ``diagnostics`` output, in order.
 DIAGNOSTIC_NAMES = ("mu_estimate", "mu_std", "mu_floor", "mu_planned", "num_updates",
@@ -312,9 +313,7 @@ class FrictionRlsEstimator(LeafSystem):
             return
         X_prev = samples[:NUM_STATES]
         if c.tilt_acceleration == "measured":
-            tilt_accel = (X[6:8] - X_prev[6:8]) * (1.0 / c.period)
-            wn, zeta = self._model.servo_natural_frequency, self._model.servo_damping_ratio
-            u_used = X_prev[4:6] + (tilt_accel + 2.0 * zeta * wn * X_prev[6:8]) / wn**2
+            u_used = servo_command_for_measured_acceleration(self._model, X_prev, X, c.period)
         else:
             lag = c.command_lag
             u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]

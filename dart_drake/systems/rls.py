@@ -266,6 +266,16 @@ def project_onto_bounds(z: np.ndarray, P: np.ndarray, lower, upper) -> np.ndarra
     return np.clip(z, lower, upper)
 
 
+def servo_command_for_measured_acceleration(model, X_prev, X, period: float) -> np.ndarray:
+    """The command under which `model`'s tilt servo produces, at X_prev, the tray angular
+    acceleration measured between X_prev and X (the tilt rates' finite difference):
+    u = theta + (theta_ddot + 2 zeta wn theta_dot) / wn^2 (``tilt_acceleration:
+    measured``)."""
+    tilt_accel = (X[6:8] - X_prev[6:8]) * (1.0 / period)
+    wn, zeta = model.servo_natural_frequency, model.servo_damping_ratio
+    return X_prev[4:6] + (tilt_accel + 2.0 * zeta * wn * X_prev[6:8]) / wn**2
+
+
 class RlsStep(NamedTuple):
     """Result of :func:`rls_update`.
 
@@ -520,9 +530,7 @@ class RlsEstimator(LeafSystem):
         X_prev = samples[:NUM_STATES]
         lag = c.command_lag
         if c.tilt_acceleration == "measured":
-            tilt_accel = (X[6:8] - X_prev[6:8]) * (1.0 / c.period)
-            wn, zeta = self._model.servo_natural_frequency, self._model.servo_damping_ratio
-            u_used = X_prev[4:6] + (tilt_accel + 2.0 * zeta * wn * X_prev[6:8]) / wn**2
+            u_used = servo_command_for_measured_acceleration(self._model, X_prev, X, c.period)
         else:
             u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
         measured = (X[2:4] - X_prev[2:4]) * (1.0 / c.period)
