@@ -24,7 +24,7 @@ from dart_drake.grid import (
     GOALS_PER_CONFIGURATION,
     MASSES,
 )
-from dart_drake.names import METHODS, PROTOCOLS, SHAPES, STATIONS
+from dart_drake.names import METHODS, PROTOCOLS, SHAPES, STATIONS, TEACHERS
 from dart_drake.ray_cluster import BACKENDS
 from dart_drake.scenario import ConfigError
 
@@ -262,6 +262,8 @@ def _check_policy(policy, methods) -> None:
                           f"{', '.join(methods)})")
     from dart_drake.controllers import resolve_policy
     path = resolve_policy(policy, "--policy")
+    if path is None:  # The identifier teacher: no file.
+        return
     with open(path, "rb") as f:
         head = f.read(4)
     if head != b"PK\x03\x04":
@@ -506,7 +508,10 @@ def cmd_train(args) -> int:
                                    ("reward_w_fine", args.reward_w_fine),
                                    ("reward_w_fit", args.reward_w_fit),
                                    ("backend", args.backend),
-                                   ("ray_address", args.ray_address))
+                                   ("ray_address", args.ray_address),
+                                   ("teacher", args.teacher), ("bc_steps", args.bc_steps),
+                                   ("learning_rate", args.learning_rate),
+                                   ("ent_coef", args.ent_coef))
                  if v is not None}
     config = dc.replace(config, **overrides)
     config.validate()
@@ -721,6 +726,17 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--reward-w-fit", type=float, metavar="W",
                     help="reward cost per m/s of the adapted model's one-step velocity "
                          "prediction error (RewardConfig.w_fit; default 0)")
+    tr.add_argument("--teacher", choices=[t for t in TEACHERS if t],
+                    help="start PPO from a behaviour clone of this teacher: identifier = "
+                         "follow the friction identifier (needs ppo_adapter.identifier; "
+                         "TrainConfig's docstring; default: PPO from scratch)")
+    tr.add_argument("--bc-steps", type=int, metavar="N",
+                    help="with --teacher: env steps of teacher rollouts to clone from "
+                         "(default: 4096)")
+    tr.add_argument("--learning-rate", type=float, metavar="LR",
+                    help="PPO's learning rate (default: 3e-4)")
+    tr.add_argument("--ent-coef", type=float, metavar="C",
+                    help="PPO's entropy coefficient (default: 0.01)")
     tr.add_argument("--out", default="runs/train", metavar="DIR",
                     help="run directory: policy.pt, checkpoints, progress.csv, train.json "
                          "(default: runs/train)")

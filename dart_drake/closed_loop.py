@@ -7,7 +7,9 @@ estimator, the MPC and the method's parameter source:
 * ``pmpc``: constant nominal physics parameters;
 * ``rmpc``: a `ResidualObjectTrayModel` in the MPC with z from the `RlsEstimator`, or
   with ``friction_rls.enabled`` the physics model with mu from the `FrictionRlsEstimator`;
-* ``lmpc``: psi from the `PpoParameterAdapter` running a trained policy.
+* ``lmpc``: psi from the `PpoParameterAdapter` running a trained policy (with
+  ``ppo_adapter.identifier`` beside a `FrictionRlsEstimator` named ``rls`` whose estimate
+  the policy observes).
 
 It also logs the signals an `EpisodeLog` holds; `dart_drake.episode.run_episode` runs it.
 """
@@ -19,14 +21,17 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from dart_drake.controllers import (
+    TEACHER_POLICY,
     MakeMpcModel,
     estimate_is_inexact,
     friction_rls_config,
     mpc_config,
     noise_seed,
+    nominal_model_config,
     policy_file,
     rls_config,
 )
+from dart_drake.dynamics.physics import PhysicsObjectTrayModel
 from dart_drake.names import METHODS
 from dart_drake.scenario import ConfigError, Scenario
 from dart_drake.station import X_TG, MakeTrayStationWithInfo
@@ -38,7 +43,7 @@ from dart_drake.systems.object_state import (
     ObjectStateEstimator,
     ObjectStateEstimatorConfig,
 )
-from dart_drake.systems.ppo_adapter import PpoParameterAdapter
+from dart_drake.systems.ppo_adapter import IdentifierTeacher, PpoParameterAdapter
 from dart_drake.systems.rls import RlsEstimator
 from dart_drake.systems.weld_gap import WeldGapSensor
 
@@ -88,7 +93,11 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         # Before anything is built: a missing or corrupt file is reported at once. (Imported
         # here: torch loads only for a loop that runs a policy.)
         from dart_drake.systems.policy import load_policy
-        policy_handle = load_policy(policy_file(scenario) if policy is None else policy)
+        path = policy_file(scenario) if policy is None else policy
+        if path is None or (isinstance(path, str) and path == TEACHER_POLICY):
+            policy_handle = TEACHER_POLICY  # Made below, once its model exists.
+        else:
+            policy_handle = load_policy(path)
     builder = DiagramBuilder()
     station, info = MakeTrayStationWithInfo(scenario, meshcat)  # Validates the scenario.
     builder.AddNamedSystem("station", station)
@@ -141,6 +150,11 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         adapter_config = dc.replace(scenario.ppo_adapter,
                                     period=scenario.plant_config.time_step,
                                     use_external_action=external_action)
+        if isinstance(policy_handle, str):
+            try:
+                policy_handle = IdentifierTeacher(model, adapter_config)
+            except ValueError as e:
+                raise ConfigError(f"ppo_adapter.policy {TEACHER_POLICY!r}: {e}") from None
         source = builder.AddNamedSystem("ppo_adapter", PpoParameterAdapter(
             model, adapter_config, policy_handle))
         if external_action:
@@ -151,6 +165,17 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         builder.Connect(goal.get_output_port(0), source.GetInputPort("goal"))
         builder.Connect(mpc.GetOutputPort("tilt_command"), source.GetInputPort("tilt_command"))
         builder.Connect(source.GetOutputPort("parameters"), mpc.GetInputPort("parameters"))
+        if adapter_config.identifier:
+            # The friction identifier on the nominal physics model, for the policy to read.
+            identifier = builder.AddNamedSystem("rls", FrictionRlsEstimator(
+                PhysicsObjectTrayModel(nominal_model_config(scenario, method)),
+                friction_rls_config(scenario)))
+            builder.Connect(estimator.GetOutputPort("object_state"),
+                            identifier.GetInputPort("object_state"))
+            builder.Connect(mpc.GetOutputPort("tilt_command"),
+                            identifier.GetInputPort("tilt_command"))
+            builder.Connect(identifier.GetOutputPort("diagnostics"),
+                            source.GetInputPort("friction_identification"))
 
     builder.ExportOutput(estimator.GetOutputPort("object_state"), "object_state")
     builder.ExportOutput(mpc.GetOutputPort("tilt_command"), "tilt_command")

@@ -118,12 +118,20 @@ def MakeMpcModel(scenario: Scenario, method: str):
     return LearnedObjectTrayModel(nominal_model_config(scenario, method), scenario.learned_model)
 
 
-def resolve_policy(value: str, field: str = "ppo_adapter.policy") -> Path:
-    """The policy file `value` names: a ``package://dart_drake/...`` URL or a path.
+#: ``ppo_adapter.policy`` value that runs `IdentifierTeacher` (no file): the policy that
+#: follows the friction identifier, PPO's starting point.
+TEACHER_POLICY = "teacher:identifier"
+
+
+def resolve_policy(value: str, field: str = "ppo_adapter.policy") -> Path | None:
+    """The policy file `value` names: a ``package://dart_drake/...`` URL or a path; None for
+    `TEACHER_POLICY`.
 
     Raises:
         ConfigError: naming `field` and `value` when it names no file.
     """
+    if value == TEACHER_POLICY:
+        return None
     if value.startswith("package://"):
         try:
             path = resolve_package_url(value)
@@ -139,6 +147,6 @@ def resolve_policy(value: str, field: str = "ppo_adapter.policy") -> Path:
     return path
 
 
-def policy_file(scenario: Scenario) -> Path:
+def policy_file(scenario: Scenario) -> Path | None:
     """The LMPC policy file ``scenario.ppo_adapter.policy`` names (`resolve_policy`)."""
     return resolve_policy(scenario.ppo_adapter.policy)

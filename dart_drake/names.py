@@ -22,3 +22,7 @@ STATIONS = ("dual_arm", "gimbal")
 
 #: ``ObjectConfig.shape`` (and the physics models' ``shape``), in the paper's table order.
 SHAPES = ("cube", "cylinder", "sphere")
+
+#: ``dart-drake train --teacher`` choices ("" = PPO from scratch): "identifier" clones
+#: `IdentifierTeacher`, the policy that follows the friction identifier.
+TEACHERS = ("", "identifier")

@@ -569,6 +569,7 @@ def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
     adapter = raw.get("ppo_adapter") or {}
     policy = adapter.get("policy") if isinstance(adapter, dict) else None
     if (isinstance(policy, str) and policy.strip() and not policy.startswith("package://")
+            and not policy.startswith("teacher:")
             and not Path(policy).expanduser().is_absolute()):
         scenario.ppo_adapter.policy = str((folder or Path.cwd()) / policy)
     layer_object = raw.get("object") or {}

@@ -14,12 +14,14 @@ versions).
 
 import contextlib
 import dataclasses as dc
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 
 from dart_drake.files import check_writable, write_json
+from dart_drake.names import TEACHERS
 from dart_drake.ray_cluster import BACKENDS, check_ray_installed, ray_session
 from dart_drake.scenario import ConfigError
 
@@ -37,6 +39,15 @@ class TrainConfig:
     ``backend`` is where the ``workers`` envs run: "local" (subprocesses; one worker runs
     in process) or "ray" (one Ray actor each, one CPU each; on the cluster at
     ``ray_address``, or a local Ray when it is ""). Either gives the same rollouts.
+
+    ``teacher`` "identifier" starts PPO from a clone of `IdentifierTeacher` (the adapter
+    must observe the identifier, ``ppo_adapter.identifier``): `clone_teacher` runs the
+    teacher (with Gaussian action noise ``bc_noise``) for ``bc_steps`` env steps, fits the
+    actor's mean to its actions by least squares over those observations and
+    ``bc_augment`` copies of each with the psi and identifier entries redrawn, the critic
+    to the discounted returns of those steps, and sets the action std to ``bc_std``;
+    ``timesteps`` PPO steps follow (0: the clone is the policy). Both step counts are
+    budgets: the same command gives the same policy on any machine.
     """
 
     timesteps: int = 200_000
@@ -63,12 +74,27 @@ class TrainConfig:
     reward_w_fit: float = 0.0
     backend: str = "local"
     ray_address: str = ""
+    teacher: str = ""
+    bc_steps: int = 4096
+    bc_noise: float = 0.3
+    bc_augment: int = 8
+    bc_epochs: int = 40
+    bc_std: float = 0.1
 
     def validate(self) -> None:
         """Raises `ConfigError` for a bad value (before anything starts)."""
-        if self.timesteps <= 0 or self.workers <= 0:
-            raise ConfigError(f"--timesteps and --workers must be > 0, got {self.timesteps}, "
-                              f"{self.workers}")
+        if self.workers <= 0 or self.timesteps < 0 or (self.timesteps == 0
+                                                        and not self.teacher):
+            raise ConfigError(f"--timesteps must be > 0 (>= 0 with --teacher) and --workers "
+                              f"> 0, got {self.timesteps}, {self.workers}")
+        if self.teacher not in TEACHERS:
+            raise ConfigError(f"--teacher must be one of {TEACHERS}, got {self.teacher!r}")
+        if self.teacher and (self.bc_steps <= 0 or self.bc_epochs <= 0 or self.bc_augment < 0
+                             or not self.bc_std > 0 or not self.bc_noise >= 0):
+            raise ConfigError(f"--bc-steps and the cloning settings must be positive, got "
+                              f"bc_steps {self.bc_steps}, bc_epochs {self.bc_epochs}, "
+                              f"bc_augment {self.bc_augment}, bc_std {self.bc_std}, "
+                              f"bc_noise {self.bc_noise}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
         if self.ray_address and self.backend != "ray":
@@ -237,6 +263,96 @@ def _WallTimeLimit(seconds: float):
     return WallTimeLimit()
 
 
+def clone_teacher(model, vec, teacher, adapter, config: TrainConfig) -> dict:
+    """Behaviour cloning of ``teacher`` into the PPO ``model``'s actor and critic
+    (`TrainConfig`'s docstring); returns what it did (steps, samples, the actor's mean
+    squared action error on a tenth of the samples kept out of the fit, the value fit's)."""
+    import torch
+    rng = np.random.default_rng(config.seed)
+    torch.manual_seed(config.seed)
+    policy = model.policy
+    n_env = vec.num_envs
+    obs = vec.reset()
+    observations, rewards, dones = [], [], []
+    for _ in range(int(math.ceil(config.bc_steps / n_env))):
+        actions = np.stack([teacher(o) for o in obs])
+        actions = np.clip(actions + config.bc_noise * rng.standard_normal(actions.shape),
+                          -1.0, 1.0)
+        observations.append(obs)
+        obs, reward, done, _ = vec.step(actions)
+        rewards.append(reward)
+        dones.append(done)
+    observations = np.asarray(observations)  # (T, n_env, obs_dim)
+    returns = np.zeros_like(np.asarray(rewards, dtype=float))
+    running = np.zeros(n_env)
+    for k in range(len(rewards) - 1, -1, -1):
+        running = rewards[k] + config.gamma * running * (1.0 - dones[k])
+        returns[k] = running
+    visited = observations.reshape(-1, observations.shape[-1])
+    # Copies with the entries the teacher reads redrawn: it must answer for every psi and
+    # estimate, not only for the ones its own rollouts visit.
+    c = adapter.config
+    start = c.frame_size * c.history
+    names = adapter.model.parameter_names()
+    mu_columns = [start + names.index(n) for n in adapter.adapted_names
+                  if n in ("mu_x", "mu_y")]
+    psi_max_mu = float(adapter.model.psi_max[names.index("mu_x")])
+    copies = [visited]
+
+    def draw(n):  # mu log-uniform over 0.01-0.6, normalised as the observation holds it
+        return 2.0 * np.exp(rng.uniform(np.log(0.01), np.log(0.6), n)) / psi_max_mu - 1.0
+
+    for _ in range(config.bc_augment):
+        x = visited.copy()
+        for column in mu_columns:
+            x[:, column] = draw(len(x))
+        x[:, -2] = draw(len(x))
+        x[:, -1] = rng.uniform(0.0, 1.2, len(x))
+        copies.append(x)
+    X = np.concatenate(copies)
+    Y = np.stack([teacher(o) for o in X])
+    order = rng.permutation(len(X))
+    test, fit = order[:len(X) // 10], order[len(X) // 10:]
+
+    def actor(x):
+        features = policy.extract_features(x, policy.pi_features_extractor)
+        return policy.action_net(policy.mlp_extractor.forward_actor(features))
+
+    def critic(x):
+        features = policy.extract_features(x, policy.vf_features_extractor)
+        return policy.value_net(policy.mlp_extractor.forward_critic(features)).squeeze(-1)
+
+    def fit_net(net, params, inputs, targets, train_rows, test_rows):
+        inputs = torch.as_tensor(inputs, dtype=torch.float32)
+        targets = torch.as_tensor(targets, dtype=torch.float32)
+        optimiser = torch.optim.Adam(params, lr=1e-3)
+        for _ in range(config.bc_epochs):
+            for batch in np.array_split(rng.permutation(train_rows),
+                                        max(1, len(train_rows) // 256)):
+                optimiser.zero_grad()
+                loss = torch.mean((net(inputs[batch]) - targets[batch]) ** 2)
+                loss.backward()
+                optimiser.step()
+        with torch.no_grad():
+            return float(torch.mean((net(inputs[test_rows]) - targets[test_rows]) ** 2))
+
+    actor_params = [*policy.mlp_extractor.policy_net.parameters(),
+                    *policy.action_net.parameters()]
+    actor_mse = fit_net(actor, actor_params, X, Y, fit, test)
+    V_obs, V_ret = visited, returns.reshape(-1)
+    v_order = rng.permutation(len(V_obs))
+    critic_params = [*policy.mlp_extractor.value_net.parameters(),
+                     *policy.value_net.parameters()]
+    critic_mse = fit_net(critic, critic_params, V_obs, V_ret, v_order[len(V_obs) // 10:],
+                         v_order[:len(V_obs) // 10])
+    with torch.no_grad():
+        policy.log_std.fill_(math.log(config.bc_std))
+    return {"teacher": config.teacher, "env_steps": int(len(visited)),
+            "samples": int(len(X)), "actor_test_mse": actor_mse,
+            "teacher_action_variance": float(np.var(Y[test])),
+            "critic_test_mse": critic_mse, "return_variance": float(np.var(V_ret))}
+
+
 def plot_learning_curve(csv_path: Path, out: Path) -> Path | None:
     """PNG of the mean episode return vs timesteps from SB3's progress.csv."""
     import csv
@@ -328,12 +444,30 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
             adapter_config=probe.parameter_source.config, env_config=env_config,
             command=command, resumed_from=latest[-1] if latest else None)
         start = time.perf_counter()
-        model.learn(total_timesteps=config.timesteps, callback=callbacks,
-                    progress_bar=config.progress_bar, reset_num_timesteps=not latest)
+        cloning = None
+        if config.teacher and not latest:
+            from dart_drake.systems.ppo_adapter import IdentifierTeacher
+            adapter = probe.parameter_source
+            try:
+                teacher = IdentifierTeacher(adapter.model, adapter.config)
+            except ValueError as e:
+                raise ConfigError(f"--teacher {config.teacher}: {e}") from None
+            cloning = clone_teacher(model, vec, teacher, adapter, config)
+            cloning["wall_time_s"] = time.perf_counter() - start
+            print(f"cloned the {config.teacher} teacher: {cloning}")
+            save_policy(out_dir / "policy_clone.pt", from_sb3(model, {
+                **adapter.policy_metadata(seed=config.seed, timesteps=0,
+                                          wall_time_s=cloning["wall_time_s"]),
+                "provenance": {**recipe, "cloning": cloning, "timesteps_done": 0}}))
+        if config.timesteps > 0:
+            model.learn(total_timesteps=config.timesteps, callback=callbacks,
+                        progress_bar=config.progress_bar, reset_num_timesteps=not latest)
         wall = time.perf_counter() - start
         eval_env.close()
     model.save(out_dir / "ppo_final.zip")
     recipe["timesteps_done"] = int(model.num_timesteps)
+    if cloning is not None:
+        recipe["cloning"] = cloning
     metadata = probe.parameter_source.policy_metadata(
         seed=config.seed, timesteps=int(model.num_timesteps), wall_time_s=wall)
     handle = from_sb3(model, {**metadata, "provenance": recipe})

@@ -28,6 +28,17 @@ applied, as in its own prediction: ``parameters_for_step``) and Es =
 would use (RLS fits the same residual): a model friction too high shows as an object
 faster than predicted, from the first sliding interval on.
 
+With ``identifier`` (obs_dim + 2) the observation ends with what the friction identifier
+(`FrictionRlsEstimator`, its ``diagnostics`` on the input ``friction_identification``)
+would plan with and how sure it is,
+
+    [2 mu_planned / psi_max_mu - 1, mu_std / identifier_std_scale]
+
+(psi_max_mu the bound of ``mu_x``; both clipped to +-``observation_clip``): the
+identification signal the policy may follow or correct. `IdentifierTeacher` is the policy
+that follows it exactly (the behaviour-cloning target of `dart-drake train --teacher
+identifier`).
+
 Action and update (act_dim = n_psi, or the number of ``adapted`` entries)
 -----------------------------------
 The policy (or, with ``use_external_action``, the ``action`` input) gives a in R^n_psi,
@@ -59,6 +70,7 @@ from pydrake.systems.framework import LeafSystem
 from dart_drake.dynamics.base import INPUT_NAMES, NUM_INPUTS, NUM_STATES, STATE_NAMES
 from dart_drake.dynamics.learned import LearnedObjectTrayModel
 from dart_drake.parser import DEFAULT_POLICY_URL
+from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES
 
 #: Identifies the observation definition above (stored in policy metadata).
 OBSERVATION_LAYOUT = "dart_drake.ppo_adapter.v1"
@@ -68,6 +80,8 @@ FRAME_NAMES = ("ex", "ey", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate
                "roll_cmd", "pitch_cmd")
 FRAME_SIZE = len(FRAME_NAMES)
 PREDICTION_ERROR_NAMES = ("evx", "evy")
+#: The observation's last entries with ``PpoAdapterConfig.identifier``.
+IDENTIFIER_NAMES = ("id_mu_planned", "id_mu_std")
 
 
 @dataclasses.dataclass
@@ -104,6 +118,12 @@ class PpoAdapterConfig:
             adaptive control). 0 (default) = off.
         leak: 0 <= leak < 1, fraction of eta - eta_nominal removed per update (the
             sigma-modification in the module docstring). 0 (default) = off.
+        identifier: Append the friction identifier's planned mu and its standard
+            deviation to the observation (module docstring); the adapter then has the
+            input ``friction_identification`` and the closed loop runs a
+            `FrictionRlsEstimator` beside it.
+        identifier_std_scale: Divides the identifier's standard deviation in the
+            observation (its prior, ``FrictionRlsConfig.p0`` = 0.0025, is a std of 0.05).
         policy: The policy file the closed loop's adapter runs: a
             ``package://dart_drake/...`` URL or a path (in a scenario file relative to the
             file, in an overlay to the working directory). A policy fits only the settings
@@ -127,6 +147,8 @@ class PpoAdapterConfig:
     prediction_error_scale: float = 0.02
     excitation_speed: float = 0.0
     leak: float = 0.0
+    identifier: bool = False
+    identifier_std_scale: float = 0.05
     policy: str = DEFAULT_POLICY_URL
 
     def __post_init__(self):
@@ -142,13 +164,14 @@ class PpoAdapterConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"PpoAdapterConfig.{name} must be an integer >= 1, got {value!r}")
-        for name in ("use_external_action", "prediction_error"):
+        for name in ("use_external_action", "prediction_error", "identifier"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PpoAdapterConfig.{name} must be a bool, got "
                                  f"{getattr(self, name)!r}")
         for name in ("period", "step_bound", "smoothing", "position_scale", "velocity_scale",
                      "tilt_scale", "tilt_rate_scale", "observation_clip",
-                     "prediction_error_scale", "excitation_speed", "leak"):
+                     "prediction_error_scale", "excitation_speed", "leak",
+                     "identifier_std_scale"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value):
@@ -190,6 +213,9 @@ class PpoAdapterConfig:
                 "observation_clip": self.observation_clip}
         if self.prediction_error:
             spec["prediction_error_scale"] = self.prediction_error_scale
+        if self.identifier:  # Absent when off: a policy that predates it reads as off.
+            spec["identifier"] = True
+            spec["identifier_std_scale"] = self.identifier_std_scale
         return spec
 
 
@@ -204,6 +230,8 @@ class PpoParameterAdapter(LeafSystem):
         goal (2): goal (x, y) of the object in the tray frame, m.
         tilt_command (2): the last (roll_cmd, pitch_cmd), rad.
         action (n_psi): only with ``use_external_action``; a, nominally in [-1, 1].
+        friction_identification (7): only with ``identifier``; a `FrictionRlsEstimator`'s
+            ``diagnostics`` (`friction_rls.DIAGNOSTIC_NAMES`).
 
     State (discrete groups):
         0 ``psi`` (n_psi): the parameters (initially the model's nominal).
@@ -214,7 +242,7 @@ class PpoParameterAdapter(LeafSystem):
 
     Output ports:
         parameters (n_psi): psi (held state), for the MPC's parameter input.
-        observation (F H + n_psi): the observation the next update would build from the
+        observation (F H + n_psi [+ 2]): the observation the next update would build from the
             current inputs (direct feedthrough of object_state, goal, tilt_command; not of
             action), for the gym env.
         diagnostics (2): num_updates, num_skipped (held state).
@@ -254,7 +282,9 @@ class PpoParameterAdapter(LeafSystem):
         self._psi_max = model.psi_max
         self._eta_nominal = model.to_logit(model.nominal_parameters())
         self._frame_size = c.frame_size
-        self._obs_dim = self._frame_size * c.history + self._n
+        self._obs_dim = (self._frame_size * c.history + self._n
+                         + (len(IDENTIFIER_NAMES) if c.identifier else 0))
+        self._mu_max = float(self._psi_max[list(names).index("mu_x")])
         self._scales = np.array([c.position_scale] * 2 + [c.velocity_scale] * 2 +
                                 [c.tilt_scale] * 2 + [c.tilt_rate_scale] * 2 +
                                 [c.tilt_scale] * 2)
@@ -281,13 +311,17 @@ class PpoParameterAdapter(LeafSystem):
         self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
         self._action_port = (self.DeclareVectorInputPort("action", self._n_act)
                              if c.use_external_action else None)
+        self._identification_port = (
+            self.DeclareVectorInputPort("friction_identification", len(DIAGNOSTIC_NAMES))
+            if c.identifier else None)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.update_period, offset_sec=0.0,
                                                 update=self._update)
         self.DeclareStateOutputPort("parameters", self._psi_index)
         self.DeclareVectorOutputPort(
             "observation", self._obs_dim, self._calc_observation,
             prerequisites_of_calc={self.xd_ticket(), self._state_port.ticket(),
-                                   self._goal_port.ticket(), self._command_port.ticket()})
+                                   self._goal_port.ticket(), self._command_port.ticket()} | (
+                {self._identification_port.ticket()} if c.identifier else set()))
         self.DeclareStateOutputPort("diagnostics", self._counters_index)
 
     # ---- introspection -----------------------------------------------------------------
@@ -325,7 +359,8 @@ class PpoParameterAdapter(LeafSystem):
         names = FRAME_NAMES + (PREDICTION_ERROR_NAMES if self._config.prediction_error else ())
         frames = [f"{name}[n-{H - 1 - i}]" if i < H - 1 else f"{name}[n]"
                   for i in range(H) for name in names]
-        return tuple(frames + [f"r_{name}" for name in self._model.parameter_names()])
+        return tuple(frames + [f"r_{name}" for name in self._model.parameter_names()]
+                     + (list(IDENTIFIER_NAMES) if self._config.identifier else []))
 
     def policy_metadata(self, **info) -> dict:
         """Metadata to save with a policy trained on this adapter (``info`` goes under
@@ -467,6 +502,14 @@ class PpoParameterAdapter(LeafSystem):
             stored = context.get_discrete_state(self._history_index).get_value()
             history = np.concatenate([stored[F:], frame])
         obs = np.concatenate([history, 2.0 * psi / self._psi_max - 1.0])
+        if c.identifier:
+            d = np.asarray(self._identification_port.Eval(context), dtype=float)
+            mu = d[DIAGNOSTIC_NAMES.index("mu_planned")]
+            std = d[DIAGNOSTIC_NAMES.index("mu_std")]
+            identified = np.clip([2.0 * mu / self._mu_max - 1.0, std / c.identifier_std_scale],
+                                 -c.observation_clip, c.observation_clip)
+            finite = finite and bool(np.all(np.isfinite(identified)))
+            obs = np.concatenate([obs, identified])
         return obs, history, finite, X, error
 
     def _calc_observation(self, context, output):
@@ -514,3 +557,54 @@ class PpoParameterAdapter(LeafSystem):
         discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
         discrete_state.get_mutable_vector(self._counters_index).SetFromVector(counters)
         discrete_state.get_mutable_vector(self._previous_index).SetFromVector(X)
+
+
+class IdentifierTeacher:
+    """The policy that makes the adapter follow the friction identifier (``identifier``).
+
+    From an observation alone: each adapted friction entry (``mu_x``, ``mu_y``) is moved
+    towards the identifier's planned mu, a = clip((eta_target - eta + leak (eta -
+    eta_nominal)) / step_bound, -1, 1), so that with ``smoothing`` 0 an update lands on the
+    target whenever it is within one step; any other adapted entry gets a = 0. LMPC with
+    this policy plans on what RMPC plans on, one update later. It is the behaviour-cloning
+    target PPO starts from (`dart-drake train --teacher identifier`).
+
+    Args:
+        model: The LMPC model of the adapter whose observations it reads.
+        config: That adapter's config (``identifier`` must be set).
+
+    Raises:
+        ValueError: if the adapter does not observe the identifier.
+    """
+
+    def __init__(self, model: LearnedObjectTrayModel, config: PpoAdapterConfig):
+        c = dataclasses.replace(config)
+        if not c.identifier:
+            raise ValueError("the identifier teacher needs ppo_adapter.identifier: true (the "
+                             "adapter's observation must hold the identifier's estimate)")
+        names = model.parameter_names()
+        self._model = model
+        self._config = c
+        self._n = model.num_parameters()
+        self._psi_start = c.frame_size * c.history
+        self._psi_max = model.psi_max
+        self._mu_max = float(self._psi_max[names.index("mu_x")])
+        self._eta_nominal = model.to_logit(model.nominal_parameters())
+        adapted = c.adapted or list(names)
+        self._act_idx = np.array([names.index(n) for n in names if n in adapted])
+        self._friction = np.array([names[i] in ("mu_x", "mu_y") for i in self._act_idx])
+        self.obs_dim = self._psi_start + self._n + len(IDENTIFIER_NAMES)
+        self.act_dim = len(self._act_idx)
+
+    def __call__(self, obs) -> np.ndarray:
+        obs = np.asarray(obs, dtype=float).reshape(-1)
+        c = self._config
+        psi = 0.5 * (obs[self._psi_start:self._psi_start + self._n] + 1.0) * self._psi_max
+        mu = 0.5 * (obs[-len(IDENTIFIER_NAMES)] + 1.0) * self._mu_max
+        target = psi.copy()
+        i = self._act_idx
+        target[i[self._friction]] = mu
+        eta, eta_target = self._model.to_logit(psi)[i], self._model.to_logit(target)[i]
+        step = eta_target - eta + c.leak * (eta - self._eta_nominal[i])
+        action = np.clip(step / c.step_bound, -1.0, 1.0) if c.step_bound > 0 else 0.0 * step
+        return np.where(self._friction, action, 0.0)
