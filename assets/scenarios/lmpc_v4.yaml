@@ -10,3 +10,10 @@ ppo_adapter:
   prediction_error: true
   adapted: [mu_x, mu_y]
   leak: 0.0
+  update_every: 25
+  step_bound: 0.1
+  smoothing: 0.0
+  identifier: false
+learned_model:
+  # Trained on the paper's tanh friction law.
+  friction_law: tanh

@@ -263,6 +263,13 @@ def _WallTimeLimit(seconds: float):
     return WallTimeLimit()
 
 
+def progress_bar_available() -> bool:
+    """Whether SB3's progress bar can run (it needs tqdm and rich, not installed with
+    dart_drake[train])."""
+    import importlib.util
+    return all(importlib.util.find_spec(name) is not None for name in ("tqdm", "rich"))
+
+
 def clone_teacher(model, vec, teacher, adapter, config: TrainConfig) -> dict:
     """Behaviour cloning of ``teacher`` into the PPO ``model``'s actor and critic
     (`TrainConfig`'s docstring); returns what it did (steps, samples, the actor's mean
@@ -343,6 +350,8 @@ def clone_teacher(model, vec, teacher, adapter, config: TrainConfig) -> dict:
     v_order = rng.permutation(len(V_obs))
     critic_params = [*policy.mlp_extractor.value_net.parameters(),
                      *policy.value_net.parameters()]
+    with torch.no_grad():  # Start from the mean return: its scale is far from 0.
+        policy.value_net.bias.fill_(float(np.mean(V_ret)))
     critic_mse = fit_net(critic, critic_params, V_obs, V_ret, v_order[len(V_obs) // 10:],
                          v_order[:len(V_obs) // 10])
     with torch.no_grad():
@@ -400,6 +409,9 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     from dart_drake.scenario import LoadScenario
     from dart_drake.systems.policy import save_policy
     config.validate()
+    if config.progress_bar and not progress_bar_available():
+        # SB3's bar needs tqdm and rich (its [extra]); the stdout log says as much.
+        config = dc.replace(config, progress_bar=False)
     out_dir = Path(out_dir)
     check_writable(out_dir, "training directory", directory=True)
     torch.set_num_threads(1)
