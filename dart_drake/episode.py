@@ -156,14 +156,16 @@ class EpisodeLog:
     def sim_time_s(self) -> float:
         return float(self.t[-1]) if len(self.t) else 0.0
 
-    # The signals `thinned` keeps: what the sweep report's figures and the metrics read.
-    THIN_SIGNALS = ("object_state", "u", "tilt", "goals", "true_object_state", "weld_gap")
+    # The signals `thinned` keeps: what the sweep report's figures and the metrics read, and
+    # the model parameters (what the model card reads of an adapter: RMPC's and LMPC's mu).
+    THIN_SIGNALS = ("object_state", "u", "tilt", "goals", "true_object_state", "weld_gap",
+                    "parameters")
 
     def thinned(self, rate_hz: float) -> "EpisodeLog":
         """A compact copy for archiving: samples at `rate_hz` (every k-th sample, k =
         round(1 / (dt rate_hz)) >= 1, and always the last one), only `THIN_SIGNALS` (the
-        others become empty (n, 0) arrays: `tau`, `mpc_status`, `parameters`,
-        `qp_status`), in float32 (the times in float64).
+        others become empty (n, 0) arrays: `tau`, `mpc_status`, `qp_status`), in float32
+        (the times in float64).
 
         A thinned sweep log is ~2 % of the full one; the episode's summary (metrics, fault
         counts) must be computed from the full log first.
@@ -187,7 +189,7 @@ class EpisodeLog:
         arrays = {k: rows(getattr(self, k)) for k in self.THIN_SIGNALS}
         arrays["t"] = np.asarray(self.t, dtype=float)[keep]
         empty = {k: np.zeros((len(keep), 0), np.float32)
-                 for k in ("tau", "mpc_status", "parameters", "qp_status")}
+                 for k in ("tau", "mpc_status", "qp_status")}
         return dc.replace(self, goal=np.asarray(self.goal, np.float32), **arrays, **empty)
 
     def save(self, path) -> None:

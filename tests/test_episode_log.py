@@ -13,7 +13,7 @@ def _log(n: int, dt: float = 0.002) -> EpisodeLog:
     return EpisodeLog(
         t=t, object_state=ramp * np.arange(1, 9)[None, :], goal=np.array([0.1, -0.05]),
         u=ramp * [1.0, -1.0], tilt=ramp * [2.0, 3.0], tau=np.ones((n, 14)),
-        mpc_status=np.ones((n, 5)), parameters=np.ones((n, 6)), status="dropped",
+        mpc_status=np.ones((n, 5)), parameters=ramp * np.full(6, 0.1), status="dropped",
         reason="left the tray", method="rmpc", station="dual_arm", wall_time_s=3.5,
         scenario_yaml="seed: 4\n", goals=np.tile([0.1, -0.05], (n, 1)),
         true_object_state=np.zeros((n, 0)), qp_status=np.ones((n, 4)),
@@ -31,7 +31,7 @@ def test_thinned_keeps_every_kth_sample_and_the_last_of_the_report_signals():
         np.testing.assert_allclose(getattr(thin, name), full[keep] if len(full) else full,
                                    rtol=1e-6, err_msg=name)
         assert getattr(thin, name).dtype == np.float32
-    for name in ("tau", "mpc_status", "parameters", "qp_status"):
+    for name in ("tau", "mpc_status", "qp_status"):
         assert getattr(thin, name).shape == (len(keep), 0), name
     assert (thin.status, thin.reason, thin.method, thin.station, thin.wall_time_s,
             thin.scenario_yaml) == ("dropped", "left the tray", "rmpc", "dual_arm", 3.5,

@@ -29,9 +29,10 @@ def test_the_shipped_policy_loads_and_fits_the_default_adapter():
 
 
 @pytest.mark.parametrize("preset, folder", [
-    ("default", ""), ("unknown_friction", ""), ("lmpc_v1", "lmpc_v1/"),
+    ("default", ""), ("unknown_friction", ""), ("lmpc_v10", ""), ("lmpc_v1", "lmpc_v1/"),
     ("unknown_friction_lmpc_v1", "lmpc_v1/"), ("lmpc_v4", "lmpc_v4/"),
-    ("unknown_friction_lmpc_v4", "lmpc_v4/")])
+    ("unknown_friction_lmpc_v4", "lmpc_v4/"), ("lmpc_v9", "lmpc_v9/"),
+    ("unknown_friction_lmpc_v9", "lmpc_v9/")])
 def test_each_preset_loads_its_own_policy(preset, folder):
     """The closed loop of a preset runs the policy its ppo_adapter.policy names: the file
     under assets/policies/ trained for that preset's adapter settings."""
@@ -52,7 +53,7 @@ def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
     runs = run_replicas(_scenario("dual_arm", 6.0), "lmpc")
     check_bound(runs, ess, 5e-3, "e_ss")
     config = LoadScenario("default").ppo_adapter
-    assert config.leak == 0.1 and config.step_bound == 0.1
+    assert config.identifier and config.step_bound == 0.5 and config.leak == 0.0
 
     def adapted_within_bounds(run):
         # The adapter ran and psi stayed strictly inside its bounds.
@@ -60,10 +61,10 @@ def test_dual_arm_lmpc_brings_the_cube_to_the_goal():
         assert psi.shape[1] == 10 and np.all(np.isfinite(psi))
         upper = np.array([2.0, 2.0, 1.0, 1.0, 3.0, 0.5, 20.0, 20.0, 0.5, 1.0])
         assert np.all(psi >= 0.0) and np.all(psi < upper)
-        # The default adapter's leak (0.1, step bound 0.1) keeps the adapted friction within
-        # one logit unit of the nominal mu 0.1 (0.039-0.232); the other entries never move.
-        eta = np.log(psi[:, 2:4] / (1.0 - psi[:, 2:4]))
-        assert np.all(np.abs(eta - np.log(0.1 / 0.9)) <= 1.0 + 1e-9)
+        # The model starts from the cube's own friction (0.1) here, and the policy, which
+        # observes the identifier, keeps the adapted friction within 25 % of it; the other
+        # entries never move.
+        assert np.all(np.abs(psi[-1, 2:4] / 0.1 - 1.0) <= 0.25), psi[-1, 2:4]
         np.testing.assert_array_equal(
             np.delete(psi, [2, 3], axis=1),
             np.delete(np.repeat(psi[:1], len(psi), 0), [2, 3], axis=1))
@@ -88,16 +89,20 @@ def test_lmpc_is_deterministic_with_a_fixed_seed():
 
 @pytest.mark.parametrize("version,names,obs_dim,refusal,moved", [
     ("lmpc_v1", ("drive_scale_x", "drive_scale_y", "mu_x", "mu_y"), 50,
-     r"prediction_error false \(adapter true\), .*adapted .*leak 0.0 \(adapter 0.1\)",
+     r"prediction_error false \(adapter true\), .*adapted .*step_bound 0.1 \(adapter 0.5\)",
      [0, 1, 2, 3]),
-    ("lmpc_v4", ("mu_x", "mu_y"), 58, r"leak 0.0 \(adapter 0.1\)", [2, 3]),
+    ("lmpc_v4", ("mu_x", "mu_y"), 58,
+     r"identifier null \(adapter true\).*step_bound 0.1 \(adapter 0.5\)", [2, 3]),
+    ("lmpc_v9", ("mu_x", "mu_y"), 58, r"step_bound 0.1 \(adapter 0.5\), .*leak 0.1 "
+     r"\(adapter 0.0\)", [2, 3]),
 ])
 def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim, refusal,
                                                         moved):
-    """assets/policies/lmpc_v1/ and lmpc_v4/ load into the adapters of their presets, and
-    not into the default adapter (v1: observation layout v1, other entries adapted, no leak;
-    v4: trained without the leak); the preset's adapter block names its own policy, so an
-    episode with it runs that policy."""
+    """assets/policies/lmpc_v1/, lmpc_v4/ and lmpc_v9/ load into the adapters of their
+    presets, and not into the default adapter (none observes the identifier; v1:
+    observation layout v1, other entries adapted; all: step bound 0.1; v9: a leak); the
+    preset's adapter block names its own policy, so an episode with it runs that
+    policy."""
     from dart_drake.controllers import MakeMpcModel
     from dart_drake.systems.policy import PolicyError
     from dart_drake.systems.ppo_adapter import PpoParameterAdapter
@@ -113,6 +118,7 @@ def test_the_earlier_policies_fit_their_presets_and_run(version, names, obs_dim,
         PpoParameterAdapter(MakeMpcModel(default, "lmpc"), default.ppo_adapter, policy)
     s = _scenario("gimbal", 1.0)
     s.ppo_adapter = LoadScenario(version).ppo_adapter
+    s.learned_model = LoadScenario(version).learned_model
     log = run_episode(s, "lmpc")
     assert log.status == "ok"
     assert LoadScenario(data=log.scenario_yaml).ppo_adapter.policy == (

@@ -90,7 +90,7 @@ def test_the_card_shows_what_the_adapter_did(tmp_path):
     assert "the nominal model has mu = 0.1)" in text
 
 
-@pytest.mark.parametrize("folder", ["", "lmpc_v1", "lmpc_v4"])
+@pytest.mark.parametrize("folder", ["lmpc_v9", "lmpc_v1", "lmpc_v4"])
 def test_each_shipped_card_shows_the_numbers_of_its_evaluation_file(folder):
     """Every row of a shipped card's tables, and its verdict, is what `render` makes of
     the lmpc_evaluation.json beside it (the comparison the card was written from)."""
@@ -105,3 +105,60 @@ def test_each_shipped_card_shows_the_numbers_of_its_evaluation_file(folder):
     for row in rows:
         assert row in card, row
     assert verdict(comparison) in card
+
+
+def _heldout(method, goal, ess, t5, status="ok", shape="cube", mu=0.15, mass=1.0):
+    return {"method": method, "status": status, "object": shape, "mass": mass,
+            "friction": mu, "goal_index": goal, "episode_id": f"{method}-{shape}-{mu}-g{goal}",
+            "steady_state_error_m": ess, "settling_time_5mm_s": t5, "final_error_m": ess,
+            "steady_command_rate_rms": 0.0}
+
+
+def test_heldout_evaluation_pairs_the_goals_and_counts_a_lost_object_against_its_method(
+        tmp_path):
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    rows = [_heldout("lmpc", 0, 0.001, 1.0), _heldout("lmpc", 1, 0.002, 1.5),
+            _heldout("rmpc", 0, 0.002, 1.2), _heldout("rmpc", 1, 0.004, 1.1),
+            _heldout("pmpc_nominal", 0, None, None, status="dropped"),
+            _heldout("pmpc_nominal", 1, 0.003, 2.0),
+            _heldout("lmpc", 0, 0.0005, 0.9, shape="sphere"),
+            _heldout("rmpc", 0, 0.0006, 0.9, shape="sphere")]
+    ev = heldout_evaluation(rows, tmp_path)
+    cube = ev["configurations"]["cube 1 kg mu 0.15"]["versus"]
+    # LMPC - RMPC: e_ss -1 and -2 mm (mean -1.5), time -0.2 and +0.4 s (mean +0.1).
+    assert cube["rmpc"]["ess_mm"]["mean_difference"] == pytest.approx(-1.5)
+    assert cube["rmpc"]["ess_mm"]["lower"] and not cube["rmpc"]["t5_s"]["lower"]
+    assert cube["rmpc"]["t5_s"]["mean_difference"] == pytest.approx(0.1)
+    low, high = cube["rmpc"]["ess_mm"]["interval"]
+    assert -2.0 - 1e-9 <= low <= -1.5 <= high <= -1.0 + 1e-9
+    # The nominal PMPC lost goal 0: one pair left, no interval, and its mean over both
+    # goals is infinite, so LMPC's is the lower.
+    nominal = cube["pmpc_nominal"]["ess_mm"]
+    assert (nominal["pairs"], nominal["goals"], nominal["interval"]) == (1, 2, None)
+    assert nominal["mean_difference"] == pytest.approx(2.0 - 3.0) and nominal["lower"]
+    text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
+    assert "| cube 1 kg mu 0.15 | -1.50 mm [" in text
+    assert "(1 of 2 kept by both)" in text
+    assert "the largest mean difference over their 1 configurations, 0.100 mm" in text
+    assert "reaches 5 mm sooner on average in 0 of 2 configurations" in text
+
+
+def test_heldout_evaluation_reads_the_final_friction_of_the_adaptive_methods(tmp_path):
+    import numpy as np
+
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    psi = np.zeros((3, 10))
+    psi[-1, 2:4] = [0.14, 0.16]  # LMPC's mu_x, mu_y: mean 0.15
+    np.savez(tmp_path / "lmpc-cube-0.15-g0.npz", parameters=psi)
+    physics = np.zeros((3, 6))
+    physics[-1, 0] = 0.1  # RMPC's mu: 33 % low
+    np.savez(tmp_path / "rmpc-cube-0.15-g0.npz", parameters=physics)
+    rows = [_heldout("lmpc", 0, 0.001, 1.0), _heldout("rmpc", 0, 0.002, 1.2)]
+    ev = heldout_evaluation(rows, tmp_path)
+    methods = ev["configurations"]["cube 1 kg mu 0.15"]["methods"]
+    assert methods["lmpc"][0]["friction_final"] == pytest.approx(0.15)
+    assert methods["rmpc"][0]["friction_final"] == pytest.approx(0.1)
+    text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
+    assert "LMPC's ends within 25% of the true friction in 1 of 1 episodes" in text
+    assert "| cube 1 kg mu 0.15 | RMPC | 0.100 | 33% |" in text
+

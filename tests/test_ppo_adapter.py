@@ -505,7 +505,7 @@ def test_provenance_is_kept_and_reads_as_none_where_a_file_has_none(tmp_path):
         save_policy(tmp_path / "bad.pt", net, dict(meta, provenance=["not", "a", "mapping"]))
 
 
-@pytest.mark.parametrize("path", ["lmpc_policy.pt", "lmpc_v1/lmpc_policy.pt",
+@pytest.mark.parametrize("path", ["lmpc_v9/lmpc_policy.pt", "lmpc_v1/lmpc_policy.pt",
                                   "lmpc_v4/lmpc_policy.pt"])
 def test_the_shipped_policies_predate_provenance_and_still_load(path):
     from dart_drake.parser import assets_dir

@@ -55,23 +55,27 @@ friction_rls:
   # 6.3 mm short with chatter; this keeps 18 of 18, every e_ss <= 3.2 mm.
   enabled: true
 ppo_adapter:
-  # One adapter update per MPC solve (25 x 2 ms = 50 ms) instead of the authors' 8 plant
-  # steps: updates between two solves never reach the plan. The step bound is raised so
-  # that psi can still move ~2 logit units per second. The settings of the shipped policy
-  # (assets/policies/MODEL_CARD.md, run v9): the observation holds the model's one-step
-  # velocity prediction error (layout v2), only the friction entries are adapted (the
-  # 18 configurations' model error lives there), and a leak of 0.1 per update pulls eta
-  # back towards nominal, so a constant action holds mu at most 1 logit unit from it
-  # (0.039-0.23 around 0.1) instead of drifting to its bound. The earlier policies run
-  # with their own presets, which name them: lmpc_v1, lmpc_v4 (`--policy` overrides).
+  # The settings of the shipped policy, v10 (assets/policies/MODEL_CARD.md; the preset
+  # lmpc_v10 pins them): one adapter update per MPC solve (25 x 2 ms = 50 ms; updates
+  # between two solves never reach the plan); the observation of layout v2 (the model's
+  # one-step velocity prediction error in every frame) plus the friction identifier's
+  # planned mu and its standard deviation (identifier: the loop runs a FrictionRlsEstimator
+  # beside the adapter); only the friction entries adapted (the 18 configurations' model
+  # error lives there); a step bound of 0.5 logit units per update and no leak, so the
+  # policy can follow the identifier within about one MPC period. The earlier policies run
+  # with their own presets, which name them: lmpc_v1, lmpc_v4, lmpc_v9 (`--policy`
+  # overrides).
   policy: package://dart_drake/policies/lmpc_policy.pt
   update_every: 25
-  step_bound: 0.1
+  step_bound: 0.5
   smoothing: 0.0
   prediction_error: true
   adapted: [mu_x, mu_y]
-  leak: 0.1
+  leak: 0.0
+  identifier: true
+  identifier_std_scale: 0.05
 learned_model:
-  # The shipped LMPC policy (v9) was trained on the paper's tanh friction law; the physics
-  # and residual models use the stiction law (dart_drake.dynamics.physics.sliding_friction).
-  friction_law: tanh
+  # The stiction friction law of the physics model (dart_drake.dynamics.physics
+  # .sliding_friction), which PMPC and RMPC plan on too; policies up to v9 were trained on
+  # the paper's tanh law and their presets set it.
+  friction_law: stiction

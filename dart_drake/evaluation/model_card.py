@@ -241,10 +241,275 @@ def main(argv=None) -> int:
     parser.add_argument("--command", required=True, help="the exact training command")
     parser.add_argument("--eval-command", required=True, help="the exact sweep command")
     parser.add_argument("--out", help="destination (default: the package's assets/policies)")
+    parser.add_argument("--heldout-seed", type=int,
+                        help="the evaluation is a held-out sweep (pmpc, pmpc_nominal, rmpc, "
+                             "lmpc) on this goal seed: write the held-out card")
+    parser.add_argument("--development", help="with --heldout-seed: a Markdown file of lines "
+                                              "on how the policy was chosen")
     args = parser.parse_args(argv)
+    if args.heldout_seed is not None:
+        development = (Path(args.development).read_text().splitlines()
+                       if args.development else [])
+        print(write_heldout_card(args.train, args.eval, command=args.command,
+                                 eval_command=args.eval_command, seed=args.heldout_seed,
+                                 development=development, out_dir=args.out))
+        return 0
     print(write_model_card(args.train, args.eval, args.command, args.eval_command, args.out))
     return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
     raise SystemExit(main())
+
+
+# ------------------------------------------------------------- the held-out evaluation card
+#: The methods of a held-out evaluation sweep, in table order.
+HELDOUT_METHODS = ("pmpc", "pmpc_nominal", "rmpc", "lmpc")
+#: Where each method's parameter source keeps the friction it plans with (the episode
+#: log's ``parameters`` columns): RMPC's physics parameters, LMPC's psi (mu_x, mu_y).
+FRICTION_COLUMNS = {"rmpc": [0], "lmpc": [2, 3]}
+#: Identification bound of issue 17 (target 3): the adapted friction within 25 %.
+IDENTIFICATION_TOLERANCE = 0.25
+
+
+def _figures(summary: dict) -> tuple[float, float]:
+    """(e_ss mm, time into 5 mm s) with a lost episode infinite in both and one never
+    inside 5 mm infinite in the second (as `report.method_summary` counts them)."""
+    ok = summary.get("status") == "ok"
+    ess = summary.get("steady_state_error_m") if ok else None
+    t5 = summary.get("settling_time_5mm_s") if ok else None
+    return (math.inf if ess is None else 1e3 * float(ess),
+            math.inf if t5 is None else float(t5))
+
+
+def _final_friction(summary: dict, episodes_dir: Path) -> float | None:
+    columns = FRICTION_COLUMNS.get(summary.get("method"))
+    path = Path(episodes_dir) / f"{summary.get('episode_id')}.npz"
+    if columns is None or not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as log:
+        psi = np.asarray(log["parameters"], dtype=float) if "parameters" in log.files else None
+    if psi is None or psi.ndim != 2 or psi.shape[0] == 0 or psi.shape[1] <= max(columns):
+        return None
+    return float(np.mean(psi[-1, columns]))
+
+
+def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lmpc",
+                       others=("rmpc", "pmpc_nominal")) -> dict:
+    """What the card says about a held-out sweep, from its episode files.
+
+    Per configuration (object, mass, friction) and per method: each goal's e_ss (mm) and
+    time into 5 mm (s) (`_figures`) and, for RMPC and LMPC, the friction planned with at
+    the end (`FRICTION_COLUMNS`). Per configuration and per other method: the paired
+    differences ``reference - other`` over the goals both kept, their mean with the 95 %
+    bootstrap interval (`stats.bootstrap_interval`, None under 2 pairs), and which method
+    has the lower mean over all goals (a lost episode counts as infinite). The methods'
+    rows of the sweep table (`report.method_rows`) come too.
+    """
+    from dart_drake.evaluation.report import method_rows
+    from dart_drake.evaluation.stats import bootstrap_interval
+    cells: dict = {}
+    for s in summaries:
+        if s.get("status") == "error":
+            continue
+        key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
+        ess, t5 = _figures(s)
+        cells.setdefault(key, {}).setdefault(s["method"], {})[int(s.get("goal_index", 0))] = {
+            "ess_mm": ess, "t5_s": t5, "friction_final": _final_friction(s, episodes_dir),
+            "true_friction": float(s["friction"]), "object": s["object"]}
+    table = {}
+    for key, per in cells.items():
+        row = {"methods": per, "versus": {}}
+        mine = per.get(reference, {})
+        for other in others:
+            theirs = per.get(other, {})
+            goals = sorted(set(mine) & set(theirs))
+            if not goals:
+                continue
+            versus = {}
+            for metric in ("ess_mm", "t5_s"):
+                a = np.array([mine[g][metric] for g in goals])
+                b = np.array([theirs[g][metric] for g in goals])
+                finite = np.isfinite(a) & np.isfinite(b)
+                d = a[finite] - b[finite]
+                interval = bootstrap_interval(d) if len(d) >= 2 and np.ptp(d) > 0 else (
+                    (float(d[0]), float(d[0])) if len(d) >= 2 else None)
+                versus[metric] = {
+                    "pairs": int(finite.sum()), "goals": len(goals),
+                    "mean_difference": float(np.mean(d)) if len(d) else None,
+                    "interval": list(interval) if interval is not None else None,
+                    "lower": bool(np.mean(a) < np.mean(b)) if np.isfinite(np.mean(b))
+                    or np.isfinite(np.mean(a)) else False,
+                    "equal": bool(np.array_equal(a, b))}
+            row["versus"][other] = versus
+        table[key] = row
+    return {"reference": reference, "others": list(others), "configurations": table,
+            "method_rows": method_rows(summaries)}
+
+
+def _interval_text(v: dict, unit: str, digits: int) -> str:
+    if v["mean_difference"] is None:
+        return "n/a (lost)"
+    if v["equal"]:
+        return "0 (identical)"
+    text = f"{v['mean_difference']:+.{digits}f} {unit}"
+    if v["interval"] is not None:
+        text += f" [{v['interval'][0]:+.{digits}f}, {v['interval'][1]:+.{digits}f}]"
+    if v["pairs"] < v["goals"]:
+        text += f" ({v['pairs']} of {v['goals']} kept by both)"
+    return text
+
+
+def _placebo_text(placebo: list[dict]) -> str:
+    """The card's sentence on the sphere configurations, where friction does not enter the
+    model: the largest difference there is what the comparison cannot resolve."""
+    if not placebo:
+        return "No sphere configurations (the placebo) in this sweep."
+    worst = {m: max((abs(v[m]["mean_difference"]) for v in placebo
+                     if v[m]["mean_difference"] is not None), default=math.nan)
+             for m in ("ess_mm", "t5_s")}
+    return (f"Spheres are the placebo (friction does not enter their model): the largest "
+            f"mean difference over their {len(placebo)} configurations, "
+            f"{worst['ess_mm']:.3f} mm in e_ss and {worst['t5_s']:.3f} s into 5 mm, is the "
+            f"noise floor of this comparison.")
+
+
+def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command: str,
+                   seed: int, development: list[str] = ()) -> str:
+    """The Markdown of a model card whose evaluation is a held-out sweep
+    (`heldout_evaluation`); ``development`` holds the card's lines on how the shipped policy
+    was chosen (on other episodes)."""
+    cfg = train.get("config", {})
+    recipe = train.get("recipe", {})
+    cloning = recipe.get("cloning") or {}
+    ref, others = evaluation["reference"], evaluation["others"]
+    lines = [
+        "# LMPC policy `lmpc_policy.pt`: model card",
+        "",
+        "A PPO actor (stable-baselines3, torch; exported to dart_drake's safe format, loaded",
+        "with `torch.load(weights_only=True)`) that the `PpoParameterAdapter` runs every MPC",
+        "period to move the LMPC model's friction (psi entries `mu_x`, `mu_y`). Its",
+        "observation holds, besides the object, tilt and prediction-error frames, the friction",
+        "identifier's planned mu and standard deviation (`ppo_adapter.identifier`): PPO started",
+        "from a behaviour clone of `IdentifierTeacher`, the policy that follows the identifier.",
+        "",
+        "## Training",
+        "",
+        f"* Command: `{command}`",
+        f"* Seed: {cfg.get('seed')}; workers: {cfg.get('workers')}; wall time "
+        f"{train.get('wall_time_s', math.nan) / 60:.1f} min on a 2-core CPU machine, cloning "
+        "included.",
+    ]
+    if cloning:
+        lines.append(
+            f"* Behaviour cloning: {cloning.get('env_steps')} env steps of the teacher (action "
+            f"noise std {cfg.get('bc_noise')}), {cloning.get('samples')} samples with the "
+            f"redrawn copies; the actor's mean squared action error on the held-out tenth "
+            f"{cloning.get('actor_test_mse', math.nan):.4f} (the teacher's actions have variance "
+            f"{cloning.get('teacher_action_variance', math.nan):.3f}); "
+            f"{cloning.get('wall_time_s', math.nan) / 60:.1f} min.")
+    ppo_steps = recipe.get('timesteps_done', train.get('timesteps'))
+    lines += [
+        "* PPO: none (`--timesteps 0`): the shipped policy is the behaviour clone." if
+        ppo_steps == 0 else
+        f"* PPO: {ppo_steps} env steps (budget "
+        f"{cfg.get('timesteps')}), lr {cfg.get('learning_rate')}, entropy {cfg.get('ent_coef')}, "
+        f"n_steps {cfg.get('n_steps')}, batch {cfg.get('batch_size')}, epochs "
+        f"{cfg.get('n_epochs')}, clip {cfg.get('clip_range')}, MLP {cfg.get('net_arch')} tanh; "
+        f"reward weights {recipe.get('reward_weights')}.",
+        "* Environment: gimbal station, domain-randomised over the paper's 18 configurations "
+        "(mu 0.05 / 0.1 / 0.2) and goals at 0.08-0.12 m; the MPC's nominal model has mu 0.1.",
+        "",
+    ]
+    if train.get("learning_curve"):
+        lines += ["![learning curve](lmpc_learning_curve.png)", ""]
+    if development:
+        lines += ["## Choice of the shipped policy (development episodes)", "",
+                  *development, ""]
+    lines += [
+        f"## Held-out evaluation (goal seed {seed})",
+        "",
+        f"* Command: `{eval_command}`",
+        f"* Goal seed {seed} was drawn for held-out evaluations and used by no training, "
+        "tuning or selection run; the frictions 0.04 / 0.08 / 0.15 / 0.25 are none of the "
+        "training grid's.",
+        "* Lost objects count as an infinite error and as never inside 5 mm.",
+        "",
+        "Per method (`dart-drake report`'s rows of the sweep):",
+        "",
+    ]
+    from dart_drake.evaluation.report import METHOD_TABLE_HEADER
+    lines += [METHOD_TABLE_HEADER, "|" + "---|" * 9, *evaluation["method_rows"], ""]
+    configs = evaluation["configurations"]
+    for other in others:
+        compared = [(k, c["versus"][other]) for k, c in configs.items() if other in c["versus"]]
+        lower_e = sum(v["ess_mm"]["lower"] for _, v in compared)
+        lower_t = sum(v["t5_s"]["lower"] for _, v in compared)
+        placebo = [v for k, v in compared if k.startswith("sphere")]
+        rough = [(k, v) for k, v in compared if not k.startswith("sphere")]
+        lines += [
+            f"### {ref.upper()} - {other.upper()}, per configuration",
+            "",
+            f"Mean paired difference over the goals ({ref.upper()} minus {other.upper()}; "
+            "negative favours "
+            f"{ref.upper()}) with its 95 % bootstrap interval. {ref.upper()} has the lower mean "
+            f"e_ss in {lower_e} and reaches 5 mm sooner on average in {lower_t} of "
+            f"{len(compared)} configurations. {_placebo_text(placebo)}",
+            "",
+            "| Configuration | e_ss difference | Time into 5 mm difference |",
+            "|---|---|---|"]
+        for key, v in rough + [(k, v) for k, v in compared if k.startswith("sphere")]:
+            lines.append(f"| {key} | {_interval_text(v['ess_mm'], 'mm', 2)} | "
+                         f"{_interval_text(v['t5_s'], 's', 2)} |")
+        lines.append("")
+    rows, within = [], 0
+    cubes = 0
+    for key, c in configs.items():
+        for method in ("rmpc", ref):
+            goals = c["methods"].get(method, {})
+            finals = [g["friction_final"] for g in goals.values()
+                      if g["friction_final"] is not None]
+            if not finals or next(iter(goals.values()))["object"] == "sphere":
+                continue
+            true = next(iter(goals.values()))["true_friction"]
+            rows.append(f"| {key} | {method.upper()} | " + ", ".join(f"{f:.3f}" for f in finals)
+                        + f" | {max(abs(f / true - 1.0) for f in finals):.0%} |")
+            if method == ref and key.startswith("cube"):
+                cubes += len(finals)
+                within += sum(abs(f / true - 1.0) <= IDENTIFICATION_TOLERANCE for f in finals)
+    lines += ["### The friction each adaptive method plans with at the end", "",
+              f"On cubes, {ref.upper()}'s ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
+              f"friction in {within} of {cubes} episodes.", "",
+              "| Configuration | Method | Final mu per goal | Largest relative error |",
+              "|---|---|---|---|", *rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_heldout_card(train_dir, eval_dir, *, command: str, eval_command: str, seed: int,
+                       development: list[str] = (), out_dir=None) -> Path:
+    """Ships the policy with its recipe and learning curve and writes MODEL_CARD.md with
+    `render_heldout` over the held-out sweep `eval_dir`; the evaluation goes beside it as
+    ``lmpc_evaluation.json`` (with what the card was given, so that a test can rebuild it).
+    Returns the card's path."""
+    train_dir, eval_dir = Path(train_dir), Path(eval_dir)
+    if out_dir is None:
+        out_dir = assets_dir() / "policies"
+    out_dir = Path(out_dir)
+    train = json.loads((train_dir / "train.json").read_text())
+    evaluation = heldout_evaluation(load_summaries(eval_dir), eval_dir / "episodes")
+    evaluation["card"] = {"command": command, "eval_command": eval_command, "seed": seed,
+                          "development": list(development)}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
+    shutil.copyfile(train_dir / "train.json", out_dir / "lmpc_train.json")
+    curve = out_dir / "lmpc_learning_curve.png"
+    if train.get("learning_curve") and (train_dir / "learning_curve.png").exists():
+        shutil.copyfile(train_dir / "learning_curve.png", curve)
+    elif curve.exists():
+        curve.unlink()  # A previous policy's curve.
+    write_json(out_dir / "lmpc_evaluation.json", evaluation, "model card directory")
+    card = out_dir / "MODEL_CARD.md"
+    card.write_text(render_heldout(train, evaluation, command=command,
+                                   eval_command=eval_command, seed=seed,
+                                   development=development))
+    return card

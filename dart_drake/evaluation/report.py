@@ -245,15 +245,8 @@ def render_table(summaries, runs=()) -> tuple[str, str]:
     lines += ["", "## Per method, all configurations", "",
               ("Lost or failed episodes count as an infinite error and as never inside 5 mm; "
                "the steady command rate is the largest over the episodes."), "",
-              "| Method | Episodes | Kept on tray | Success | Median e_ss (mm) | "
-              "e_ss <= 2 mm | Median time into 5 mm (s) | Into 5 mm within 2 s | "
-              "Max steady command rate (rad/s) |", "|" + "---|" * 9]
-    for m, row in method_summary(summaries).items():
-        lines.append(
-            f"| {m.upper()} | {row['episodes']} | {row['kept']} | {row['success']} | "
-            f"{row['ess_median_mm']:.2f} | {row['ess_within_2mm']} | "
-            f"{row['settling_5mm_median_s']:.2f} | {row['settling_5mm_within_2s']} | "
-            f"{_number(row['steady_command_rate_max'], '.3g')} |")
+              METHOD_TABLE_HEADER, "|" + "---|" * 9]
+    lines += method_rows(summaries)
     lines += ["", *time_section(summaries, runs)]
     md = "\n".join(lines) + "\n"
 
@@ -340,6 +333,22 @@ def time_section(summaries, runs=()) -> list[str]:
 
 def _number(value: float, fmt: str) -> str:
     return NA if math.isnan(value) else format(value, fmt)
+
+
+#: The header of the per-method table (`method_rows`).
+METHOD_TABLE_HEADER = ("| Method | Episodes | Kept on tray | Success | Median e_ss (mm) | "
+                       "e_ss <= 2 mm | Median time into 5 mm (s) | Into 5 mm within 2 s | "
+                       "Max steady command rate (rad/s) |")
+
+
+def method_rows(summaries) -> list[str]:
+    """The rows of the per-method table of ``table.md`` (`method_summary`), one per method,
+    as README, docs and the model card quote them."""
+    return [f"| {m.upper()} | {row['episodes']} | {row['kept']} | {row['success']} | "
+            f"{row['ess_median_mm']:.2f} | {row['ess_within_2mm']} | "
+            f"{row['settling_5mm_median_s']:.2f} | {row['settling_5mm_within_2s']} | "
+            f"{_number(row['steady_command_rate_max'], '.3g')} |"
+            for m, row in method_summary(summaries).items()]
 
 
 def method_summary(summaries) -> dict:
