@@ -154,7 +154,7 @@ def test_the_closed_loop_runs_the_identifier_beside_the_adapter():
     loop = MakeClosedLoop(teacher_scenario, "lmpc")
     assert isinstance(loop.parameter_source.policy, IdentifierTeacher)
     with pytest.raises(ConfigError, match="teacher:identifier.*identifier: true"):
-        MakeClosedLoop(LoadScenario("default", scenario_text="{station: gimbal, "
+        MakeClosedLoop(LoadScenario("lmpc_v9", scenario_text="{station: gimbal, "
                                     "ppo_adapter: {policy: 'teacher:identifier'}}"), "lmpc")
 
 

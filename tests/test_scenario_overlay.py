@@ -32,8 +32,8 @@ def test_a_file_without_base_starts_from_the_default_preset(tmp_path):
     expected = LoadScenario("default")
     expected.object.mass, expected.goal, expected.duration = 2.0, [0.1, 0.08], 4.0
     assert DumpScenario(mine) == DumpScenario(expected)
-    assert (mine.impedance_qp.integral_gain, mine.rls.p0, mine.ppo_adapter.leak) == (
-        10.0, 0.1, 0.1)
+    assert (mine.impedance_qp.integral_gain, mine.rls.p0, mine.ppo_adapter.step_bound,
+            mine.ppo_adapter.identifier) == (10.0, 0.1, 0.5, True)
     # Text through the API follows the same rule.
     assert DumpScenario(LoadScenario(data="object: {mass: 2.0}\ngoal: [0.1, 0.08]\n"
                                           "duration: 4\n")) == DumpScenario(expected)
