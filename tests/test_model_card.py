@@ -160,5 +160,27 @@ def test_heldout_evaluation_reads_the_final_friction_of_the_adaptive_methods(tmp
     assert methods["rmpc"][0]["friction_final"] == pytest.approx(0.1)
     text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
     assert "LMPC's ends within 25% of the true friction in 1 of 1 episodes" in text
-    assert "| cube 1 kg mu 0.15 | RMPC | 0.100 | 33% |" in text
+    assert "| cube 1 kg mu 0.15 | LMPC | 0.150 | 0% |" in text
+    assert "| RMPC | 0.100" not in text  # RMPC's identification is docs/rmpc.md's
 
+
+def test_the_shipped_card_is_its_evaluation_file_rendered():
+    """assets/policies/MODEL_CARD.md is what `render_heldout` makes of the
+    lmpc_evaluation.json and lmpc_train.json beside it, and its held-out sweep is the one
+    committed in docs/lmpc (the evaluation file is that sweep's)."""
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    from dart_drake.evaluation.report import load_summaries
+    from dart_drake.parser import assets_dir
+    cards = assets_dir() / "policies"
+    evaluation = json.loads((cards / "lmpc_evaluation.json").read_text())
+    train = json.loads((cards / "lmpc_train.json").read_text())
+    card = evaluation.pop("card")
+    text = render_heldout(train, evaluation, command=card["command"],
+                          eval_command=card["eval_command"], seed=card["seed"],
+                          development=card["development"])
+    assert (cards / "MODEL_CARD.md").read_text() == text
+    from pathlib import Path
+    sweep = Path(__file__).resolve().parents[1] / "docs" / "lmpc" / f"heldout_{card['seed']}"
+    rebuilt = heldout_evaluation(load_summaries(sweep), sweep / "episodes")
+    from dart_drake.files import json_safe
+    assert json.loads(json.dumps(json_safe(rebuilt))) == evaluation

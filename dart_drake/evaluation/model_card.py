@@ -258,9 +258,6 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
-
 
 # ------------------------------------------------------------- the held-out evaluation card
 #: The methods of a held-out evaluation sweep, in table order.
@@ -360,6 +357,16 @@ def _interval_text(v: dict, unit: str, digits: int) -> str:
     return text
 
 
+def _small_sample_text(compared) -> str:
+    """A warning when the intervals rest on too few goals to be evidence."""
+    goals = min((v["ess_mm"]["goals"] for _, v in compared), default=0)
+    if goals >= 5:
+        return ""
+    return (f" With {goals} goals per configuration, an interval only spans the paired "
+            "differences seen: it shows their spread, not a confidence a larger sample would "
+            "keep.")
+
+
 def _placebo_text(placebo: list[dict]) -> str:
     """The card's sentence on the sphere configurations, where friction does not enter the
     model: the largest difference there is what the comparison cannot resolve."""
@@ -454,7 +461,8 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             "negative favours "
             f"{ref.upper()}) with its 95 % bootstrap interval. {ref.upper()} has the lower mean "
             f"e_ss in {lower_e} and reaches 5 mm sooner on average in {lower_t} of "
-            f"{len(compared)} configurations. {_placebo_text(placebo)}",
+            f"{len(compared)} configurations. {_placebo_text(placebo)}"
+            + _small_sample_text(compared),
             "",
             "| Configuration | e_ss difference | Time into 5 mm difference |",
             "|---|---|---|"]
@@ -465,7 +473,7 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
     rows, within = [], 0
     cubes = 0
     for key, c in configs.items():
-        for method in ("rmpc", ref):
+        for method in (ref,):  # (RMPC's identification: docs/rmpc.md)
             goals = c["methods"].get(method, {})
             finals = [g["friction_final"] for g in goals.values()
                       if g["friction_final"] is not None]
@@ -477,7 +485,7 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             if method == ref and key.startswith("cube"):
                 cubes += len(finals)
                 within += sum(abs(f / true - 1.0) <= IDENTIFICATION_TOLERANCE for f in finals)
-    lines += ["### The friction each adaptive method plans with at the end", "",
+    lines += [f"### The friction {ref.upper()} plans with at the end", "",
               f"On cubes, {ref.upper()}'s ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
               f"friction in {within} of {cubes} episodes.", "",
               "| Configuration | Method | Final mu per goal | Largest relative error |",
@@ -513,3 +521,7 @@ def write_heldout_card(train_dir, eval_dir, *, command: str, eval_command: str, 
                                    eval_command=eval_command, seed=seed,
                                    development=development))
     return card
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
