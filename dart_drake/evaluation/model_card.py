@@ -260,8 +260,6 @@ def main(argv=None) -> int:
 
 
 # ------------------------------------------------------------- the held-out evaluation card
-#: The methods of a held-out evaluation sweep, in table order.
-HELDOUT_METHODS = ("pmpc", "pmpc_nominal", "rmpc", "lmpc")
 #: Where each method's parameter source keeps the friction it plans with (the episode
 #: log's ``parameters`` columns): RMPC's physics parameters, LMPC's psi (mu_x, mu_y).
 FRICTION_COLUMNS = {"rmpc": [0], "lmpc": [2, 3]}
