@@ -516,6 +516,10 @@ def cmd_train(args) -> int:
     config = dc.replace(config, **overrides)
     config.validate()
     scenario = _load(args)  # Bad input is reported before anything starts.
+    if config.teacher == "identifier" and not scenario.ppo_adapter.identifier:
+        raise ConfigError("--teacher identifier needs an adapter that observes the identifier "
+                          "(ppo_adapter.identifier: true, e.g. --scenario lmpc_v10); this "
+                          "scenario's has ppo_adapter.identifier false")
     scenario_file = _scenario_file_for_workers(args, scenario, Path(args.out))
     summary = train(config, Path(args.out), scenario_file=scenario_file, resume=args.resume,
                     command=args.command_line)

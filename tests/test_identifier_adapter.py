@@ -206,3 +206,14 @@ def test_teacher_training_clones_the_teacher_before_ppo(tmp_path):
     assert (tmp_path / "policy_clone.pt").exists()
     assert policy.metadata["observation"]["identifier"] is True and policy.obs_dim == 60
 
+
+
+def test_train_with_the_teacher_refuses_an_adapter_that_does_not_observe_it(tmp_path, capsys):
+    """One line, exit status 2, before any worker starts and with nothing written."""
+    from dart_drake.cli import main
+    out = tmp_path / "run"
+    assert main(["train", "--smoke", "--scenario", "lmpc_v9", "--teacher", "identifier",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ppo_adapter.identifier false" in err[0], err
+    assert not out.exists()
