@@ -327,14 +327,17 @@ def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lm
                 b = np.array([theirs[g][metric] for g in goals])
                 finite = np.isfinite(a) & np.isfinite(b)
                 d = a[finite] - b[finite]
-                interval = bootstrap_interval(d) if len(d) >= 2 and np.ptp(d) > 0 else (
-                    (float(d[0]), float(d[0])) if len(d) >= 2 else None)
+                if len(d) < 2:
+                    interval = None
+                elif np.ptp(d) == 0:  # The bootstrap of equal values is that value.
+                    interval = (float(d[0]), float(d[0]))
+                else:
+                    interval = bootstrap_interval(d)
                 versus[metric] = {
                     "pairs": int(finite.sum()), "goals": len(goals),
                     "mean_difference": float(np.mean(d)) if len(d) else None,
                     "interval": list(interval) if interval is not None else None,
-                    "lower": bool(np.mean(a) < np.mean(b)) if np.isfinite(np.mean(b))
-                    or np.isfinite(np.mean(a)) else False,
+                    "lower": bool(np.mean(a) < np.mean(b)),  # inf < inf is False
                     "equal": bool(np.array_equal(a, b))}
             row["versus"][other] = versus
         table[key] = row
