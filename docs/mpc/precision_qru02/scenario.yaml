@@ -71,8 +71,6 @@ estimator:
 model:
   friction_scale: 1.0
   mass_scale: 1.0
-  protocol: given
-  nominal_friction: 0.1
   servo_natural_frequency: 25.0
   servo_damping_ratio: 0.9
   stiction_ratio: 1.0
@@ -101,18 +99,16 @@ mpc:
   position_limit_weight: 10000.0
   max_consecutive_failures: 5
   preconditioning: true
-  constraint_screening: 0.5
   cold_start_rounds: 4
   breakaway: true
   breakaway_tilt: 0.3
   breakaway_steps: 3
   breakaway_min_error: 0.001
   breakaway_max_speed: 0.005
-  breakaway_max_iter: 6
+  breakaway_max_iter: 50
   breakaway_rounds: 1
-  breakaway_updates: 4
   breakaway_cooldown: 0.25
-  ipopt_max_iter: 6
+  ipopt_max_iter: 50
   ipopt_tol: 0.0001
   ipopt_acceptable_tol: 0.01
   ipopt_acceptable_iter: 1
@@ -147,22 +143,6 @@ rls:
   min_speed: 0.01
   onset_delay: 0.0
   tilt_acceleration: measured
-friction_rls:
-  enabled: true
-  forgetting: 0.995
-  p0: 0.0025
-  p_min: 1.0e-08
-  period: 0.002
-  command_lag: 1
-  tilt_acceleration: measured
-  min_speed: 0.03
-  max_innovation: 0.0
-  hold_speed: 0.002
-  hold_time: 0.1
-  hold_margin: 0.98
-  mu_min: 0.01
-  mu_max: 1.0
-  caution: 1.0
 learned_model:
   drive_scale_max: 2.0
   friction_max: 1.0
@@ -172,12 +152,12 @@ learned_model:
   tanh_eps_max: 0.5
   rolling_inertia_max: 1.0
   r_min: 0.001
-  friction_law: stiction
+  friction_law: tanh
 ppo_adapter:
   update_every: 25
   period: 0.002
   history: 4
-  step_bound: 0.5
+  step_bound: 0.1
   smoothing: 0.0
   use_external_action: false
   position_scale: 0.1
@@ -189,10 +169,7 @@ ppo_adapter:
   prediction_error: true
   prediction_error_scale: 0.02
   excitation_speed: 0.0
-  leak: 0.0
-  identifier: true
-  identifier_std_scale: 0.05
-  policy: package://dart_drake/policies/lmpc_policy.pt
+  leak: 0.1
 push:
   time: 0.0
   impulse: [0.0, 0.0, 0.0]
