@@ -382,18 +382,14 @@ def test_bench_mpc_measures_plans_against_converged_references():
     for key in ("drake_ms_median", "drake_ms_p99", "loop_realtime_factor",
                 "drake_replay_ms_median", "cost_gap_median", "cost_gap_p90"):
         assert isinstance(result[key], float), (key, result)
-    assert result["drake_ms_max"] >= result["drake_ms_p99"] >= result["drake_ms_median"] > 0.0
-    assert result["drake_solves"] == 12
-    assert (result["drake_evaluations_max"] >= result["drake_evaluations_p99"]
-            >= result["drake_evaluations_median"] >= 1.0)
+    assert result["drake_ms_p99"] >= result["drake_ms_median"] > 0.0
     assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"]
     # The references are converged (the tight solvers agree to 1e-3; measured <= 5e-5: their
     # quasi-Newton and exact-Hessian end games stop at slightly different points), and the
-    # MPC's plans, these being the transient after the start where solves stop at the
-    # iteration budget (measured gaps 0.03-0.05), within 10 % of them.
+    # MPC's plans are within its tolerances of them.
     assert result["drake_tight_cost_gap_median"] <= 1e-3
     assert result["casadi_exact_mumps_tight_cost_gap_median"] <= 1e-3
-    assert result["cost_gap_p90"] <= 0.1
+    assert result["cost_gap_p90"] <= 0.01
     for name, *_ in CASADI_CONFIGS:
         assert 0 <= result[f"{name}_failures"] <= n
         assert result[f"ratio_drake_replay_to_{name}"] == pytest.approx(

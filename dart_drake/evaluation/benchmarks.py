@@ -70,9 +70,7 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
     """MPC solve times inside a closed-loop episode, the loop's real-time factor, the plans'
     distance from the optimum, and the same program in CasADi + Ipopt on the same states.
 
-    Keys: ``drake_ms_median``, ``drake_ms_p99``, ``drake_ms_max`` (the episode's own
-    ``drake_solves`` solves, wall ms), ``drake_evaluations_*`` (their objective
-    evaluations: the machine-independent part of their cost),
+    Keys: ``drake_ms_median``, ``drake_ms_p99`` (the episode's own solves, wall ms),
     ``mpc_limit_stops`` (its solves that stopped at Ipopt's iteration or time limit),
     ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop), and from
     `mpc_plan_quality` (its first ``max_states`` solve instants replayed) the cost gaps
@@ -83,22 +81,11 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
     s = dc.replace(scenario, duration=seconds)
     log = run_episode(s, method)
     summary = episode_summary(log)
-    from dart_drake.systems.mpc import status_index
-    counts = log.mpc_status[:, status_index("num_solves")]
-    first = np.r_[True, np.diff(counts) > 0] & (counts > 0)
-    solves_ms = log.mpc_status[first, status_index("solve_time_ms")]
-    evaluations = log.mpc_status[first, status_index("evaluations")]
     result = {
         "method": method,
         "station": s.station,
         "drake_ms_median": summary["mpc_solve_ms_median"],
         "drake_ms_p99": summary["mpc_solve_ms_p99"],
-        "drake_ms_max": float(np.max(solves_ms)),
-        "drake_solves": int(first.sum()),
-        # Machine-independent: model evaluations (rollout with sensitivities) per solve.
-        "drake_evaluations_median": float(np.median(evaluations)),
-        "drake_evaluations_p99": float(np.percentile(evaluations, 99)),
-        "drake_evaluations_max": float(np.max(evaluations)),
         "mpc_limit_stops": summary.get("mpc_limit_stops"),
         "loop_realtime_factor": summary["realtime_factor"],
         "sim_seconds": seconds,
