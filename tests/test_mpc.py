@@ -364,10 +364,9 @@ def test_plan_quality_measures_the_mpcs_plans_against_a_converged_drake_referenc
     assert result["drake_replay_failures"] == 0 and result["drake_tight_failures"] == 0
     # The reference is the lower of the two costs at each instant: the gaps are >= 0 and
     # the tight solve's gap is the reference's (0) or within its own tolerance of it. The
-    # instants after the cold start stop at the iteration budget (measured gaps 0.03-0.05
-    # at three of the first four): the median is over the whole episode.
-    assert 0.0 <= result["cost_gap_median"] <= 0.01
-    assert result["cost_gap_median"] <= result["cost_gap_p90"] <= 0.1
+    # first instants stop at the iteration budget (measured 0.034 at the 4th): the gaps
+    # are over the whole episode.
+    assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"] <= 0.01
     assert 0.0 <= result["drake_tight_cost_gap_median"] <= 1e-4
     assert result["cost_gap_median"] == result["drake_replay_cost_gap_median"]
 

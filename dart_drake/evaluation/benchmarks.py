@@ -132,9 +132,8 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     Each instant (state, goal, parameters, previous command from the log) is solved as in
     the loop, warm-started from the previous replayed plan shifted by one period (the first,
     cold, instant only seeds the chain). The reference cost J_ref of an instant is the
-    lowest cost any solver reached there, including a tight Drake solve of the full
-    program (every input row, ``constraint_screening`` 0) from the MPC's plan and the
-    tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
+    lowest cost any solver reached there, including a tight Drake solve from the MPC's
+    plan and the tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
     MPC's own plans. Every CasADi configuration (`CASADI_CONFIGS`) starts from the MPC's
     start point of the instant. For every solver alike, a solve that stopped at its
     iteration or time limit gives a plan (the better of its result and its start point, the
@@ -146,10 +145,7 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     from dart_drake.controllers import MakeMpcModel, mpc_config
     from dart_drake.evaluation import casadi_mpc
     from dart_drake.systems.mpc import TrayTiltMpc, status_index
-    model = MakeMpcModel(scenario, method)
-    mpc = TrayTiltMpc(model, mpc_config(scenario))
-    # The reference solves the full program: every input row (no screening).
-    full = TrayTiltMpc(model, dc.replace(mpc_config(scenario), constraint_screening=0.0))
+    mpc = TrayTiltMpc(MakeMpcModel(scenario, method), mpc_config(scenario))
     shift = max(1, int(round(mpc.config.resolved_period() / mpc.config.time_step)))
     tight = SolverOptions()
     for key, value in {**mpc.ipopt_option_values(), **casadi_mpc.TIGHT_OPTIONS,
@@ -182,8 +178,8 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
             continue
         limit_stops += int(sol.stopped_by_limit)
         row = {"drake": (sol.cost if sol.success else math.nan, sol.solve_time_ms)}
-        ref = full.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
-                         options=tight)
+        ref = mpc.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
+                        options=tight)
         row["drake_tight"] = (ref.cost if ref.success else math.nan, ref.solve_time_ms)
         start_cost = mpc.objective(mpc.feasible_commands(guess, u_prev))
         for name, program in (programs or {}).items():
