@@ -73,8 +73,7 @@ class TestConfig:
         ("edge_margin", -0.01), ("position_limit_weight", math.inf), ("v_max_weight", -1.0),
         ("cold_start_rounds", 0), ("ipopt_acceptable_iter", -1), ("breakaway_tilt", 0.7),
         ("breakaway_steps", 17), ("breakaway_max_speed", math.nan),
-        ("ipopt_limited_memory_max_history", 0), ("breakaway_updates", 0),
-        ("constraint_screening", 1.5), ("constraint_screening", -0.1),
+        ("ipopt_limited_memory_max_history", 0),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -270,55 +269,6 @@ class TestSolve:
         np.testing.assert_allclose(F[:5, 0], [0.12, 0.24, 0.36, 0.48, 0.6])
         np.testing.assert_allclose(F[5], [0.48, -0.48])
 
-    def test_screened_rows_keep_the_optimum(self, cube_mpc):
-        """From rest the first commands ride du_max: the program with only the rows near
-        their bound reaches the full program's optimum, inside every bound."""
-        full = TrayTiltMpc(cube_mpc.model, config_for_tests(constraint_screening=0.0))
-        for X0 in (np.zeros(8), np.array([0.04, 0.0, 0.15, 0.0, 0.0, 0.1, 0.0, 0.3])):
-            a, b = cube_mpc.solve(X0, GOAL), full.solve(X0, GOAL)
-            assert a.success and b.success
-            assert a.cost == pytest.approx(b.cost, rel=1e-3)
-            c = cube_mpc.config
-            du = np.diff(np.vstack([np.zeros(2), a.U]), axis=0)
-            assert np.all(np.abs(a.U) <= c.u_max) and np.all(np.abs(du) <= c.du_max + 1e-12)
-        assert np.abs(du).max() == pytest.approx(c.du_max)  # the bound is active
-
-    def test_screen_selects_the_rows_near_their_bound(self, cube_mpc):
-        """Rows (du then U, knot-major, roll then pitch) whose magnitude reaches half their
-        bound (du_max 0.12, u_max 0.6)."""
-        N = cube_mpc.horizon
-        cube_mpc.solve(np.zeros(8), GOAL, u_prev=np.array([0.0, 0.1]))  # sets u_prev
-        U = np.zeros((N, 2))
-        U[0] = [0.0, 0.1]    # du_0 = 0
-        U[1] = [0.0, 0.2]    # du_1 pitch 0.1 >= 0.06: row 3
-        U[2:] = [0.25, 0.2]  # du_2 roll 0.25: row 4; |u| < 0.3 everywhere
-        expected = np.zeros(4 * N, bool)
-        expected[[3, 4]] = True
-        np.testing.assert_array_equal(cube_mpc._screen(U.reshape(-1)), expected)
-        U[3:] = [0.25, 0.3]  # du_3 pitch 0.1: row 7; pitch 0.3 from knot 3 on: U rows
-        expected[7] = True
-        expected[2 * N + 2 * np.arange(3, N) + 1] = True
-        np.testing.assert_array_equal(cube_mpc._screen(U.reshape(-1)), expected)
-        # Two points: the union (level commands: du_0 = -u_prev, row 1).
-        expected[1] = True
-        np.testing.assert_array_equal(
-            cube_mpc._screen(np.zeros(2 * N), U.reshape(-1)), expected)
-        full = TrayTiltMpc(cube_mpc.model, config_for_tests(constraint_screening=0.0))
-        full.solve(np.zeros(8), GOAL)
-        assert full._screen(np.zeros(2 * N)).all()
-
-    def test_a_starved_solve_is_never_worse_than_its_start(self, cube_mpc):
-        X0 = np.array([0.04, 0.0, 0.15, 0.0, 0.0, 0.1, 0.0, 0.3])
-        starved = TrayTiltMpc(cube_mpc.model, config_for_tests(ipopt_max_iter=1))
-        guess = starved.feasible_commands(np.zeros(2 * starved.horizon), np.zeros(2))
-        sol = starved.solve(X0, GOAL, initial_guess=guess)
-        assert sol.success and sol.stopped_by_limit
-        assert sol.cost <= starved.objective(guess)
-        converged = TrayTiltMpc(cube_mpc.model, config_for_tests(ipopt_max_iter=100)).solve(
-            X0, GOAL, initial_guess=guess)
-        assert converged.success and not converged.stopped_by_limit
-        assert converged.cost < sol.cost
-
     def test_breakaway_moves_an_object_held_by_stiction(self):
         """mu 0.2 cube at rest 6 mm short of the goal, the tray level: every plan near
         'hold level' leaves it there (a drive below the friction limit holds it), so the
@@ -358,14 +308,12 @@ def test_plan_quality_measures_the_mpcs_plans_against_a_converged_drake_referenc
     from dart_drake.episode import run_episode
     from dart_drake.evaluation.benchmarks import mpc_plan_quality
     scenario = _gimbal()
-    result = mpc_plan_quality(scenario, run_episode(scenario, "pmpc"), max_states=20,
+    result = mpc_plan_quality(scenario, run_episode(scenario, "pmpc"), max_states=5,
                               casadi=False)
-    assert result["compared_states"] == 11  # every warm instant of the episode
+    assert result["compared_states"] == 4
     assert result["drake_replay_failures"] == 0 and result["drake_tight_failures"] == 0
     # The reference is the lower of the two costs at each instant: the gaps are >= 0 and
-    # the tight solve's gap is the reference's (0) or within its own tolerance of it. The
-    # first instants stop at the iteration budget (measured 0.034 at the 4th): the gaps
-    # are over the whole episode.
+    # the tight solve's gap is the reference's (0) or within its own tolerance of it.
     assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"] <= 0.01
     assert 0.0 <= result["drake_tight_cost_gap_median"] <= 1e-4
     assert result["cost_gap_median"] == result["drake_replay_cost_gap_median"]
@@ -395,22 +343,19 @@ def test_bench_mpc_measures_plans_against_converged_references():
             result["drake_replay_ms_median"] / result[f"{name}_ms_median"])
 
 
-def test_plan_quality_counts_limit_stops_and_their_plans_are_worse():
-    """With one Ipopt iteration allowed, every replayed solve stops at the limit (counted,
-    not a failure: its plan is executed) and lands farther from the reference than the
-    MPC's own options do; the tight reference still converges."""
+def test_plan_quality_counts_failures_and_leaves_their_costs_out():
+    """With one Ipopt iteration allowed, the MPC's replayed solves fail (counted) and their
+    cost is not a gap; the tight reference still converges."""
     from dart_drake.episode import run_episode
     from dart_drake.evaluation.benchmarks import mpc_plan_quality
     scenario = _gimbal()
     log = run_episode(scenario, "pmpc")
-    default = mpc_plan_quality(scenario, log, max_states=5, casadi=False)
-    starved = mpc_plan_quality(_gimbal(ipopt_max_iter=1, cold_start_rounds=1), log,
-                               max_states=5, casadi=False)
-    assert not any(key.startswith("casadi") for key in starved)
-    assert starved["compared_states"] == default["compared_states"] == 4
-    assert starved["drake_replay_limit_stops"] == 4 and starved["drake_replay_failures"] == 0
-    assert starved["cost_gap_median"] > max(10 * default["cost_gap_median"], 1e-4)
-    assert starved["drake_tight_failures"] == 0
+    starved = _gimbal(ipopt_max_iter=1, cold_start_rounds=1)
+    result = mpc_plan_quality(starved, log, max_states=5, casadi=False)
+    assert not any(key.startswith("casadi") for key in result)
+    assert result["compared_states"] == 4
+    assert result["drake_replay_failures"] == 4 and result["cost_gap_median"] is None
+    assert result["drake_tight_failures"] == 0
 
 
 def closed_loop(mpc, plant_model, goal, T, substeps=10):
@@ -492,7 +437,7 @@ class TestLeafSystem:
         np.testing.assert_allclose(out("planned_trajectory"), first.X.reshape(-1), atol=1e-12)
         status = out("status")
         assert status[0] == STATUS_OK and status[1] > 0.0
-        np.testing.assert_array_equal(status[2:6], [0, 0, 1, int(first.stopped_by_limit)])
+        np.testing.assert_array_equal(status[2:6], [0, 0, 1, 0])
         assert status[6] == first.evaluations
 
         # Held: a new input changes nothing until the next update.
@@ -512,59 +457,30 @@ class TestLeafSystem:
         np.testing.assert_array_equal(out("status")[[0, 2, 3, 4]], [STATUS_OK, 0, 0, 2])
 
     def test_breakaway_is_not_repeated_until_the_object_moves_or_the_goal_changes(self):
-        """The object held 6 mm short (the input fixed): the first warm update tries a pulse
-        and records it (the last state group: flag, x, y, t, goal, updates, U); a solve that
-        lost at its iteration limit continues from its iterate while updates < the
-        configured number; then the gate stays shut while the object does not move, also
-        once it moves but ends no closer; it opens when it ends closer, and for a new
-        goal."""
-        mpc = TrayTiltMpc(make_model("cube", friction=0.2),
-                          config_for_tests(breakaway_max_iter=1, breakaway_updates=3))
-        period, N = mpc.config.resolved_period(), mpc.horizon
+        """The object held 6 mm short (the input fixed: it never moves): the first warm
+        update tries a pulse and records it (the last state group: flag, x, y, t, goal);
+        the next ones do not try again; a new goal is tried at once."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2), config_for_tests())
+        period = mpc.config.resolved_period()
         context = mpc.CreateDefaultContext()
         X0 = np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         mpc.GetInputPort("object_state").FixValue(context, X0)
         mpc.GetInputPort("goal").FixValue(context, GOAL)
         record = lambda: context.get_discrete_state(  # noqa: E731
             context.num_discrete_state_groups() - 1).get_value().copy()
-        calls = []  # (breakaway, breakaway_start) of every update's solve
-        solve = mpc.solve
-        mpc.solve = lambda *a, breakaway=False, breakaway_start=None, **k: (  # noqa: E731
-            calls.append((breakaway, breakaway_start))
-            or solve(*a, breakaway=breakaway, breakaway_start=breakaway_start, **k))
         simulator = Simulator(mpc, context)
         simulator.AdvanceTo(0.5 * period)  # cold: its guesses include the pulses
-        previous = record()
-        np.testing.assert_array_equal(previous, np.zeros(7 + 2 * N))
-        # Warm, stuck: a pulse is tried; with one iteration it loses at the limit and
-        # continues at the next two updates from its iterate, from where it was tried.
-        for k in (1, 2, 3):
-            simulator.AdvanceTo((k + 0.5) * period)
-            r = record()
-            np.testing.assert_allclose(r[:6], np.r_[1.0, X0[0:2], period, GOAL], atol=1e-12)
-            assert calls[k][0] is True
-            if k > 1:
-                np.testing.assert_array_equal(calls[k][1], previous[7:])
-            assert r[6] == (k if k < 3 else 0)
-            assert np.any(r[7:] != 0) == (k < 3)
-            previous = r
-        simulator.AdvanceTo(mpc.config.breakaway_cooldown + 5.5 * period)
-        assert not any(b for b, _ in calls[4:])  # held: not tried again
-        # Moved 4 mm, but away from the goal: still shut.
-        mpc.GetInputPort("object_state").FixValue(context, X0 - [0.004, 0, 0, 0, 0, 0, 0, 0])
-        n = len(calls)
-        simulator.AdvanceTo(context.get_time() + 2 * period)
-        assert not any(b for b, _ in calls[n:])
-        # 3 mm closer than where it was tried: open.
-        mpc.GetInputPort("object_state").FixValue(context, X0 + [0.003, 0, 0, 0, 0, 0, 0, 0])
-        n = len(calls)
-        simulator.AdvanceTo(context.get_time() + period)
-        assert calls[n][0] is True and calls[n][1] is None
-        # A new goal opens the gate at once (whether a pulse is then needed is the plan's).
-        mpc.GetInputPort("goal").FixValue(context, np.array([0.094, 0.05]))
-        n = len(calls)
-        simulator.AdvanceTo(context.get_time() + period)
-        assert [b for b, _ in calls[n:]] == [True]
+        np.testing.assert_array_equal(record(), np.zeros(6))
+        simulator.AdvanceTo(1.5 * period)  # warm, stuck: a pulse is tried
+        np.testing.assert_allclose(record(), np.r_[1.0, X0[0:2], period, GOAL], atol=1e-12)
+        simulator.AdvanceTo(mpc.config.breakaway_cooldown + 2.5 * period)
+        np.testing.assert_allclose(record()[3], period, atol=1e-12)  # not tried again
+        goal = np.array([0.094, 0.05])
+        mpc.GetInputPort("goal").FixValue(context, goal)
+        t = context.get_time()
+        simulator.AdvanceTo(t + period)
+        np.testing.assert_allclose(record(), np.r_[1.0, X0[0:2], np.ceil(t / period - 1e-9)
+                                                   * period, goal], atol=1e-9)
 
     def test_failures_fall_back_then_level_the_tray(self):
         config = config_for_tests(max_consecutive_failures=3)

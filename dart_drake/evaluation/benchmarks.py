@@ -135,10 +135,8 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     lowest cost any solver reached there, including a tight Drake solve from the MPC's
     plan and the tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
     MPC's own plans. Every CasADi configuration (`CASADI_CONFIGS`) starts from the MPC's
-    start point of the instant. For every solver alike, a solve that stopped at its
-    iteration or time limit gives a plan (the better of its result and its start point, the
-    MPC's rule; ``drake_replay_limit_stops`` counts the MPC's), and one that failed
-    otherwise counts as a failure, its cost left out of the gaps.
+    start point of the instant; a solve that does not report success counts as a failure
+    for every solver alike, and its cost is left out of the gaps.
     """
     from pydrake.solvers import IpoptSolver, SolverOptions
 
@@ -166,7 +164,6 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     goals = log.goal_per_sample
     rows = []
     previous = None
-    limit_stops = 0
     for i in picks:
         X0, goal = log.object_state[i], goals[i]
         u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
@@ -176,17 +173,14 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
         previous = sol.decision_variables if (sol.success or sol.stopped_by_limit) else None
         if guess is None:
             continue
-        limit_stops += int(sol.stopped_by_limit)
         row = {"drake": (sol.cost if sol.success else math.nan, sol.solve_time_ms)}
         ref = mpc.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
                         options=tight)
         row["drake_tight"] = (ref.cost if ref.success else math.nan, ref.solve_time_ms)
-        start_cost = mpc.objective(mpc.feasible_commands(guess, u_prev))
         for name, program in (programs or {}).items():
-            U, usable, ms = program.solve(X0, goal, params, u_prev, guess)
+            U, success, ms = program.solve(X0, goal, params, u_prev, guess)
             U = mpc.feasible_commands(U, u_prev)
-            # The MPC's own rule: never a plan worse than the start point.
-            row[name] = (min(mpc.objective(U), start_cost) if usable else math.nan, ms)
+            row[name] = (mpc.objective(U) if success else math.nan, ms)
         rows.append(row)
     if not rows:
         return {"compared_states": 0}
@@ -208,7 +202,6 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
 
     mine = figures("drake_replay", "drake")
     result.update(mine)
-    result["drake_replay_limit_stops"] = limit_stops
     result["cost_gap_median"] = mine["drake_replay_cost_gap_median"]
     result["cost_gap_p90"] = mine["drake_replay_cost_gap_p90"]
     result.update(figures("drake_tight", "drake_tight"))

@@ -162,8 +162,7 @@ class CasadiMpc:
         them (clipped and adjusted for the step here, as there).
 
         Returns:
-            (U, usable, wall ms): usable as `TrayTiltMpc.solve`'s ``success``: Ipopt
-            reported a solution or stopped at its iteration or time limit.
+            (U, success, wall ms).
         """
         mpc, c, N = self._mpc, self._mpc.config, self._N
         P = mpc.effective_parameters(params)
@@ -177,8 +176,4 @@ class CasadiMpc:
             [np.asarray(X0, float), goal, u_prev, P, limit]), lbx=-c.u_max, ubx=c.u_max,
             lbg=-du, ubg=du)
         ms = (time.perf_counter() - start) * 1e3
-        stats = self.solver.stats()
-        usable = bool(stats["success"]) or stats.get("return_status") in (
-            "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded",
-            "Maximum_WallTime_Exceeded")
-        return np.asarray(sol["x"]).ravel(), usable, ms
+        return np.asarray(sol["x"]).ravel(), bool(self.solver.stats()["success"]), ms

@@ -95,15 +95,10 @@ class TrayTiltMpcConfig:
             tray (u = 0, status 2) until a solve succeeds again.
         preconditioning: Solve in Gauss-Newton-preconditioned coordinates (module
             docstring); False solves in U directly (for comparison).
-        constraint_screening: Ipopt gets only the input rows (|u| <= u_max, |du| <= du_max)
-            whose magnitude reaches this fraction of their bound at the start point or at
-            its Gauss-Newton prediction; if the result breaks a row left out, the solve is
-            repeated once with every row (in W the rows are dense, and Ipopt's time per
-            iteration grows with them). 0 keeps every row (0..1).
         cold_start_rounds: A solve without a warm start (the first update, or after a run of
-            failures) is solved from u_prev held and from the break-away guesses (below),
-            keeping the cheapest plan; each may restart Ipopt up to this many times,
-            re-preconditioned at the last iterate.
+            failures) starts from the cheaper of u_prev held and the break-away guess
+            (below) and may restart Ipopt up to this many times, each re-preconditioned at
+            the last iterate.
         breakaway: With stiction in the model, an object held under a small tilt gives the
             optimiser no gradient: a plan that stopped short of the goal stays there. When
             an axis holds the object (slower than ``breakaway_max_speed`` along it, farther
@@ -112,8 +107,7 @@ class TrayTiltMpcConfig:
             break-away pulse (``breakaway_tilt`` towards the goal along the stuck axes for
             ``breakaway_steps`` knots; at most ``breakaway_max_iter`` Ipopt iterations per
             round) and keeps the cheaper plan. No pulse is tried again before the object
-            has moved by more than ``breakaway_min_error`` / 2, ends that much closer to
-            the goal than where the last pulse was tried, and ``breakaway_cooldown`` s
+            has moved by more than ``breakaway_min_error`` / 2 and ``breakaway_cooldown`` s
             have passed, unless the goal has moved by that much.
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
@@ -121,17 +115,8 @@ class TrayTiltMpcConfig:
         breakaway_max_speed: m/s.
         breakaway_max_iter: Ipopt ``max_iter`` of each round of the break-away solve.
         breakaway_rounds: Ipopt runs of the break-away solve, each re-preconditioned.
-        breakaway_updates: Updates over which one break-away solve may run: one that stops
-            at ``breakaway_max_iter`` without beating the warm plan continues from its
-            iterate at the next update while the object stays held, up to this many
-            updates (the object does not move while the MPC thinks; the iteration budget
-            of each update stays small).
         breakaway_cooldown: s.
-        ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start):
-            the update's budget. A solve that stops there still gives the plan (the better
-            of its iterate and its start) and the next update continues from it; the
-            status counts these stops (``limit_stops``). An iteration cap, unlike a time
-            cap, keeps an episode a function of its scenario.
+        ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start).
         ipopt_tol: Ipopt ``tol``.
         ipopt_acceptable_tol: Ipopt ``acceptable_tol``.
         ipopt_acceptable_iter: Ipopt ``acceptable_iter`` (0 turns the acceptable level off).
@@ -174,18 +159,16 @@ class TrayTiltMpcConfig:
     position_limit_weight: float = 1e4
     max_consecutive_failures: int = 5
     preconditioning: bool = True
-    constraint_screening: float = 0.5
     cold_start_rounds: int = 4
     breakaway: bool = True
     breakaway_tilt: float = 0.3
     breakaway_steps: int = 3
     breakaway_min_error: float = 1e-3
     breakaway_max_speed: float = 5e-3
-    breakaway_max_iter: int = 6
+    breakaway_max_iter: int = 50
     breakaway_rounds: int = 1
-    breakaway_updates: int = 4
     breakaway_cooldown: float = 0.25
-    ipopt_max_iter: int = 6
+    ipopt_max_iter: int = 50
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
     ipopt_acceptable_iter: int = 1
@@ -223,7 +206,7 @@ class TrayTiltMpcConfig:
                              f"got {self.integrator!r}")
         for name in ("horizon", "max_consecutive_failures", "cold_start_rounds",
                      "ipopt_max_iter", "ipopt_limited_memory_max_history", "breakaway_steps",
-                     "breakaway_max_iter", "breakaway_rounds", "breakaway_updates"):
+                     "breakaway_max_iter", "breakaway_rounds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"TrayTiltMpcConfig.{name} must be an int >= 1, got {value!r}")
@@ -237,8 +220,7 @@ class TrayTiltMpcConfig:
                     "ipopt_bound_push", "ipopt_acceptable_obj_change_tol")
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
-                       "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
-                       "constraint_screening")
+                       "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown")
         for name in positive + nonnegative:
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -247,9 +229,6 @@ class TrayTiltMpcConfig:
             if (name in positive and value <= 0) or value < 0:
                 raise ValueError(f"TrayTiltMpcConfig.{name} must be "
                                  f"{'> 0' if name in positive else '>= 0'}, got {value!r}")
-        if not 0.0 <= self.constraint_screening <= 1.0:
-            raise ValueError("TrayTiltMpcConfig.constraint_screening must be in [0, 1], got "
-                             f"{self.constraint_screening!r}")
         if self.breakaway_tilt > self.u_max:
             raise ValueError(f"TrayTiltMpcConfig.breakaway_tilt must be <= u_max {self.u_max}, "
                              f"got {self.breakaway_tilt!r}")
@@ -274,10 +253,7 @@ class MpcSolution:
     """Result of :meth:`TrayTiltMpc.solve`.
 
     Attributes:
-        success: Whether U is a plan to execute: Ipopt reported a (possibly
-            acceptable-level) solution or stopped at its iteration or time limit
-            (``stopped_by_limit``); U is then the better of Ipopt's result (clipped to the
-            bounds) and the start point.
+        success: Whether Ipopt reported a (possibly acceptable-level) solution.
         solver_status: Ipopt's status as text.
         X: Planned states, shape (N+1, 8); X[0] is the measured state.
         U: Planned commands, shape (N, 2); U[0] is the command to apply now.
@@ -291,8 +267,6 @@ class MpcSolution:
         rounds: Ipopt runs of the solve (> 1 only for a restarted cold start).
         breakaway: "" (not tried), "won" (the break-away plan was cheaper and is U) or
             "lost".
-        breakaway_iterate: When the break-away solve lost at its iteration limit, its last
-            iterate (flat U, clipped to the bounds: where it would continue), else None.
     """
 
     success: bool
@@ -307,7 +281,6 @@ class MpcSolution:
     model_ms: float = 0.0
     rounds: int = 0
     breakaway: str = ""
-    breakaway_iterate: np.ndarray | None = None
 
 
 class TrayTiltMpc(LeafSystem):
@@ -324,12 +297,10 @@ class TrayTiltMpc(LeafSystem):
     State (discrete, updated every ``config.period`` s from t = 0):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
         successful solve (replayed, shifted, on failures), [flag, U] of the last usable
-        iterate (the next warm start) and [flag, x, y, t, goal x, goal y, updates, U] of
-        where, when and towards which goal a break-away pulse was last tried, and of its
-        solve while it continues (``TrayTiltMpcConfig.breakaway``, ``breakaway_updates``).
+        iterate (the next warm start) and [flag, x, y, t, goal x, goal y] of where, when and
+        towards which goal a break-away pulse was last tried (``TrayTiltMpcConfig.breakaway``).
 
-    Failure handling: a solve that stops at Ipopt's iteration or time cap still gives a plan
-    (`MpcSolution.success`). A solver failure or a non-finite input (the
+    Failure handling: a solver failure (including the time cap) or a non-finite input (the
     solver is then not called) gives status 1 and the command of the last successful plan
     advanced by the time since it was computed (its last command once exhausted; a level
     tray if there is no plan yet), with the planned_trajectory output shifted alike. From
@@ -388,10 +359,9 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [flag, x, y, t, goal x, goal y, updates, U]: where, when and towards which goal a
-        # break-away pulse was last tried; the updates its solve has run and, while it
-        # continues, its iterate.
-        self._breakaway_index = self.DeclareDiscreteState(7 + n_u)
+        # [flag, x, y, t, goal x, goal y]: where, when and towards which goal a break-away
+        # pulse was last tried.
+        self._breakaway_index = self.DeclareDiscreteState(6)
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
         self.DeclareStateOutputPort("status", self._status_index)
@@ -430,7 +400,6 @@ class TrayTiltMpc(LeafSystem):
         # du = D U - [u_prev, 0, ...].
         self._D = np.eye(n_u) - np.eye(n_u, k=-NUM_INPUTS)
         self._input_hessian = 2.0 * (c.QR_u * np.eye(n_u) + c.QR_du * self._D.T @ self._D)
-        self._input_limits = np.concatenate([np.full(n_u, c.du_max), np.full(n_u, c.u_max)])
         prog = MathematicalProgram()
         self._W = prog.NewContinuousVariables(n_u, "W")
         prog.AddCost(self._cost, self._W)
@@ -519,47 +488,27 @@ class TrayTiltMpc(LeafSystem):
         return AutoDiffXd(value, (grad @ self._T) @ ExtractGradient(W))
 
     def _precondition(self, U0):
-        """Sets U = U0 + T W with T' H T = I for the Gauss-Newton Hessian H at U0 (the
-        input rows must then be set again, `_set_input_rows`).
-
-        Returns the Gauss-Newton prediction U0 - H^-1 g (U0 without preconditioning)."""
+        """Sets U = U0 + T W with T' H T = I for the Gauss-Newton Hessian H at U0, and the
+        input rows in W."""
         c, N = self._config, self._N
         n_u = NUM_INPUTS * N
         self._U0 = U0
-        predicted = U0
         if c.preconditioning:
-            _, g, H = self._evaluate(U0, True, True)
+            H = self._evaluate(U0, True, True)[2]
             H = H + (1e-9 * np.trace(H) / n_u) * np.eye(n_u)
-            L = np.linalg.cholesky(H)
-            self._T = np.linalg.inv(L).T
-            predicted = U0 - self._T @ (self._T.T @ g)
+            self._T = np.linalg.inv(np.linalg.cholesky(H)).T
         else:
             self._T = np.eye(n_u)
-        return predicted
-
-    def _set_input_rows(self, rows):
-        """The program's input rows, in W at the current preconditioning: those in
-        ``rows`` (bool, 4N: du then U)."""
-        limits = self._input_limits
-        offset = self._input_values(self._U0)
+        u_prev = self._data[3]
+        du_lower = np.full(n_u, -c.du_max)
+        du_upper = np.full(n_u, c.du_max)
+        du_lower[:NUM_INPUTS] += u_prev
+        du_upper[:NUM_INPUTS] += u_prev
+        offset = np.concatenate([self._D @ U0, U0])
         self._input_rows.evaluator().UpdateCoefficients(
-            np.vstack([self._D @ self._T, self._T])[rows],
-            (-limits - offset)[rows], (limits - offset)[rows])
-
-    def _input_values(self, U) -> np.ndarray:
-        """[du; U] of commands U (flat): the values ``_input_limits`` bounds by magnitude."""
-        du = self._D @ U
-        du[:NUM_INPUTS] -= self._data[3]
-        return np.concatenate([du, U])
-
-    def _screen(self, *points) -> np.ndarray:
-        """The input rows (bool, 4N) whose magnitude reaches ``constraint_screening`` times
-        their bound at any of ``points`` (all rows when it is 0)."""
-        fraction = self._config.constraint_screening
-        rows = np.zeros(self._input_limits.size, bool)
-        for U in points:
-            rows |= np.abs(self._input_values(U)) >= fraction * self._input_limits
-        return rows
+            np.vstack([self._D @ self._T, self._T]),
+            np.concatenate([du_lower, np.full(n_u, -c.u_max)]) - offset,
+            np.concatenate([du_upper, np.full(n_u, c.u_max)]) - offset)
 
     def feasible_commands(self, U, u_prev) -> np.ndarray:
         """``U`` (N x 2 or flat) moved inside the command bounds: each command clipped to
@@ -615,8 +564,7 @@ class TrayTiltMpc(LeafSystem):
         return U[np.minimum(np.arange(self._N) + shift, self._N - 1)].reshape(-1)
 
     def solve(self, X0, goal, params=None, u_prev=None, initial_guess=None,
-              options: SolverOptions | None = None, breakaway: bool = False,
-              breakaway_start=None) -> MpcSolution:
+              options: SolverOptions | None = None, breakaway: bool = False) -> MpcSolution:
         """Solves the MPC problem once.
 
         Args:
@@ -628,15 +576,13 @@ class TrayTiltMpc(LeafSystem):
             u_prev: Command executed during the last step (for du_0); ``None`` means zero.
             initial_guess: Commands to start from (flat U, e.g. :meth:`shifted_guess` of a
                 previous ``MpcSolution.decision_variables``), moved inside the bounds.
-                ``None`` means a cold start: solved from u_prev held and from the
-                break-away guesses, each with up to ``cold_start_rounds`` Ipopt runs (each
-                re-preconditioned), keeping the cheapest plan.
+                ``None`` means a cold start from the cheaper of u_prev held and the
+                break-away guess, with up to ``cold_start_rounds`` Ipopt runs, each
+                re-preconditioned.
             options: Ipopt options replacing the configured ones (benchmarks).
             breakaway: Where `stuck_axes` finds an axis holding the object off the goal,
                 also solve from the warm plan plus a break-away pulse along those axes
                 (``TrayTiltMpcConfig.breakaway``) and keep the cheaper plan.
-            breakaway_start: Commands (flat U) the break-away solve starts from instead
-                of the pulse guess: a previous update's ``breakaway_iterate``.
 
         Returns:
             The solution (``success`` False on solver failure; X and U then hold Ipopt's
@@ -659,45 +605,30 @@ class TrayTiltMpc(LeafSystem):
         U = None if initial_guess is None else np.asarray(initial_guess, float).reshape(-1)
         cold = U is None or not np.all(np.isfinite(U))
         if cold:
-            # Holding u_prev and two break-away guesses: towards the goal, and along each
-            # axis at full tilt (a rough axis needs its own friction angle). Each is solved:
-            # an object held by stiction makes holding a stationary point, however far the
-            # goal.
+            # The cheapest of holding u_prev and two break-away guesses: towards the goal,
+            # and along each axis at full tilt (a rough axis needs its own friction angle).
             e = np.asarray(goal) - X0[0:2]
-            starts = [self.feasible_commands(g, u_prev) for g in (
+            guesses = [self.feasible_commands(g, u_prev) for g in (
                 np.tile(u_prev, N), self.breakaway_guess(X0, goal),
                 self.breakaway_guess(X0, X0[0:2] + np.sign(e)))]
+            U = min(guesses, key=lambda g: self._evaluate(g, False, False)[0])
         else:
-            starts = [self.feasible_commands(U, u_prev)]
+            U = self.feasible_commands(U, u_prev)
         if options is None:
             options = self._cold_solver_options if cold else self._solver_options
-        best = None
-        for start_U in starts:
-            run = self._solve_from(start_U, u_prev, options,
-                                   c.cold_start_rounds if cold else 1)
-            if best is None or (run[1] and not best[1]) or (
-                    run[1] == best[1] and run[5] < best[5]):
-                best = run
-        U, success, status_text, limited, rounds, cost = best
+        U, success, status_text, limited, rounds = self._run_ipopt(
+            U, options, c.cold_start_rounds if cold else 1)
         outcome = ""
         axes = self.stuck_axes(X0, goal) if breakaway and not cold else np.zeros(2, bool)
-        pending = None
         if axes.any():
-            if breakaway_start is not None:
-                start_U = self.feasible_commands(breakaway_start, u_prev)
-            else:
-                start_U = self.feasible_commands(
-                    self.breakaway_guess(X0, goal, self.shifted_guess(U, 0), axes), u_prev)
+            best = self._evaluate(U, False, False)[0] if success else math.inf
+            start_U = self.feasible_commands(
+                self.breakaway_guess(X0, goal, self.shifted_guess(U, 0), axes), u_prev)
             U2, success2, text2, limited2, _ = self._run_ipopt(
                 start_U, self._breakaway_solver_options, c.breakaway_rounds)
             outcome = "lost"
-            if success2 or limited2:
-                U2 = self.feasible_commands(U2, u_prev)
-                if self._evaluate(U2, False, False)[0] < cost:
-                    U, success, status_text, outcome = U2, True, text2, "won"
-                    limited = limited or limited2
-                elif limited2:
-                    pending = U2
+            if (success2 or limited2) and self._evaluate(U2, False, False)[0] < best:
+                U, success, status_text, limited, outcome = U2, True, text2, False, "won"
         # Ipopt meets linear constraints to its tolerance (~1e-8 here): clip to exact bounds.
         U = self.feasible_commands(U, u_prev)
         cost = self._evaluate(U, False, False)[0]
@@ -708,58 +639,24 @@ class TrayTiltMpc(LeafSystem):
             decision_variables=U.copy(), cost=cost,
             solve_time_ms=1e3 * (time.perf_counter() - start), stopped_by_limit=limited,
             evaluations=self._evaluations, model_ms=1e3 * self._model_seconds,
-            rounds=rounds, breakaway=outcome, breakaway_iterate=pending)
-
-    def _solve_from(self, U, u_prev, options, rounds: int):
-        """`_run_ipopt` from the feasible commands U, never returning a plan worse than U.
-
-        Returns (U, success, status text, stopped by a limit, rounds run, cost)."""
-        start_cost = self._evaluate(U, True, True)[0]  # (the preconditioning's evaluation)
-        start_U = U
-        U, success, status_text, limited, rounds = self._run_ipopt(U, options, rounds)
-        cost = math.inf
-        if success or limited:
-            U = self.feasible_commands(U, u_prev)
-            cost = self._evaluate(U, False, False)[0]
-            if cost > start_cost:
-                U, cost = start_U, start_cost
-            success = True  # (stopped at a limit: still no worse than where it started)
-        return U, success, status_text, limited, rounds, cost
+            rounds=rounds, breakaway=outcome)
 
     def _run_ipopt(self, U, options, rounds: int):
         """Ipopt from the feasible commands U, restarted (re-preconditioned at the last
         iterate) up to ``rounds`` times while it stops at its iteration limit.
 
-        The program holds only the input rows `_screen` selects at U and at its
-        Gauss-Newton prediction (``constraint_screening``). A result that breaks a row left
-        out is clipped feasible and, if a round is left, solved again with every row; a
-        local optimum of the program with fewer rows that meets every row is one of the
-        full program. Otherwise the clipped commands are returned (the next update starts
-        from them, where the row is then selected).
-
         Returns (U, success, status text, stopped by a limit, rounds run)."""
         n_u = NUM_INPUTS * self._N
-        limits = self._input_limits
-        rows = None
         for run in range(1, rounds + 1):  # noqa: B007 (returned)
-            predicted = self._precondition(U)
-            if rows is None:
-                rows = self._screen(U, predicted)
-            self._set_input_rows(rows)
+            self._precondition(U)
             result = self._solver.Solve(self._prog, np.zeros(n_u), options)
             iterate = self._U0 + self._T @ result.GetSolution(self._W)
             finite = bool(np.all(np.isfinite(iterate)))
             success = bool(result.is_success()) and finite
             status_text = _status_text(result)
             limited = finite and not success and "exceeded" in status_text.lower()
-            if not finite:
-                break
-            U = iterate
-            if np.any(~rows & (np.abs(self._input_values(U)) > limits + 1e-9)):
-                rows = np.ones_like(rows)
-                U = self.feasible_commands(U, self._data[3])
-                if run < rounds:
-                    continue
+            if finite:
+                U = iterate
             if success or not limited:
                 break
         return U, success, status_text, limited, run
@@ -823,35 +720,21 @@ class TrayTiltMpc(LeafSystem):
         if inputs_finite:
             guess = self.shifted_guess(warm[1:], self._shift) if warm[0] > 0.5 else None
             lost = np.array(context.get_discrete_state(self._breakaway_index).get_value())
-            same_goal = np.hypot(*(goal - lost[4:6])) <= 0.5 * c.breakaway_min_error
-            held = np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
-            continuing = lost[0] > 0.5 and lost[6] > 0 and same_goal and held
-            # Pulses towards one goal go on only while they bring the object closer (by
-            # breakaway_min_error / 2 each): a sequence of them ends.
-            no_closer = (np.hypot(*(goal - X0[0:2])) > np.hypot(*(goal - lost[1:3]))
-                         - 0.5 * c.breakaway_min_error)
-            try_breakaway = bool(c.breakaway) and bool(continuing or not (
-                lost[0] > 0.5 and same_goal
-                and (held or no_closer
-                     or context.get_time() - lost[3] < c.breakaway_cooldown)))
+            try_breakaway = c.breakaway and not (
+                lost[0] > 0.5
+                and np.hypot(*(goal - lost[4:6])) <= 0.5 * c.breakaway_min_error
+                and (np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
+                     or context.get_time() - lost[3] < c.breakaway_cooldown))
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
-                                  breakaway=try_breakaway,
-                                  breakaway_start=lost[7:] if continuing else None)
+                                  breakaway=try_breakaway)
             if solution.breakaway:
                 # Won or lost, a pulse is not repeated until the object has moved or the
                 # goal has changed: one that won in the model but did not move the object
                 # would otherwise be replayed at every update (measured: 2.7 rad/s of
                 # command chatter, mu 0.2 cube planned with mu 0.1); one lost near the old
-                # goal must not keep the object stuck when a new goal is set. A solve that
-                # lost at its iteration limit continues at the next update (from where it
-                # was tried: the object is held), up to ``breakaway_updates`` in all.
-                updates = (lost[6] if continuing else 0.0) + 1.0
-                iterate = solution.breakaway_iterate
-                if iterate is None or updates >= c.breakaway_updates:
-                    updates, iterate = 0.0, np.zeros(NUM_INPUTS * self._N)
-                origin = lost[1:4] if continuing else np.r_[X0[0:2], context.get_time()]
+                # goal must not keep the object stuck when a new goal is set.
                 discrete_state.set_value(self._breakaway_index,
-                                         np.r_[1.0, origin, goal, updates, iterate])
+                                         np.r_[1.0, X0[0:2], context.get_time(), goal])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
