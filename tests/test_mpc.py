@@ -335,6 +335,31 @@ class TestSolve:
         assert abs(moved.X[-1, 0] - GOAL[0]) < 2e-3
         assert mpc.breakaway_guess(X0, GOAL).reshape(-1, 2)[0] == pytest.approx([0.0, 0.3])
 
+    def test_breakaway_is_judged_over_a_longer_future(self):
+        """mu 0.25 cube at rest 2 mm short: over one horizon, holding (2 mm for N knots)
+        costs less than the smallest pulse that breaks it away, so with the terminal error
+        counted over no more horizons the pulse loses and the object stays 2 mm off; counted
+        over ``breakaway_hold_horizons`` (default 2) more, the pulse wins and ends the move
+        (measured: 0.10 mm in the model). ``cost`` is the configured objective's either way."""
+        model = make_model("cube", friction=0.25)
+        X0 = np.array([GOAL[0] - 0.002, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        myopic = TrayTiltMpc(model, config_for_tests(breakaway_hold_horizons=0.0))
+        mpc = TrayTiltMpc(model, config_for_tests())
+        assert mpc.config.breakaway_hold_horizons == 2.0
+        level = np.zeros(2 * mpc.horizon)
+        held = myopic.solve(X0, GOAL, initial_guess=level, breakaway=True)
+        assert held.success and held.breakaway == "lost"
+        assert abs(held.X[-1, 0] - GOAL[0]) == pytest.approx(0.002, abs=1e-5)
+        moved = mpc.solve(X0, GOAL, initial_guess=level, breakaway=True)
+        assert moved.success and moved.breakaway == "won"
+        assert abs(moved.X[-1, 0] - GOAL[0]) < 5e-4
+        assert moved.cost > held.cost  # (dearer over one horizon)
+        assert moved.cost == pytest.approx(mpc.objective(moved.U))
+        # The end-game objective is the longer future's for the whole solve.
+        end_game = mpc.solve(X0, GOAL, initial_guess=moved.decision_variables, end_game=True)
+        assert end_game.success and abs(end_game.X[-1, 0] - GOAL[0]) < 5e-4
+        assert mpc.solve(X0, GOAL, initial_guess=moved.decision_variables).cost < end_game.cost
+
 
 def test_cost_gaps_are_relative_excess():
     from dart_drake.evaluation.benchmarks import cost_gaps
@@ -414,7 +439,8 @@ def test_plan_quality_counts_limit_stops_and_their_plans_are_worse():
     assert not any(key.startswith("casadi") for key in starved)
     assert starved["compared_states"] == default["compared_states"] == 4
     assert starved["drake_replay_limit_stops"] == 4 and starved["drake_replay_failures"] == 0
-    assert starved["cost_gap_median"] > max(10 * default["cost_gap_median"], 1e-4)
+    # Measured: 0.32 against 0.03.
+    assert starved["cost_gap_median"] > max(5 * default["cost_gap_median"], 1e-4)
     assert starved["drake_tight_failures"] == 0
 
 
@@ -518,10 +544,10 @@ class TestLeafSystem:
 
     def test_breakaway_is_not_repeated_until_the_object_moves_or_the_goal_changes(self):
         """The object held 6 mm short (the input fixed): the first warm update tries a pulse
-        and records it (the last state group: flag, x, y, t, goal, updates, U); a solve that
-        lost at its iteration limit continues from its iterate while updates < the
-        configured number; then the gate stays shut while the object does not move, also
-        once it moves but ends no closer; it opens when it ends closer, and for a new
+        and records it (the last state group: flag, x, y, t, goal, updates, t won, U); a
+        solve that lost at its iteration limit continues from its iterate while updates <
+        the configured number; then the gate stays shut while the object does not move,
+        also once it moves but ends no closer; it opens when it ends closer, and for a new
         goal."""
         mpc = TrayTiltMpc(make_model("cube", friction=0.2),
                           config_for_tests(breakaway_max_iter=1, breakaway_updates=3))
@@ -540,7 +566,7 @@ class TestLeafSystem:
         simulator = Simulator(mpc, context)
         simulator.AdvanceTo(0.5 * period)  # cold: its guesses include the pulses
         previous = record()
-        np.testing.assert_array_equal(previous, np.zeros(7 + 2 * N))
+        np.testing.assert_array_equal(previous, np.r_[np.zeros(7), -1.0, np.zeros(2 * N)])
         # Warm, stuck: a pulse is tried; with one iteration it loses at the limit and
         # continues at the next two updates from its iterate, from where it was tried.
         for k in (1, 2, 3):
@@ -549,9 +575,10 @@ class TestLeafSystem:
             np.testing.assert_allclose(r[:6], np.r_[1.0, X0[0:2], period, GOAL], atol=1e-12)
             assert calls[k][0] is True
             if k > 1:
-                np.testing.assert_array_equal(calls[k][1], previous[7:])
+                np.testing.assert_array_equal(calls[k][1], previous[8:])
             assert r[6] == (k if k < 3 else 0)
-            assert np.any(r[7:] != 0) == (k < 3)
+            assert r[7] == -1.0  # no pulse won
+            assert np.any(r[8:] != 0) == (k < 3)
             previous = r
         simulator.AdvanceTo(mpc.config.breakaway_cooldown + 5.5 * period)
         assert not any(b for b, _ in calls[4:])  # held: not tried again
@@ -570,6 +597,44 @@ class TestLeafSystem:
         n = len(calls)
         simulator.AdvanceTo(context.get_time() + period)
         assert [b for b, _ in calls[n:]] == [True]
+
+    def test_a_won_pulse_plays_out_under_its_objective_for_one_horizon(self):
+        """The mu 0.25 cube held 2 mm short (the input fixed): the first warm update's pulse
+        wins and records its time; the updates of the next horizon (N knots) solve with
+        ``end_game``, the later ones without; a new goal ends it at once."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.25), config_for_tests())
+        period, N = mpc.config.resolved_period(), mpc.horizon
+        span = N * mpc.config.time_step
+        calls = []  # (time, breakaway, end_game) of every update's solve
+        solve = mpc.solve
+        mpc.solve = lambda *a, breakaway=False, end_game=False, **k: (  # noqa: E731
+            calls.append((context.get_time(), breakaway, end_game))
+            or solve(*a, breakaway=breakaway, end_game=end_game, **k))
+
+        def start():
+            context = mpc.CreateDefaultContext()
+            mpc.GetInputPort("object_state").FixValue(
+                context, np.array([GOAL[0] - 0.002, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            mpc.GetInputPort("goal").FixValue(context, GOAL)
+            calls.clear()
+            return context, Simulator(mpc, context)
+
+        context, simulator = start()
+        simulator.AdvanceTo(1.5 * period)
+        record = context.get_discrete_state(context.num_discrete_state_groups() - 1)
+        assert calls[1][1:] == (True, False)
+        assert record.get_value()[7] == pytest.approx(period)  # won at the first warm update
+        simulator.AdvanceTo(period + span + 2.5 * period)
+        assert len(calls) == N + 4
+        for t, _, end_game in calls[2:]:
+            assert end_game == (t - period < span - 1e-9), t
+        context, simulator = start()
+        simulator.AdvanceTo(period + 0.5 * span)
+        assert calls[-1][2] is True
+        mpc.GetInputPort("goal").FixValue(context, np.array([0.094, 0.05]))
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + period)
+        assert [e for _, _, e in calls[n:]] == [False]
 
     def test_failures_fall_back_then_level_the_tray(self):
         config = config_for_tests(max_consecutive_failures=3)

@@ -127,6 +127,12 @@ class TrayTiltMpcConfig:
             updates (the object does not move while the MPC thinks; the iteration budget
             of each update stays small).
         breakaway_cooldown: s.
+        breakaway_hold_horizons: The break-away solve and its comparison count the final
+            knot's position error as if it were held for this many more horizons (N Qp
+            each): an object a plan leaves at rest stays there, and over one horizon a
+            pulse's effort outweighs a small error (a mu 0.25 object held ~2.5 mm off
+            otherwise stays there). A pulse that wins plays out under this objective for
+            one horizon (N knots); 0 judges pulses over the horizon alone.
         ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start):
             the update's budget. A solve that stops there still gives the plan (the better
             of its iterate and its start) and the next update continues from it; the
@@ -185,6 +191,7 @@ class TrayTiltMpcConfig:
     breakaway_rounds: int = 1
     breakaway_updates: int = 4
     breakaway_cooldown: float = 0.25
+    breakaway_hold_horizons: float = 2.0
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -238,6 +245,7 @@ class TrayTiltMpcConfig:
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
+                       "breakaway_hold_horizons",
                        "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
@@ -324,9 +332,10 @@ class TrayTiltMpc(LeafSystem):
     State (discrete, updated every ``config.period`` s from t = 0):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
         successful solve (replayed, shifted, on failures), [flag, U] of the last usable
-        iterate (the next warm start) and [flag, x, y, t, goal x, goal y, updates, U] of
-        where, when and towards which goal a break-away pulse was last tried, and of its
-        solve while it continues (``TrayTiltMpcConfig.breakaway``, ``breakaway_updates``).
+        iterate (the next warm start) and [flag, x, y, t, goal x, goal y, updates, t won, U]
+        of where, when and towards which goal a break-away pulse was last tried, when one
+        last won, and of its solve while it continues (``TrayTiltMpcConfig.breakaway``,
+        ``breakaway_updates``, ``breakaway_hold_horizons``).
 
     Failure handling: a solve that stops at Ipopt's iteration or time cap still gives a plan
     (`MpcSolution.success`). A solver failure or a non-finite input (the
@@ -388,10 +397,11 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [flag, x, y, t, goal x, goal y, updates, U]: where, when and towards which goal a
-        # break-away pulse was last tried; the updates its solve has run and, while it
-        # continues, its iterate.
-        self._breakaway_index = self.DeclareDiscreteState(7 + n_u)
+        # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
+        # goal a break-away pulse was last tried; the updates its solve has run, when a
+        # pulse last won (-1: none) and, while its solve continues, its iterate.
+        self._breakaway_index = self.DeclareDiscreteState(
+            np.r_[np.zeros(7), -1.0, np.zeros(n_u)])
         self.DeclareStateOutputPort("tilt_command", self._u_index)
         self.DeclareStateOutputPort("planned_trajectory", self._plan_index)
         self.DeclareStateOutputPort("status", self._status_index)
@@ -442,6 +452,13 @@ class TrayTiltMpc(LeafSystem):
         self._U0, self._T = np.zeros(n_u), np.eye(n_u)
         self._cache_U, self._cache = None, None
         self._evaluations, self._model_seconds = 0, 0.0
+
+    def _hold_terminal(self, horizons: float):
+        """Counts the final knot's position error as if held for ``horizons`` more
+        horizons (0: the configured Q_N); clears the evaluation cache."""
+        c = self._config
+        self._weights[-1, 0:2] = c.Qp * (c.Q_N_scale + horizons * self._N)
+        self._cache_U, self._cache = None, None
 
     def _set_data(self, X0, goal, params, u_prev):
         c, N = self._config, self._N
@@ -616,7 +633,7 @@ class TrayTiltMpc(LeafSystem):
 
     def solve(self, X0, goal, params=None, u_prev=None, initial_guess=None,
               options: SolverOptions | None = None, breakaway: bool = False,
-              breakaway_start=None) -> MpcSolution:
+              breakaway_start=None, end_game: bool = False) -> MpcSolution:
         """Solves the MPC problem once.
 
         Args:
@@ -637,6 +654,10 @@ class TrayTiltMpc(LeafSystem):
                 (``TrayTiltMpcConfig.breakaway``) and keep the cheaper plan.
             breakaway_start: Commands (flat U) the break-away solve starts from instead
                 of the pulse guess: a previous update's ``breakaway_iterate``.
+            end_game: Solve the whole update under the break-away objective (the final
+                knot's position error counted over ``breakaway_hold_horizons`` more
+                horizons), as while a won pulse plays out. ``cost`` is reported under the
+                configured objective either way.
 
         Returns:
             The solution (``success`` False on solver failure; X and U then hold Ipopt's
@@ -656,6 +677,7 @@ class TrayTiltMpc(LeafSystem):
         start = time.perf_counter()
         self._evaluations, self._model_seconds = 0, 0.0
         self._set_data(X0, goal, params, u_prev)
+        self._hold_terminal(c.breakaway_hold_horizons if end_game else 0.0)
         U = None if initial_guess is None else np.asarray(initial_guess, float).reshape(-1)
         cold = U is None or not np.all(np.isfinite(U))
         if cold:
@@ -683,6 +705,11 @@ class TrayTiltMpc(LeafSystem):
         axes = self.stuck_axes(X0, goal) if breakaway and not cold else np.zeros(2, bool)
         pending = None
         if axes.any():
+            # Both plans are judged over a longer future: an object a plan leaves at rest
+            # stays there, which a horizon of N knots undervalues against a pulse's effort.
+            if not end_game:
+                self._hold_terminal(c.breakaway_hold_horizons)
+                cost = self._evaluate(U, False, False)[0]
             if breakaway_start is not None:
                 start_U = self.feasible_commands(breakaway_start, u_prev)
             else:
@@ -698,6 +725,7 @@ class TrayTiltMpc(LeafSystem):
                     limited = limited or limited2
                 elif limited2:
                     pending = U2
+        self._hold_terminal(0.0)
         # Ipopt meets linear constraints to its tolerance (~1e-8 here): clip to exact bounds.
         U = self.feasible_commands(U, u_prev)
         cost = self._evaluate(U, False, False)[0]
@@ -834,9 +862,13 @@ class TrayTiltMpc(LeafSystem):
                 lost[0] > 0.5 and same_goal
                 and (held or no_closer
                      or context.get_time() - lost[3] < c.breakaway_cooldown)))
+            # A won pulse plays out under the objective it won by, for one horizon.
+            end_game = bool(same_goal and lost[7] >= 0 and context.get_time() - lost[7]
+                            < self._N * c.time_step - 1e-9)
             solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
                                   breakaway=try_breakaway,
-                                  breakaway_start=lost[7:] if continuing else None)
+                                  breakaway_start=lost[8:] if continuing else None,
+                                  end_game=end_game)
             if solution.breakaway:
                 # Won or lost, a pulse is not repeated until the object has moved or the
                 # goal has changed: one that won in the model but did not move the object
@@ -850,8 +882,10 @@ class TrayTiltMpc(LeafSystem):
                 if iterate is None or updates >= c.breakaway_updates:
                     updates, iterate = 0.0, np.zeros(NUM_INPUTS * self._N)
                 origin = lost[1:4] if continuing else np.r_[X0[0:2], context.get_time()]
+                won = (context.get_time() if solution.breakaway == "won"
+                       else lost[7] if same_goal else -1.0)
                 discrete_state.set_value(self._breakaway_index,
-                                         np.r_[1.0, origin, goal, updates, iterate])
+                                         np.r_[1.0, origin, goal, updates, won, iterate])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
