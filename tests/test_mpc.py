@@ -636,6 +636,32 @@ class TestLeafSystem:
         simulator.AdvanceTo(context.get_time() + period)
         assert [e for _, _, e in calls[n:]] == [False]
 
+    def test_a_pulse_far_from_the_goal_is_not_an_end_game(self):
+        """Held 30 mm short (beyond ``breakaway_hold_radius``): the pulse wins over the
+        horizon alone, and no later update solves with ``end_game``."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.25), config_for_tests())
+        period = mpc.config.resolved_period()
+        assert mpc.config.breakaway_hold_radius == 0.01
+        context = mpc.CreateDefaultContext()
+        mpc.GetInputPort("object_state").FixValue(
+            context, np.array([GOAL[0] - 0.03, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        calls, outcomes = [], []
+        solve = mpc.solve
+
+        def spy(*a, end_game=False, **k):
+            calls.append(end_game)
+            solution = solve(*a, end_game=end_game, **k)
+            outcomes.append(solution.breakaway)
+            return solution
+
+        mpc.solve = spy
+        Simulator(mpc, context).AdvanceTo(4.5 * period)
+        assert "won" in outcomes  # (measured: at the third warm update, continuing)
+        record = context.get_discrete_state(context.num_discrete_state_groups() - 1)
+        assert record.get_value()[7] == -1.0
+        assert not any(calls)
+
     def test_failures_fall_back_then_level_the_tray(self):
         config = config_for_tests(max_consecutive_failures=3)
         mpc = TrayTiltMpc(make_model("cube"), config)

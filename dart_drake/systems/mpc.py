@@ -133,6 +133,10 @@ class TrayTiltMpcConfig:
             pulse's effort outweighs a small error (a mu 0.25 object held ~2.5 mm off
             otherwise stays there). A pulse that wins plays out under this objective for
             one horizon (N knots); 0 judges pulses over the horizon alone.
+        breakaway_hold_radius: m: the longer future applies to pulses tried within this
+            distance of the goal: the end game. Farther out, a pulse is judged over the
+            horizon (a start from rest played out under the heavier final weight overshot
+            with a model twice as rough as the object, and lost it off the tray).
         ipopt_max_iter: Ipopt ``max_iter`` of one solve (of each round of a cold start):
             the update's budget. A solve that stops there still gives the plan (the better
             of its iterate and its start) and the next update continues from it; the
@@ -192,6 +196,7 @@ class TrayTiltMpcConfig:
     breakaway_updates: int = 4
     breakaway_cooldown: float = 0.25
     breakaway_hold_horizons: float = 2.0
+    breakaway_hold_radius: float = 0.01
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -245,7 +250,7 @@ class TrayTiltMpcConfig:
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
-                       "breakaway_hold_horizons",
+                       "breakaway_hold_horizons", "breakaway_hold_radius",
                        "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
@@ -705,9 +710,10 @@ class TrayTiltMpc(LeafSystem):
         axes = self.stuck_axes(X0, goal) if breakaway and not cold else np.zeros(2, bool)
         pending = None
         if axes.any():
-            # Both plans are judged over a longer future: an object a plan leaves at rest
-            # stays there, which a horizon of N knots undervalues against a pulse's effort.
-            if not end_game:
+            # Near the goal both plans are judged over a longer future: an object a plan
+            # leaves at rest stays there, which a horizon of N knots undervalues against a
+            # pulse's effort.
+            if not end_game and np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius:
                 self._hold_terminal(c.breakaway_hold_horizons)
                 cost = self._evaluate(U, False, False)[0]
             if breakaway_start is not None:
@@ -882,7 +888,8 @@ class TrayTiltMpc(LeafSystem):
                 if iterate is None or updates >= c.breakaway_updates:
                     updates, iterate = 0.0, np.zeros(NUM_INPUTS * self._N)
                 origin = lost[1:4] if continuing else np.r_[X0[0:2], context.get_time()]
-                won = (context.get_time() if solution.breakaway == "won"
+                near = np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius
+                won = (context.get_time() if solution.breakaway == "won" and near
                        else lost[7] if same_goal else -1.0)
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, origin, goal, updates, won, iterate])
