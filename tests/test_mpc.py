@@ -15,6 +15,7 @@ from dart_drake.systems.mpc import (
     STATUS_FALLBACK,
     STATUS_FIELDS,
     STATUS_OK,
+    STATUS_TEXT_CONVERGED_AT_START,
     STATUS_SAFE,
     TrayTiltMpc,
     TrayTiltMpcConfig,
@@ -306,6 +307,27 @@ class TestSolve:
         full = TrayTiltMpc(cube_mpc.model, config_for_tests(constraint_screening=0.0))
         full.solve(np.zeros(8), GOAL)
         assert full._screen(np.zeros(2 * N)).all()
+
+    def test_a_converged_start_is_returned_without_calling_ipopt(self, cube_mpc):
+        """The object at rest on the goal, the tray level: no input row near its bound and
+        a zero gradient, so the solve returns its start after the one evaluation of the
+        preconditioning; with every row kept (screening 0) Ipopt runs and returns the same
+        start, which the shortcut must reproduce exactly."""
+        X0 = np.array([GOAL[0], GOAL[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        level = np.zeros(2 * cube_mpc.horizon)
+        sol = cube_mpc.solve(X0, GOAL, initial_guess=level)
+        assert sol.success and not sol.stopped_by_limit
+        assert sol.solver_status == STATUS_TEXT_CONVERGED_AT_START
+        assert sol.evaluations == 1
+        np.testing.assert_array_equal(sol.decision_variables, level)
+        full = TrayTiltMpc(cube_mpc.model, config_for_tests(constraint_screening=0.0))
+        ipopt = full.solve(X0, GOAL, initial_guess=level)
+        assert ipopt.success and ipopt.solver_status != STATUS_TEXT_CONVERGED_AT_START
+        np.testing.assert_allclose(ipopt.decision_variables, level, atol=1e-6)
+        assert sol.cost == pytest.approx(ipopt.cost, abs=1e-12)
+        # Sliding towards the goal the gradient is not within tol: Ipopt runs.
+        moved = cube_mpc.solve(X0 + [-0.02, 0, 0.1, 0, 0, 0, 0, 0], GOAL, initial_guess=level)
+        assert moved.solver_status != STATUS_TEXT_CONVERGED_AT_START and moved.cost > 0
 
     def test_a_starved_solve_is_never_worse_than_its_start(self, cube_mpc):
         X0 = np.array([0.04, 0.0, 0.15, 0.0, 0.0, 0.1, 0.0, 0.3])

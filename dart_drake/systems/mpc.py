@@ -36,6 +36,9 @@ from dart_drake.systems.shooting import ShootingRollout
 STATUS_FIELDS = ("status_code", "solve_time_ms", "consecutive_failures", "total_failures",
                  "num_solves", "limit_stops", "evaluations")
 STATUS_OK = 0
+#: `MpcSolution.solver_status` of a solve whose start already meets Ipopt's ``tol`` with no
+#: input row selected: Ipopt is not called (it would return the start at iteration 0).
+STATUS_TEXT_CONVERGED_AT_START = "converged at the start (Ipopt not called)"
 STATUS_FALLBACK = 1
 STATUS_SAFE = 2
 
@@ -460,10 +463,12 @@ class TrayTiltMpc(LeafSystem):
 
     def _hold_terminal(self, horizons: float):
         """Counts the final knot's position error as if held for ``horizons`` more
-        horizons (0: the configured Q_N); clears the evaluation cache."""
+        horizons (0: the configured Q_N), clearing the evaluation cache if that changes it."""
         c = self._config
-        self._weights[-1, 0:2] = c.Qp * (c.Q_N_scale + horizons * self._N)
-        self._cache_U, self._cache = None, None
+        weight = c.Qp * (c.Q_N_scale + horizons * self._N)
+        if self._weights[-1, 0] != weight:
+            self._weights[-1, 0:2] = weight
+            self._cache_U, self._cache = None, None
 
     def _set_data(self, X0, goal, params, u_prev):
         c, N = self._config, self._N
@@ -554,9 +559,11 @@ class TrayTiltMpc(LeafSystem):
             H = H + (1e-9 * np.trace(H) / n_u) * np.eye(n_u)
             L = np.linalg.cholesky(H)
             self._T = np.linalg.inv(L).T
-            predicted = U0 - self._T @ (self._T.T @ g)
+            self._gradient_W = g @ self._T  # (as `_cost` gives it to Ipopt)
+            predicted = U0 - self._T @ self._gradient_W
         else:
             self._T = np.eye(n_u)
+            self._gradient_W = None
         return predicted
 
     def _set_input_rows(self, rows):
@@ -769,16 +776,24 @@ class TrayTiltMpc(LeafSystem):
         out is clipped feasible and, if a round is left, solved again with every row; a
         local optimum of the program with fewer rows that meets every row is one of the
         full program. Otherwise the clipped commands are returned (the next update starts
-        from them, where the row is then selected).
+        from them, where the row is then selected). With no row selected and the gradient
+        in W within Ipopt's ``tol`` at the start, Ipopt would return the start at its
+        iteration 0: it is not called (`STATUS_TEXT_CONVERGED_AT_START`).
 
         Returns (U, success, status text, stopped by a limit, rounds run)."""
         n_u = NUM_INPUTS * self._N
         limits = self._input_limits
+        tol = float(options.options.get("Ipopt", {}).get("tol", self._config.ipopt_tol))
         rows = None
         for run in range(1, rounds + 1):  # noqa: B007 (returned)
             predicted = self._precondition(U)
             if rows is None:
                 rows = self._screen(U, predicted)
+            if (not rows.any() and self._gradient_W is not None
+                    and np.max(np.abs(self._gradient_W)) <= tol):
+                # No input row and a gradient within tol at W = 0: Ipopt would stop at its
+                # iteration 0 and return the start. Its set-up is most of such an update.
+                return U, True, STATUS_TEXT_CONVERGED_AT_START, False, run
             self._set_input_rows(rows)
             result = self._solver.Solve(self._prog, np.zeros(n_u), options)
             iterate = self._U0 + self._T @ result.GetSolution(self._W)
