@@ -76,6 +76,8 @@ class TestConfig:
         ("breakaway_steps", 17), ("breakaway_max_speed", math.nan),
         ("ipopt_limited_memory_max_history", 0), ("breakaway_updates", 0),
         ("constraint_screening", 1.5), ("constraint_screening", -0.1),
+        ("breakaway_min_progress", 1.5), ("breakaway_hold_horizons", -1.0),
+        ("breakaway_hold_radius", math.inf),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -569,8 +571,8 @@ class TestLeafSystem:
         and records it (the last state group: flag, x, y, t, goal, updates, t won, U); a
         solve that lost at its iteration limit continues from its iterate while updates <
         the configured number; then the gate stays shut while the object does not move,
-        also once it moves but ends no closer; it opens when it ends closer, and for a new
-        goal."""
+        also once it moves but ends no closer or less than 10 % of the distance closer; it
+        opens when it ends closer by more, and for a new goal."""
         mpc = TrayTiltMpc(make_model("cube", friction=0.2),
                           config_for_tests(breakaway_max_iter=1, breakaway_updates=3))
         period, N = mpc.config.resolved_period(), mpc.horizon
@@ -606,6 +608,12 @@ class TestLeafSystem:
         assert not any(b for b, _ in calls[4:])  # held: not tried again
         # Moved 4 mm, but away from the goal: still shut.
         mpc.GetInputPort("object_state").FixValue(context, X0 - [0.004, 0, 0, 0, 0, 0, 0, 0])
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert not any(b for b, _ in calls[n:])
+        # 0.55 mm closer (moved, but 9 % of the 6 mm: less than breakaway_min_progress): shut.
+        assert mpc.config.breakaway_min_progress == 0.1
+        mpc.GetInputPort("object_state").FixValue(context, X0 + [55e-5, 0, 0, 0, 0, 0, 0, 0])
         n = len(calls)
         simulator.AdvanceTo(context.get_time() + 2 * period)
         assert not any(b for b, _ in calls[n:])

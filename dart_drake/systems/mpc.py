@@ -115,9 +115,10 @@ class TrayTiltMpcConfig:
             break-away pulse (``breakaway_tilt`` towards the goal along the stuck axes for
             ``breakaway_steps`` knots; at most ``breakaway_max_iter`` Ipopt iterations per
             round) and keeps the cheaper plan. No pulse is tried again before the object
-            has moved by more than ``breakaway_min_error`` / 2, ends that much closer to
-            the goal than where the last pulse was tried, and ``breakaway_cooldown`` s
-            have passed, unless the goal has moved by that much.
+            has moved by more than ``breakaway_min_error`` / 2, ends a fraction
+            ``breakaway_min_progress`` of its distance closer to the goal than where the
+            last pulse was tried, and ``breakaway_cooldown`` s have passed, unless the goal
+            has moved by ``breakaway_min_error`` / 2.
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
@@ -130,6 +131,9 @@ class TrayTiltMpcConfig:
             updates (the object does not move while the MPC thinks; the iteration budget
             of each update stays small).
         breakaway_cooldown: s.
+        breakaway_min_progress: A pulse sequence towards one goal goes on while each pulse
+            ends this fraction of the distance closer (0..1): pulses that stop gaining end
+            (chatter), and a pulse that gained less than planned may be followed up.
         breakaway_hold_horizons: The break-away solve and its comparison count the final
             knot's position error as if it were held for this many more horizons (N Qp
             each): an object a plan leaves at rest stays there, and over one horizon a
@@ -198,6 +202,7 @@ class TrayTiltMpcConfig:
     breakaway_rounds: int = 1
     breakaway_updates: int = 4
     breakaway_cooldown: float = 0.25
+    breakaway_min_progress: float = 0.1
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
     ipopt_max_iter: int = 6
@@ -253,7 +258,7 @@ class TrayTiltMpcConfig:
         nonnegative = ("Qp", "Qv", "Q_tilt", "Q_tilt_rate", "Q_N_scale", "QR_u", "QR_du",
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
-                       "breakaway_hold_horizons", "breakaway_hold_radius",
+                       "breakaway_hold_horizons", "breakaway_hold_radius", "breakaway_min_progress",
                        "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
@@ -263,6 +268,9 @@ class TrayTiltMpcConfig:
             if (name in positive and value <= 0) or value < 0:
                 raise ValueError(f"TrayTiltMpcConfig.{name} must be "
                                  f"{'> 0' if name in positive else '>= 0'}, got {value!r}")
+        if not 0.0 <= self.breakaway_min_progress <= 1.0:
+            raise ValueError("TrayTiltMpcConfig.breakaway_min_progress must be in [0, 1], got "
+                             f"{self.breakaway_min_progress!r}")
         if not 0.0 <= self.constraint_screening <= 1.0:
             raise ValueError("TrayTiltMpcConfig.constraint_screening must be in [0, 1], got "
                              f"{self.constraint_screening!r}")
@@ -876,9 +884,9 @@ class TrayTiltMpc(LeafSystem):
             held = np.hypot(*(X0[0:2] - lost[1:3])) <= 0.5 * c.breakaway_min_error
             continuing = lost[0] > 0.5 and lost[6] > 0 and same_goal and held
             # Pulses towards one goal go on only while they bring the object closer (by
-            # breakaway_min_error / 2 each): a sequence of them ends.
-            no_closer = (np.hypot(*(goal - X0[0:2])) > np.hypot(*(goal - lost[1:3]))
-                         - 0.5 * c.breakaway_min_error)
+            # breakaway_min_progress of the distance each): a sequence of them ends.
+            no_closer = (np.hypot(*(goal - X0[0:2]))
+                         > (1.0 - c.breakaway_min_progress) * np.hypot(*(goal - lost[1:3])))
             try_breakaway = bool(c.breakaway) and bool(continuing or not (
                 lost[0] > 0.5 and same_goal
                 and (held or no_closer
