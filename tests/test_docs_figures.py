@@ -19,6 +19,7 @@ SWEEPS = sorted(p.parent for p in (ROOT / "docs").rglob("table.md")
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
     assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_6060",
+            "docs/mpc/precision_8383", "docs/mpc/precision_hold0", "docs/mpc/precision_it3",
             "docs/mpc/precision_tanh",
             "docs/mpc/precision_qru02", "docs/rmpc/before", "docs/rmpc/friction",
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
@@ -60,9 +61,10 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
 
 @pytest.mark.parametrize("doc, sweeps, min_quoted", [
     ("docs/mpc.md", ["docs/mpc/precision", "docs/mpc/precision_6060",
+                     "docs/mpc/precision_8383", "docs/mpc/precision_hold0",
                      "docs/mpc/precision_tanh", "docs/mpc/precision_qru02",
                      "docs/mpc/precision_it3"], 8),
-    ("README.md", ["docs/mpc/precision", "docs/mpc/precision_6060", "docs/results/sweep",
+    ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/sweep",
                    "docs/rmpc/friction"], 4),
     ("README.md", ["docs/rmpc/heldout_7331"], 0),
     ("docs/results/README.md", ["docs/results/sweep"], 0),

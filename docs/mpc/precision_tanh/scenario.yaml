@@ -112,6 +112,9 @@ mpc:
   breakaway_rounds: 1
   breakaway_updates: 4
   breakaway_cooldown: 0.25
+  breakaway_min_progress: 0.1
+  breakaway_hold_horizons: 2.0
+  breakaway_hold_radius: 0.01
   ipopt_max_iter: 6
   ipopt_tol: 0.0001
   ipopt_acceptable_tol: 0.01
