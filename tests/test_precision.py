@@ -39,4 +39,4 @@ def settling_5mm(run):
 def test_rough_objects_reach_the_goal(shape, friction, angle, mass):
     runs = run_replicas(_scenario(shape, friction, angle, mass=mass), "pmpc")
     check_bound(runs, ess, 2e-3, "PMPC e_ss")
-    check_bound(runs, settling_5mm, 2.0, "time into 5 mm")
+    check_bound(runs, settling_5mm, 2.0, "time into 5 mm", scale=1.0, unit="s")
