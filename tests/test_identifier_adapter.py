@@ -207,7 +207,6 @@ def test_teacher_training_clones_the_teacher_before_ppo(tmp_path):
     assert policy.metadata["observation"]["identifier"] is True and policy.obs_dim == 60
 
 
-
 def test_train_with_the_teacher_refuses_an_adapter_that_does_not_observe_it(tmp_path, capsys):
     """One line, exit status 2, before any worker starts and with nothing written."""
     from dart_drake.cli import main
