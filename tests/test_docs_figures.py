@@ -55,8 +55,10 @@ def _method_rows(table_md: Path) -> list[str]:
             if line.startswith(("| PMPC", "| RMPC", "| LMPC"))]
 
 
-def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
-    return re.findall(r"`(\w+)` =\s+([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
+def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
+    """(run, key, value) of each `key` = value (run "") and `run:key` = value quoted: the
+    latter is a figure of docs/mpc/bench_mpc_dual_arm_<run>.json."""
+    return re.findall(r"`(?:(\w+):)?(\w+)` =\s+([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
 
 
 @pytest.mark.parametrize("doc, sweeps, min_quoted", [
@@ -77,15 +79,16 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str]]:
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value
-    figure is the committed `bench mpc` JSON's, to the digits quoted."""
+    figure is the committed `bench mpc` JSON's (`run:key`: that run's), to the digits
+    quoted."""
     doc = (ROOT / doc).read_text()
     for sweep in sweeps:
         rows = _method_rows(ROOT / sweep / "table.md")
         assert rows and all(row in doc for row in rows), sweep
-    bench = json.loads((ROOT / "docs" / "mpc" / "bench_mpc_dual_arm.json").read_text())
     quoted = _quoted_bench_figures(doc)
     assert len(quoted) >= min_quoted
-    for key, text in quoted:
-        value = bench[key]
+    for run, key, text in quoted:
+        name = f"bench_mpc_dual_arm_{run}.json" if run else "bench_mpc_dual_arm.json"
+        value = json.loads((ROOT / "docs" / "mpc" / name).read_text())[key]
         mantissa = text.lstrip("-+").split("e")[0].replace(".", "").lstrip("0")
         assert float(f"{value:.{max(len(mantissa), 1)}g}") == pytest.approx(float(text)), key
