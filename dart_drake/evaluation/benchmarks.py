@@ -70,7 +70,9 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
     """MPC solve times inside a closed-loop episode, the loop's real-time factor, the plans'
     distance from the optimum, and the same program in CasADi + Ipopt on the same states.
 
-    Keys: ``drake_ms_median``, ``drake_ms_p99`` (the episode's own solves, wall ms),
+    Keys: ``drake_ms_median``, ``drake_ms_p99``, ``drake_ms_max`` (the episode's own
+    ``drake_solves`` solves, wall ms), ``drake_evaluations_*`` (their objective
+    evaluations: the machine-independent part of their cost),
     ``mpc_limit_stops`` (its solves that stopped at Ipopt's iteration or time limit),
     ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop), and from
     `mpc_plan_quality` (its first ``max_states`` solve instants replayed) the cost gaps
@@ -81,11 +83,22 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
     s = dc.replace(scenario, duration=seconds)
     log = run_episode(s, method)
     summary = episode_summary(log)
+    from dart_drake.systems.mpc import status_index
+    counts = log.mpc_status[:, status_index("num_solves")]
+    first = np.r_[True, np.diff(counts) > 0] & (counts > 0)
+    solves_ms = log.mpc_status[first, status_index("solve_time_ms")]
+    evaluations = log.mpc_status[first, status_index("evaluations")]
     result = {
         "method": method,
         "station": s.station,
         "drake_ms_median": summary["mpc_solve_ms_median"],
         "drake_ms_p99": summary["mpc_solve_ms_p99"],
+        "drake_ms_max": float(np.max(solves_ms)),
+        "drake_solves": int(first.sum()),
+        # Machine-independent: model evaluations (rollout with sensitivities) per solve.
+        "drake_evaluations_median": float(np.median(evaluations)),
+        "drake_evaluations_p99": float(np.percentile(evaluations, 99)),
+        "drake_evaluations_max": float(np.max(evaluations)),
         "mpc_limit_stops": summary.get("mpc_limit_stops"),
         "loop_realtime_factor": summary["realtime_factor"],
         "sim_seconds": seconds,
@@ -132,18 +145,24 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     Each instant (state, goal, parameters, previous command from the log) is solved as in
     the loop, warm-started from the previous replayed plan shifted by one period (the first,
     cold, instant only seeds the chain). The reference cost J_ref of an instant is the
-    lowest cost any solver reached there, including a tight Drake solve from the MPC's
-    plan and the tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
+    lowest cost any solver reached there, including a tight Drake solve of the full
+    program (every input row, ``constraint_screening`` 0) from the MPC's plan and the
+    tight CasADi configurations; ``cost_gap_*`` are (J - J_ref) / J_ref of the
     MPC's own plans. Every CasADi configuration (`CASADI_CONFIGS`) starts from the MPC's
-    start point of the instant; a solve that does not report success counts as a failure
-    for every solver alike, and its cost is left out of the gaps.
+    start point of the instant. For every solver alike, a solve that stopped at its
+    iteration or time limit gives a plan (the better of its result and its start point, the
+    MPC's rule; ``drake_replay_limit_stops`` counts the MPC's), and one that failed
+    otherwise counts as a failure, its cost left out of the gaps.
     """
     from pydrake.solvers import IpoptSolver, SolverOptions
 
     from dart_drake.controllers import MakeMpcModel, mpc_config
     from dart_drake.evaluation import casadi_mpc
     from dart_drake.systems.mpc import TrayTiltMpc, status_index
-    mpc = TrayTiltMpc(MakeMpcModel(scenario, method), mpc_config(scenario))
+    model = MakeMpcModel(scenario, method)
+    mpc = TrayTiltMpc(model, mpc_config(scenario))
+    # The reference solves the full program: every input row (no screening).
+    full = TrayTiltMpc(model, dc.replace(mpc_config(scenario), constraint_screening=0.0))
     shift = max(1, int(round(mpc.config.resolved_period() / mpc.config.time_step)))
     tight = SolverOptions()
     for key, value in {**mpc.ipopt_option_values(), **casadi_mpc.TIGHT_OPTIONS,
@@ -164,6 +183,7 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     goals = log.goal_per_sample
     rows = []
     previous = None
+    limit_stops = 0
     for i in picks:
         X0, goal = log.object_state[i], goals[i]
         u_prev = log.u[i - 1] if i > 0 else np.zeros(2)
@@ -173,14 +193,17 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
         previous = sol.decision_variables if (sol.success or sol.stopped_by_limit) else None
         if guess is None:
             continue
+        limit_stops += int(sol.stopped_by_limit)
         row = {"drake": (sol.cost if sol.success else math.nan, sol.solve_time_ms)}
-        ref = mpc.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
-                        options=tight)
+        ref = full.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
+                         options=tight)
         row["drake_tight"] = (ref.cost if ref.success else math.nan, ref.solve_time_ms)
+        start_cost = mpc.objective(mpc.feasible_commands(guess, u_prev))
         for name, program in (programs or {}).items():
-            U, success, ms = program.solve(X0, goal, params, u_prev, guess)
+            U, usable, ms = program.solve(X0, goal, params, u_prev, guess)
             U = mpc.feasible_commands(U, u_prev)
-            row[name] = (mpc.objective(U) if success else math.nan, ms)
+            # The MPC's own rule: never a plan worse than the start point.
+            row[name] = (min(mpc.objective(U), start_cost) if usable else math.nan, ms)
         rows.append(row)
     if not rows:
         return {"compared_states": 0}
@@ -202,6 +225,7 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
 
     mine = figures("drake_replay", "drake")
     result.update(mine)
+    result["drake_replay_limit_stops"] = limit_stops
     result["cost_gap_median"] = mine["drake_replay_cost_gap_median"]
     result["cost_gap_p90"] = mine["drake_replay_cost_gap_p90"]
     result.update(figures("drake_tight", "drake_tight"))
