@@ -137,9 +137,10 @@ class TrayTiltMpcConfig:
         breakaway_hold_horizons: The break-away solve and its comparison count the final
             knot's position error as if it were held for this many more horizons (N Qp
             each): an object a plan leaves at rest stays there, and over one horizon a
-            pulse's effort outweighs a small error (a mu 0.25 object held ~2.5 mm off
-            otherwise stays there). A pulse that wins plays out under this objective for
-            one horizon (N knots); 0 judges pulses over the horizon alone.
+            pulse's effort outweighs a small error (a mu 0.25 cube held 2 mm off otherwise
+            stays there: `test_breakaway_is_judged_over_a_longer_future`). A pulse that
+            wins plays out under this objective for one horizon (N knots); 0 judges pulses
+            over the horizon alone.
         breakaway_hold_radius: m: the longer future applies to pulses tried within this
             distance of the goal: the end game. Farther out, a pulse is judged over the
             horizon (a start from rest played out under the heavier final weight overshot
