@@ -118,7 +118,8 @@ class TrayTiltMpcConfig:
             has moved by more than ``breakaway_min_error`` / 2, ends a fraction
             ``breakaway_min_progress`` of its distance closer to the goal than where the
             last pulse was tried, and ``breakaway_cooldown`` s have passed, unless the goal
-            has moved by ``breakaway_min_error`` / 2.
+            has moved by ``breakaway_min_error`` / 2 or the model's parameters have changed
+            (``breakaway_retry_change``).
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
@@ -134,6 +135,12 @@ class TrayTiltMpcConfig:
         breakaway_min_progress: A pulse sequence towards one goal goes on while each pulse
             ends this fraction of the distance closer (0..1): pulses that stop gaining end
             (chatter), and a pulse that gained less than planned may be followed up.
+        breakaway_retry_change: Once ``breakaway_cooldown`` s have passed, a pulse is tried
+            again, held object or not, if an entry of the ``parameters`` input has changed
+            by more than this fraction since the last pulse was tried: an adaptive model
+            that a failed pulse taught a higher friction plans a bigger one. With fixed
+            parameters (PMPC) the gate is unchanged; 0 turns this off. (Measured: LMPC and
+            RMPC left a mu 0.2 object held 10 mm short, level tray, planned mu 0.166.)
         breakaway_hold_horizons: The break-away solve and its comparison count the final
             knot's position error as if it were held for this many more horizons (N Qp
             each): an object a plan leaves at rest stays there, and over one horizon a
@@ -204,6 +211,7 @@ class TrayTiltMpcConfig:
     breakaway_updates: int = 4
     breakaway_cooldown: float = 0.25
     breakaway_min_progress: float = 0.1
+    breakaway_retry_change: float = 0.05
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
     ipopt_max_iter: int = 6
@@ -260,6 +268,7 @@ class TrayTiltMpcConfig:
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
                        "breakaway_hold_horizons", "breakaway_hold_radius", "breakaway_min_progress",
+                       "breakaway_retry_change",
                        "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
@@ -414,6 +423,8 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
+        # The parameters input at the last pulse tried (breakaway_retry_change).
+        self._breakaway_parameters_index = self.DeclareDiscreteState(n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
         # pulse last won (-1: none) and, while its solve continues, its iterate.
@@ -888,10 +899,17 @@ class TrayTiltMpc(LeafSystem):
             # breakaway_min_progress of the distance each): a sequence of them ends.
             no_closer = (np.hypot(*(goal - X0[0:2]))
                          > (1.0 - c.breakaway_min_progress) * np.hypot(*(goal - lost[1:3])))
-            try_breakaway = bool(c.breakaway) and bool(continuing or not (
-                lost[0] > 0.5 and same_goal
-                and (held or no_closer
-                     or context.get_time() - lost[3] < c.breakaway_cooldown)))
+            cooled = context.get_time() - lost[3] >= c.breakaway_cooldown
+            # An adaptive model that has changed since the last pulse (a failed one raises
+            # its friction) plans a different pulse: it may try again, held or not.
+            tried_with = np.array(
+                context.get_discrete_state(self._breakaway_parameters_index).get_value())
+            relearned = c.breakaway_retry_change > 0 and bool(np.any(
+                np.abs(params - tried_with)
+                > c.breakaway_retry_change * np.maximum(np.abs(tried_with), 1e-12)))
+            blocked = lost[0] > 0.5 and same_goal and (held or no_closer or not cooled)
+            try_breakaway = bool(c.breakaway) and bool(
+                continuing or not blocked or (cooled and relearned))
             # A won pulse plays out under the objective it won by, for one horizon.
             end_game = bool(same_goal and lost[7] >= 0 and context.get_time() - lost[7]
                             < self._N * c.time_step - 1e-9)
@@ -917,6 +935,7 @@ class TrayTiltMpc(LeafSystem):
                        else lost[7] if same_goal else -1.0)
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, origin, goal, updates, won, iterate])
+                discrete_state.set_value(self._breakaway_parameters_index, params)
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
