@@ -77,7 +77,8 @@ class TestConfig:
         ("ipopt_limited_memory_max_history", 0), ("breakaway_updates", 0),
         ("constraint_screening", 1.5), ("constraint_screening", -0.1),
         ("breakaway_min_progress", 1.5), ("breakaway_hold_horizons", -1.0),
-        ("breakaway_hold_radius", math.inf),
+        ("breakaway_hold_radius", math.inf), ("breakaway_retry_change", -0.05),
+        ("breakaway_retry_change", math.nan),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()
@@ -627,6 +628,62 @@ class TestLeafSystem:
         n = len(calls)
         simulator.AdvanceTo(context.get_time() + period)
         assert [b for b, _ in calls[n:]] == [True]
+
+    @pytest.mark.parametrize("retry_change", [0.05, 0.0])
+    def test_a_pulse_is_tried_again_once_the_parameters_change(self, retry_change):
+        """The mu 0.2 cube held 6 mm short, the parameters input fixed: after the first
+        pulse the gate stays shut while the parameters stay (PMPC's case) and when mu moves
+        by 3 % (less than ``breakaway_retry_change``); once mu has moved by 20 % (an
+        adaptive model a failed pulse taught a higher friction) the next update tries a
+        pulse from where the object is and records the parameters it used; then the gate
+        is shut again while they stay. With ``breakaway_retry_change`` 0 it stays shut."""
+        model = make_model("cube", friction=0.2)
+        mpc = TrayTiltMpc(model, config_for_tests(breakaway_max_iter=1, breakaway_updates=1,
+                                                  breakaway_retry_change=retry_change))
+        period = mpc.config.resolved_period()
+        context = mpc.CreateDefaultContext()
+        X0 = np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        P0 = model.nominal_parameters()
+        mpc.GetInputPort("object_state").FixValue(context, X0)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        mpc.GetInputPort("parameters").FixValue(context, P0)
+        groups = context.num_discrete_state_groups()
+        record = lambda: context.get_discrete_state(groups - 1).get_value().copy()  # noqa: E731
+        tried_with = lambda: context.get_discrete_state(groups - 2).get_value().copy()  # noqa: E731
+        calls = []  # breakaway flag of every update's solve
+        solve = mpc.solve
+        mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
+            calls.append(breakaway) or solve(*a, breakaway=breakaway, **k))
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(1.5 * period)  # cold, then the first warm update's pulse
+        assert len(calls) == 2 and calls[1] is True
+        np.testing.assert_array_equal(tried_with(), P0)
+        assert record()[3] == pytest.approx(period)
+        cooldown = mpc.config.breakaway_cooldown
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        assert not any(calls[2:])  # held, the same parameters: shut
+        P1 = P0.copy()
+        P1[0] *= 1.03
+        mpc.GetInputPort("parameters").FixValue(context, P1)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert not any(calls[n:])  # 3 %: shut
+        P2 = P0.copy()
+        P2[0] *= 1.2
+        mpc.GetInputPort("parameters").FixValue(context, P2)
+        n, t = len(calls), context.get_time()
+        simulator.AdvanceTo(t + 2 * period)
+        if retry_change == 0.0:
+            assert not any(calls[n:])
+            np.testing.assert_array_equal(tried_with(), P0)
+            return
+        assert calls[n:] == [True, False]  # tried once, with the new parameters
+        np.testing.assert_array_equal(tried_with(), P2)
+        assert t < record()[3] <= t + period  # a new sequence, from here and now
+        np.testing.assert_allclose(record()[1:3], X0[0:2], atol=1e-12)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
+        assert not any(calls[n:])  # held with them: shut again
 
     def test_a_won_pulse_plays_out_under_its_objective_for_one_horizon(self):
         """The mu 0.25 cube held 2 mm short (the input fixed): the first warm update's pulse
