@@ -242,6 +242,10 @@ def test_killed_sweep_resumes_exactly_the_missing_episodes(tmp_path):
     assert again.ran == [] and sorted(again.skipped) == sorted(planned)
     runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert [r["ran"] for r in runs[-3:]] == [1, len(missing) - 1, 0]
+    # Each invocation records when it ran and the code it ran (this checkout's commit).
+    from dart_drake.rl.provenance import git_state
+    assert all(r["started"] <= r["finished"] for r in runs)
+    assert {r["git_commit"] for r in runs} == {git_state()["git_commit"]}
 
 
 def _crash_in_goal_0(task):

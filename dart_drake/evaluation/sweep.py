@@ -7,7 +7,9 @@ A sweep directory DIR holds:
 * ``sweep.yaml``: the `SweepConfig` of the latest invocation (the manifest);
 * ``scenario.yaml``: the base scenario every episode is derived from (station and duration
   applied);
-* ``runs.jsonl``: one line per invocation (start, end, wall time, episodes run / skipped);
+* ``runs.jsonl``: one line per invocation (start, end, wall time, episodes run / skipped,
+  the command line, and the git commit of the code with whether its tracked files were
+  modified: `dart_drake.rl.provenance.git_state`);
 * ``episodes/ID.npz``: the episode's `EpisodeLog`; ``episodes/ID.json``: its summary
   (`episode_summary` plus the configuration, goal and timings), written after the npz. An
   episode that raised (building or running it) leaves only ``ID.json`` with ``status:
@@ -70,6 +72,7 @@ from dart_drake.grid import (
 )
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.ray_cluster import BACKENDS, check_ray_installed, ray_session
+from dart_drake.rl.provenance import git_state
 from dart_drake.scenario import ConfigError
 
 # The paper's evaluation: 3 methods x 18 configurations x 20 goals, 20 s each.
@@ -666,10 +669,13 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
         restore()
         bar.close()
         wall = time.perf_counter() - started
-        record = {"started": started_at, "wall_time_s": wall, "ran": len(ran),
+        record = {"started": started_at,
+                  "finished": datetime.datetime.now().astimezone().isoformat(
+                      timespec="seconds"),
+                  "wall_time_s": wall, "ran": len(ran),
                   "skipped": len(skipped), "errors": len(errors), "pending": len(pending),
                   "interrupted": interrupted, "backend": config.backend,
-                  "workers": config.workers, "argv": sys.argv[1:]}
+                  "workers": config.workers, "argv": sys.argv[1:], **git_state()}
         with open(out / "runs.jsonl", "a") as f:
             f.write(json.dumps(record) + "\n")
     report_files = []
