@@ -649,7 +649,8 @@ class TestLeafSystem:
         mpc.GetInputPort("parameters").FixValue(context, P0)
         groups = context.num_discrete_state_groups()
         record = lambda: context.get_discrete_state(groups - 1).get_value().copy()  # noqa: E731
-        tried_with = lambda: context.get_discrete_state(groups - 2).get_value().copy()  # noqa: E731
+        tried_with = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 2).get_value()[1:].copy()
         calls = []  # breakaway flag of every update's solve
         solve = mpc.solve
         mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
@@ -684,6 +685,47 @@ class TestLeafSystem:
         n = len(calls)
         simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
         assert not any(calls[n:])  # held with them: shut again
+
+    @pytest.mark.parametrize("retry_change", [0.05, 0.0])
+    def test_a_pulse_is_tried_again_once_it_would_be_judged_as_an_end_game(self,
+                                                                           retry_change):
+        """A pulse tried 10.5 mm short (beyond ``breakaway_hold_radius``: judged over the
+        horizon); the object then moves to 9.8 mm, inside the radius but less than
+        ``breakaway_min_progress`` closer: a pulse is tried once more, now judged over the
+        longer future, and the record says so; at 9.3 mm (still too little progress) the
+        gate is shut again. With ``breakaway_retry_change`` 0 it stays shut."""
+        model = make_model("cube", friction=0.2)
+        mpc = TrayTiltMpc(model, config_for_tests(breakaway_max_iter=1, breakaway_updates=1,
+                                                  breakaway_retry_change=retry_change))
+        period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
+        assert mpc.config.breakaway_hold_radius == 0.01
+        context = mpc.CreateDefaultContext()
+        at = lambda e: np.array([GOAL[0] - e, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # noqa: E731
+        mpc.GetInputPort("object_state").FixValue(context, at(0.0105))
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        groups = context.num_discrete_state_groups()
+        judged_near = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 2).get_value()[0]
+        calls = []
+        solve = mpc.solve
+        mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
+            calls.append(breakaway) or solve(*a, breakaway=breakaway, **k))
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(1.5 * period)
+        assert len(calls) == 2 and calls[1] is True and judged_near() == 0.0
+        simulator.AdvanceTo(period + cooldown + 1.5 * period)
+        mpc.GetInputPort("object_state").FixValue(context, at(0.0098))
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        if retry_change == 0.0:
+            assert not any(calls[n:]) and judged_near() == 0.0
+            return
+        assert calls[n:] == [True, False] and judged_near() == 1.0
+        simulator.AdvanceTo(context.get_time() + cooldown)
+        mpc.GetInputPort("object_state").FixValue(context, at(0.0093))
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert not any(calls[n:])
 
     def test_a_won_pulse_plays_out_under_its_objective_for_one_horizon(self):
         """The mu 0.25 cube held 2 mm short (the input fixed): the first warm update's pulse

@@ -136,11 +136,15 @@ class TrayTiltMpcConfig:
             ends this fraction of the distance closer (0..1): pulses that stop gaining end
             (chatter), and a pulse that gained less than planned may be followed up.
         breakaway_retry_change: Once ``breakaway_cooldown`` s have passed, a pulse is tried
-            again, held object or not, if an entry of the ``parameters`` input has changed
-            by more than this fraction since the last pulse was tried: an adaptive model
-            that a failed pulse taught a higher friction plans a bigger one. With fixed
-            parameters (PMPC) the gate is unchanged; 0 turns this off. (Measured: LMPC and
-            RMPC left a mu 0.2 object held 10 mm short, level tray, planned mu 0.166.)
+            again, whatever the gate above says, if it would not be the same pulse: an
+            entry of the ``parameters`` input has changed by more than this fraction since
+            the last pulse was tried (an adaptive model that a failed pulse taught a higher
+            friction plans a bigger one; PMPC's parameters are fixed), or the last pulse
+            was judged over the horizon and the object is now within
+            ``breakaway_hold_radius`` (it would be judged over the longer future). 0 turns
+            both off. (Measured on development goals: LMPC left a mu 0.2 cube 10.3 mm short
+            on a level tray, planned mu 0.166, and a mu 0.2 cylinder 9.3 mm short after a
+            pulse lost at 10.2 mm: docs/mpc.md.)
         breakaway_hold_horizons: The break-away solve and its comparison count the final
             knot's position error as if it were held for this many more horizons (N Qp
             each): an object a plan leaves at rest stays there, and over one horizon a
@@ -423,8 +427,9 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # The parameters input at the last pulse tried (breakaway_retry_change).
-        self._breakaway_parameters_index = self.DeclareDiscreteState(n_params)
+        # [judged as an end game (0/1), the parameters input] of the last pulse tried: a
+        # pulse is tried again once either differs (breakaway_retry_change).
+        self._breakaway_parameters_index = self.DeclareDiscreteState(1 + n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
         # pulse last won (-1: none) and, while its solve continues, its iterate.
@@ -902,11 +907,12 @@ class TrayTiltMpc(LeafSystem):
             cooled = context.get_time() - lost[3] >= c.breakaway_cooldown
             # An adaptive model that has changed since the last pulse (a failed one raises
             # its friction) plans a different pulse: it may try again, held or not.
-            tried_with = np.array(
+            tried = np.array(
                 context.get_discrete_state(self._breakaway_parameters_index).get_value())
-            relearned = c.breakaway_retry_change > 0 and bool(np.any(
-                np.abs(params - tried_with)
-                > c.breakaway_retry_change * np.maximum(np.abs(tried_with), 1e-12)))
+            near = bool(np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius)
+            relearned = c.breakaway_retry_change > 0 and (near and tried[0] < 0.5 or bool(
+                np.any(np.abs(params - tried[1:])
+                       > c.breakaway_retry_change * np.maximum(np.abs(tried[1:]), 1e-12))))
             blocked = lost[0] > 0.5 and same_goal and (held or no_closer or not cooled)
             try_breakaway = bool(c.breakaway) and bool(
                 continuing or not blocked or (cooled and relearned))
@@ -930,12 +936,12 @@ class TrayTiltMpc(LeafSystem):
                 if iterate is None or updates >= c.breakaway_updates:
                     updates, iterate = 0.0, np.zeros(NUM_INPUTS * self._N)
                 origin = lost[1:4] if continuing else np.r_[X0[0:2], context.get_time()]
-                near = np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius
                 won = (context.get_time() if solution.breakaway == "won" and near
                        else lost[7] if same_goal else -1.0)
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, origin, goal, updates, won, iterate])
-                discrete_state.set_value(self._breakaway_parameters_index, params)
+                discrete_state.set_value(self._breakaway_parameters_index,
+                                         np.r_[float(near), params])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
