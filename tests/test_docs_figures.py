@@ -20,7 +20,7 @@ def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
     assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_6060",
             "docs/mpc/precision_8383", "docs/mpc/precision_hold0", "docs/mpc/precision_it3",
-            "docs/mpc/precision_tanh",
+            "docs/mpc/precision_tanh", "docs/mpc/adaptive", "docs/mpc/adaptive_before",
             "docs/mpc/precision_qru02", "docs/rmpc/before", "docs/rmpc/friction",
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331"} <= names
@@ -65,7 +65,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("docs/mpc.md", ["docs/mpc/precision", "docs/mpc/precision_6060",
                      "docs/mpc/precision_8383", "docs/mpc/precision_hold0",
                      "docs/mpc/precision_tanh", "docs/mpc/precision_qru02",
-                     "docs/mpc/precision_it3"], 8),
+                     "docs/mpc/precision_it3", "docs/mpc/adaptive",
+                     "docs/mpc/adaptive_before"], 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/sweep",
                    "docs/rmpc/friction"], 4),
     ("README.md", ["docs/rmpc/heldout_7331"], 0),
