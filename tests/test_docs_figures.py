@@ -23,7 +23,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/precision_tanh", "docs/mpc/adaptive", "docs/mpc/adaptive_before",
             "docs/mpc/precision_qru02", "docs/rmpc/before", "docs/rmpc/friction",
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
-            "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331"} <= names
+            "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
+            "docs/lmpc/heldout_9091"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -68,13 +69,13 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_it3", "docs/mpc/adaptive",
                      "docs/mpc/adaptive_before"], 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/sweep",
-                   "docs/rmpc/friction"], 4),
-    ("README.md", ["docs/rmpc/heldout_7331"], 0),
+                   "docs/mpc/adaptive"], 4),
+    ("README.md", ["docs/lmpc/heldout_9091"], 0),
     ("docs/results/README.md", ["docs/results/sweep"], 0),
-    ("README.md", ["docs/lmpc/heldout_7331"], 0),
-    ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331"], 0),
+    ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
+                      "docs/lmpc/heldout_9091"], 0),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
-    ("assets/policies/MODEL_CARD.md", ["docs/lmpc/heldout_7331"], 0),
+    ("assets/policies/MODEL_CARD.md", ["docs/lmpc/heldout_9091"], 0),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given"], 0),
 ])
