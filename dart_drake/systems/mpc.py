@@ -118,8 +118,8 @@ class TrayTiltMpcConfig:
             has moved by more than ``breakaway_min_error`` / 2, ends a fraction
             ``breakaway_min_progress`` of its distance closer to the goal than where the
             last pulse was tried, and ``breakaway_cooldown`` s have passed, unless the goal
-            has moved by ``breakaway_min_error`` / 2 or the model's parameters have changed
-            (``breakaway_retry_change``).
+            has moved by ``breakaway_min_error`` / 2 or the next pulse would not be the same
+            one (``breakaway_retry_change``).
         breakaway_tilt: rad (<= u_max).
         breakaway_steps: knots (1..horizon).
         breakaway_min_error: m.
@@ -905,8 +905,9 @@ class TrayTiltMpc(LeafSystem):
             no_closer = (np.hypot(*(goal - X0[0:2]))
                          > (1.0 - c.breakaway_min_progress) * np.hypot(*(goal - lost[1:3])))
             cooled = context.get_time() - lost[3] >= c.breakaway_cooldown
-            # An adaptive model that has changed since the last pulse (a failed one raises
-            # its friction) plans a different pulse: it may try again, held or not.
+            # A pulse that would not be the same may be tried again, held or not: an
+            # adaptive model changed since the last one (a failed pulse raises its
+            # friction), or the object has come within the end-game radius since.
             tried = np.array(
                 context.get_discrete_state(self._breakaway_parameters_index).get_value())
             near = bool(np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius)
