@@ -78,7 +78,7 @@ class TestConfig:
         ("constraint_screening", 1.5), ("constraint_screening", -0.1),
         ("breakaway_min_progress", 1.5), ("breakaway_hold_horizons", -1.0),
         ("breakaway_hold_radius", math.inf), ("breakaway_retry_change", -0.05),
-        ("breakaway_retry_change", math.nan),
+        ("breakaway_retry_change", math.nan), ("rollout_backend", "fortran"),
     ])
     def test_validation_names_the_field(self, field, value):
         config = TrayTiltMpcConfig()

@@ -8,7 +8,7 @@ from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from dart_drake.dynamics import PhysicsModelConfig, PhysicsObjectTrayModel
 from dart_drake.dynamics.base import integrate
 from dart_drake.dynamics.learned import LearnedObjectTrayModel
-from dart_drake.systems.shooting import ShootingRollout
+from dart_drake.systems.shooting import BACKENDS, ShootingRollout
 
 N = 6
 X0 = np.array([0.01, -0.02, 0.05, -0.03, 0.02, -0.01, 0.1, -0.2])
@@ -25,15 +25,17 @@ def models():
 
 CASES = [(name, model, method, dt) for name, model in models()
          for method, dt in (("rk4", 0.05), ("semi_implicit_euler", 0.01))]
+IDS = [f"{c[0]}-{c[2]}" for c in CASES]
 
 
 def commands(seed=0):
     return np.random.default_rng(seed).uniform(-0.3, 0.3, size=(N, 2))
 
 
-@pytest.mark.parametrize("name, model, method, dt", CASES, ids=[f"{c[0]}-{c[2]}" for c in CASES])
-def test_rollout_is_the_models_discrete_step(name, model, method, dt):
-    dut = ShootingRollout(model, N, dt, method)
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name, model, method, dt", CASES, ids=IDS)
+def test_rollout_is_the_models_discrete_step(name, model, method, dt, backend):
+    dut = ShootingRollout(model, N, dt, method, backend=backend)
     P = model.parameters_for_step(model.nominal_parameters(), dt, method)
     U = commands()
     X = dut.rollout(X0, U, P)
@@ -45,9 +47,10 @@ def test_rollout_is_the_models_discrete_step(name, model, method, dt):
         np.testing.assert_allclose(X[k + 1], x, rtol=0, atol=1e-15)
 
 
-@pytest.mark.parametrize("name, model, method, dt", CASES, ids=[f"{c[0]}-{c[2]}" for c in CASES])
-def test_step_jacobians_are_autodiff_of_the_step(name, model, method, dt):
-    dut = ShootingRollout(model, N, dt, method)
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name, model, method, dt", CASES, ids=IDS)
+def test_step_jacobians_are_autodiff_of_the_step(name, model, method, dt, backend):
+    dut = ShootingRollout(model, N, dt, method, backend=backend)
     P = model.parameters_for_step(model.nominal_parameters(), dt, method)
     U = commands(1)
     X = dut.rollout(X0, U, P)
@@ -59,9 +62,10 @@ def test_step_jacobians_are_autodiff_of_the_step(name, model, method, dt):
         np.testing.assert_allclose(B[k], reference[:, 8:], rtol=1e-10, atol=1e-12)
 
 
-def test_sensitivities_chain_the_step_jacobians():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sensitivities_chain_the_step_jacobians(backend):
     model = PhysicsObjectTrayModel(PhysicsModelConfig(shape="cube", friction=0.2))
-    dut = ShootingRollout(model, N, 0.05, "rk4")
+    dut = ShootingRollout(model, N, 0.05, "rk4", backend=backend)
     P = model.parameters_for_step(model.nominal_parameters(), 0.05)
     U = commands(2)
     X = dut.rollout(X0, U, P)
@@ -79,10 +83,42 @@ def test_sensitivities_chain_the_step_jacobians():
     np.testing.assert_allclose(X[-1], [v.value() for v in x], atol=1e-15)
 
 
-def test_sensitivities_need_a_rollout():
-    dut = ShootingRollout(PhysicsObjectTrayModel(), 2, 0.05, "rk4")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sensitivities_need_a_rollout(backend):
+    dut = ShootingRollout(PhysicsObjectTrayModel(), 2, 0.05, "rk4", backend=backend)
     with pytest.raises(RuntimeError, match="rollout"):
         dut.sensitivities()
+
+
+@pytest.mark.parametrize("name, model, method, dt", CASES, ids=IDS)
+def test_the_compiled_backend_computes_what_numpy_computes(name, model, method, dt):
+    """The numba backend runs the same generated statements: its rollout is the float
+    rollout bit for bit (both use libm through math); its Jacobians differ from numpy's by
+    rounding only (numpy has its own tanh)."""
+    P = model.parameters_for_step(model.nominal_parameters(), dt, method)
+    U = commands(3)
+    reference = ShootingRollout(model, N, dt, method)
+    dut = ShootingRollout(model, N, dt, method, backend="numba")
+    np.testing.assert_array_equal(dut.rollout(X0, U, P), reference.rollout(X0, U, P))
+    S, S_ref = dut.sensitivities(), reference.sensitivities()
+    np.testing.assert_allclose(S, S_ref, rtol=0, atol=1e-13 * np.max(np.abs(S_ref)))
+    assert dut.backend == "numba" and reference.backend == "numpy"
+
+
+def test_a_diverging_rollout_gives_non_finite_states_not_an_exception():
+    """Python's math raises where the compiled code gives inf or nan: both backends return
+    non-finite states from the step that diverged on (the MPC counts the solve failed)."""
+    model = PhysicsObjectTrayModel(PhysicsModelConfig(shape="cube", friction=0.2))
+    U = np.full((N, 2), 1e300)
+    for backend in BACKENDS:
+        X = ShootingRollout(model, N, 0.05, "rk4", backend=backend).rollout(
+            X0, U, model.nominal_parameters())
+        assert np.all(np.isfinite(X[0])) and not np.all(np.isfinite(X[1:]))
+
+
+def test_an_unknown_backend_is_named():
+    with pytest.raises(ValueError, match="backend.*'fortran'"):
+        ShootingRollout(PhysicsObjectTrayModel(), 2, 0.05, "rk4", backend="fortran")
 
 
 def test_integrate_composes_rk4_and_semi_implicit_euler():

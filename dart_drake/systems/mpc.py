@@ -30,6 +30,7 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from dart_drake.dynamics.base import INTEGRATORS, NUM_INPUTS, NUM_STATES, ObjectTrayModel
+from dart_drake.systems.shooting import BACKENDS as ROLLOUT_BACKENDS
 from dart_drake.systems.shooting import ShootingRollout
 
 #: Layout of the ``status`` output port.
@@ -181,6 +182,11 @@ class TrayTiltMpcConfig:
         ipopt_constr_mult_init_max: Ipopt ``constr_mult_init_max``.
         ipopt_extra_options: Further Ipopt options; values that parse as int or float are
             passed as numbers, the rest as strings.
+        rollout_backend: How the rollout, the stage Jacobians and the sensitivities are
+            evaluated: "numba" (the generated statements compiled, cached on disk: about
+            0.15 ms per evaluation with gradient instead of 1.8 ms) or "numpy" (the same
+            statements interpreted; the reference). They agree to rounding (numpy's tanh
+            is not libm's), so closed loops differ as they do between BLAS kernels.
     """
 
     time_step: float = 0.05
@@ -233,6 +239,7 @@ class TrayTiltMpcConfig:
     ipopt_spral_nemin: int = 4
     ipopt_constr_mult_init_max: float = 0.0
     ipopt_extra_options: dict[str, str] = dataclasses.field(default_factory=dict)
+    rollout_backend: str = "numba"
 
     @staticmethod
     def paper() -> "TrayTiltMpcConfig":
@@ -254,6 +261,9 @@ class TrayTiltMpcConfig:
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"TrayTiltMpcConfig.integrator must be one of {INTEGRATORS}, "
                              f"got {self.integrator!r}")
+        if self.rollout_backend not in ROLLOUT_BACKENDS:
+            raise ValueError("TrayTiltMpcConfig.rollout_backend must be one of "
+                             f"{ROLLOUT_BACKENDS}, got {self.rollout_backend!r}")
         for name in ("horizon", "max_consecutive_failures", "cold_start_rounds",
                      "ipopt_max_iter", "ipopt_limited_memory_max_history", "breakaway_steps",
                      "breakaway_max_iter", "breakaway_rounds", "breakaway_updates"):
@@ -407,7 +417,8 @@ class TrayTiltMpc(LeafSystem):
                     f"TrayTiltMpcConfig.time_step {c.time_step} is too long for "
                     f"semi_implicit_euler with the servo wn={wn}, zeta={zeta} (unstable); "
                     "use rk4 or a shorter step")
-        self._rollout = ShootingRollout(model, self._N, c.time_step, c.integrator)
+        self._rollout = ShootingRollout(model, self._N, c.time_step, c.integrator,
+                                        backend=c.rollout_backend)
         self._build_program()
         self._solver = IpoptSolver()
         self._solver_options = self._make_solver_options(c.ipopt_max_cpu_time)

@@ -22,7 +22,12 @@ import numpy as np
 from pydrake.symbolic import Jacobian, MakeVectorVariable
 
 from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES, ObjectTrayModel, integrate
+from dart_drake.systems import jit
 from dart_drake.systems.numpy_expression import NumpyFunction, ScalarMath
+
+#: `ShootingRollout` backends: generated Python and numpy, or the same statements compiled
+#: by numba (`dart_drake.systems.jit`).
+BACKENDS = ("numpy", "numba")
 
 
 class _Code:
@@ -56,14 +61,15 @@ class _Code:
         return self._emit(f"{self._text(other)} * {self.name}")
 
 
-def _generate_step(dynamics: NumpyFunction, num_parameters: int, dt: float, method: str):
-    """``step(x, up) -> (x_next, stage_inputs)`` on lists of floats (up = u + p), with the
-    compiled dynamics inlined at every stage and the integrator's formulas generated from
-    `integrate` itself; ``stage_inputs`` are the states at which the dynamics were
-    evaluated, in order."""
+def _step_lines(dynamics: NumpyFunction, num_parameters: int, dt: float, method: str):
+    """The statements of one integrator step on floats: the compiled dynamics inlined at
+    every stage and the integrator's formulas generated from `integrate` itself.
+
+    Returns (statements, names of the next state's 8 entries, names of each stage's state)
+    over the names ``x0..x7`` (the state) and ``q0..`` (u then p); the statements use the
+    ``np`` names of `NumpyFunction`'s source."""
     nx, nu = NUM_STATES, NUM_INPUTS
-    lines = [f"{', '.join(f'x{i}' for i in range(nx))}, = x",
-             f"{', '.join(f'q{j}' for j in range(nu + num_parameters))}, = up"]
+    lines: list = []
     X = [_Code(f"x{i}", lines) for i in range(nx)]
     stages: list = []
 
@@ -75,13 +81,94 @@ def _generate_step(dynamics: NumpyFunction, num_parameters: int, dt: float, meth
         return [_Code(name, lines) for name in outputs]
 
     result = integrate(f, X, None, dt, method, list)
-    body = [f"    {line}" for line in lines]
-    body.append(f"    return [{', '.join(v.name for v in result)}], "
+    return lines, [v.name for v in result], stages
+
+
+def _generate_step(dynamics: NumpyFunction, num_parameters: int, dt: float, method: str):
+    """``step(x, up) -> (x_next, stage_inputs)`` on lists of floats (up = u + p), from
+    `_step_lines`; ``stage_inputs`` are the states at which the dynamics were evaluated, in
+    order."""
+    nx, nu = NUM_STATES, NUM_INPUTS
+    lines, result, stages = _step_lines(dynamics, num_parameters, dt, method)
+    body = [f"{', '.join(f'x{i}' for i in range(nx))}, = x",
+            f"{', '.join(f'q{j}' for j in range(nu + num_parameters))}, = up", *lines]
+    body = [f"    {line}" for line in body]
+    body.append(f"    return [{', '.join(result)}], "
                 f"[{', '.join('[' + ', '.join(s) + ']' for s in stages)}]")
     source = "def _step(x, up):\n" + "\n".join(body) + "\n"
     namespace = {"np": ScalarMath, "inf": math.inf, "nan": math.nan}
     exec(compile(source, "<ShootingRollout step>", "exec"), namespace)  # noqa: S102
     return namespace["_step"], len(stages)
+
+
+def _compile(dynamics: NumpyFunction, jacobian: NumpyFunction, num_parameters: int,
+             dt: float, method: str):
+    """The numba module of ``rollout(X0, U, P, X, stages)`` (the N steps, filling X and
+    the stage inputs as `ShootingRollout.rollout` keeps them) and ``jacobian(z, out)`` (the
+    dynamics' Jacobian at each column of z, as `NumpyFunction` evaluates it)."""
+    nx, nu = NUM_STATES, NUM_INPUTS
+    lines, result, stages = _step_lines(dynamics, num_parameters, dt, method)
+    ind = " " * 8
+    src = [jit.HEADER, "@jit", "def rollout(X_start, U, P, X, stages):"]
+    src += [f"    x{i} = X_start[{i}]" for i in range(nx)]
+    src += [f"    X[0, {i}] = x{i}" for i in range(nx)]
+    src += [f"    q{nu + j} = P[{j}]" for j in range(num_parameters)]
+    src += ["    for k in range(U.shape[0]):"]
+    src += [f"{ind}q{j} = U[k, {j}]" for j in range(nu)]
+    src += [f"{ind}{jit.scalar_statement(line)}" for line in lines]
+    for s_index, names in enumerate(stages):
+        src += [f"{ind}stages[k, {s_index}, {i}] = {name}" for i, name in enumerate(names)]
+        src += [f"{ind}stages[k, {s_index}, {nx + j}] = q{j}" for j in range(nu)]
+    src += [f"{ind}{', '.join(f'x{i}' for i in range(nx))} = {', '.join(result)}"]
+    src += [f"{ind}X[k + 1, {i}] = x{i}" for i in range(nx)]
+    body, outputs = jacobian.inline([f"z[{i}, b]" for i in range(jacobian.num_inputs)], "t")
+    src += ["", "", "@jit", "def jacobian(z, out):", "    for b in range(z.shape[1]):"]
+    src += [f"{ind}{jit.scalar_statement(line)}" for line in body]
+    src += [f"{ind}out[{i}, b] = {jit.scalar_statement(o)}" for i, o in enumerate(outputs)]
+    src += ["", "", *_chain_source(len(stages), dt, method)]
+    return jit.load_module("\n".join(src) + "\n")
+
+
+def _chain_source(num_stages: int, dt: float, method: str) -> list:
+    """Source of ``chain(J, phi)``: phi[k] = d X_{k+1} / d (X_k, U_k), shape (N, 8, 10), from
+    the dynamics' Jacobian J at the stage inputs (`jacobian`'s output, column k S + s),
+    by `integrate` itself run on one column of derivatives at a time (as `step_jacobians`
+    runs it on blocks)."""
+    nx, nz = NUM_STATES, NUM_STATES + NUM_INPUTS
+    lines: list = []
+    rows = [_Code(f"r{i}", lines) for i in range(nx)]
+    stage = iter(range(num_stages))
+
+    def f(T, _):
+        # d(stage derivative)/dz_j = J_x dX_stage/dz_j + J_u dU/dz_j (dU/dz_j: e_j past x).
+        s = next(stage)
+        out = []
+        for i in range(nx):
+            terms = " + ".join(f"J[{i * nz + m}, c{s}] * {T[m].name}" for m in range(nx))
+            lines.append(f"d{s}_{i} = {terms} + (J[{i * nz} + j, c{s}] if j >= {nx} else 0.0)")
+            out.append(_Code(f"d{s}_{i}", lines))
+        return out
+
+    result = integrate(f, rows, None, dt, method, list)
+    ind = " " * 12
+    src = ["@jit", "def chain(J, phi):", "    for k in range(phi.shape[0]):"]
+    src += [f"        c{s} = k * {num_stages} + {s}" for s in range(num_stages)]
+    src += [f"        for j in range({nz}):"]
+    src += [f"{ind}r{i} = 1.0 if j == {i} else 0.0" for i in range(nx)]
+    src += [f"{ind}{line}" for line in lines]
+    src += [f"{ind}phi[k, {i}, j] = {name.name}" for i, name in enumerate(result)]
+    src += ["", "", "@jit", "def sensitivities(phi, S):",
+            "    # S[k+1] = A_k S[k] on the earlier commands' columns, B_k on U_k's.",
+            "    for k in range(phi.shape[0]):",
+            f"        for i in range({nx}):",
+            f"            for c in range({NUM_INPUTS} * k):",
+            "                v = 0.0",
+            f"                for m in range({nx}):",
+            "                    v += phi[k, i, m] * S[k, m, c]",
+            "                S[k + 1, i, c] = v",
+            f"            for c in range({NUM_INPUTS}):",
+            f"                S[k + 1, i, {NUM_INPUTS} * k + c] = phi[k, i, {nx} + c]"]
+    return src
 
 
 class ShootingRollout:
@@ -94,7 +181,10 @@ class ShootingRollout:
         method: The integrator ("rk4" or "semi_implicit_euler", see `integrate`).
     """
 
-    def __init__(self, model: ObjectTrayModel, N: int, dt: float, method: str):
+    def __init__(self, model: ObjectTrayModel, N: int, dt: float, method: str,
+                 backend: str = "numpy"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self._N, self._dt, self._method = int(N), float(dt), method
         nx, nu, n_p = NUM_STATES, NUM_INPUTS, model.num_parameters()
         x, u, p = (MakeVectorVariable(nx, "x"), MakeVectorVariable(nu, "u"),
@@ -103,10 +193,23 @@ class ShootingRollout:
         inputs = list(x) + list(u) + list(p)
         self._jacobian = NumpyFunction(
             list(Jacobian(xdot, list(x) + list(u)).reshape(-1)), inputs)
-        self._step, self._num_stages = _generate_step(NumpyFunction(list(xdot), inputs), n_p,
-                                                      self._dt, method)
+        dynamics = NumpyFunction(list(xdot), inputs)
+        self._step, self._num_stages = _generate_step(dynamics, n_p, self._dt, method)
         self._num_parameters = n_p
         self._stage_inputs = None
+        self._backend = backend
+        self._compiled = None
+        if backend == "numba":
+            self._compiled = _compile(dynamics, self._jacobian, n_p, self._dt, method)
+            # numba loads (or compiles) the machine code at the first call: here, while the
+            # system is built, not in its first update.
+            self.rollout(np.zeros(nx), np.zeros((self._N, nu)), np.zeros(n_p))
+            self.sensitivities()
+            self._stage_inputs = None
+
+    @property
+    def backend(self) -> str:
+        return self._backend
 
     @property
     def horizon(self) -> int:
@@ -116,10 +219,16 @@ class ShootingRollout:
         """The states X_0..X_N, shape (N+1, 8), from X0 under U (shape (N, 2)) with the
         model parameters P. Keeps the stage inputs for `sensitivities` at the same U."""
         N, nz = self._N, NUM_STATES + NUM_INPUTS
-        P = [float(v) for v in np.asarray(P).reshape(-1)]
         U = np.asarray(U, dtype=float).reshape(N, NUM_INPUTS)
         X = np.empty((N + 1, NUM_STATES))
         stage_inputs = np.empty((N, self._num_stages, nz))
+        if self._compiled is not None:
+            P = np.asarray(P, dtype=float).reshape(-1)
+            self._compiled.rollout(np.asarray(X0, dtype=float).reshape(-1), U, P, X,
+                                   stage_inputs)
+            self._stage_inputs = (stage_inputs, P)
+            return X
+        P = [float(v) for v in np.asarray(P).reshape(-1)]
         x = [float(v) for v in np.asarray(X0).reshape(-1)]
         X[0] = x
         step = self._step
@@ -150,6 +259,12 @@ class ShootingRollout:
         points[:nz] = stage_inputs.reshape(N * S, nz).T
         points[nz:] = P[:, None]
         # J[n, s] = d xdot / d (x, u) at knot n, stage s: (N, S, 8, 10).
+        if self._compiled is not None:
+            values = np.empty((self._jacobian.num_outputs, N * S))
+            self._compiled.jacobian(points, values)
+            phi = np.empty((N, nx, nz))
+            self._compiled.chain(values, phi)
+            return phi[:, :, :nx], phi[:, :, nx:]
         J = self._jacobian(points).reshape(nx, nz, N, S).transpose(2, 3, 0, 1)
         calls = iter(range(S))
 
@@ -173,6 +288,9 @@ class ShootingRollout:
         A, B = self.step_jacobians()
         N = self._N
         S = np.zeros((N + 1, NUM_STATES, NUM_INPUTS * N))
+        if self._compiled is not None:
+            self._compiled.sensitivities(np.concatenate([A, B], axis=2), S)
+            return S
         for k in range(N):
             S[k + 1, :, :NUM_INPUTS * k] = A[k] @ S[k, :, :NUM_INPUTS * k]
             S[k + 1, :, NUM_INPUTS * k:NUM_INPUTS * (k + 1)] = B[k]
