@@ -420,6 +420,14 @@ def test_plan_quality_measures_the_mpcs_plans_against_a_converged_drake_referenc
     assert result["cost_gap_median"] <= result["cost_gap_p90"] <= 0.1
     assert 0.0 <= result["drake_tight_cost_gap_median"] <= 1e-4
     assert result["cost_gap_median"] == result["drake_replay_cost_gap_median"]
+    # The numpy backend solves the same instants from the same starts: the same plans to
+    # rounding (the same gaps to 1e-6), every evaluation dearer than the compiled one's.
+    assert result["rollout_backend"] == "numba"
+    assert result["drake_numpy_failures"] == 0
+    assert result["drake_numpy_cost_gap_median"] == pytest.approx(
+        result["cost_gap_median"], abs=1e-6)
+    assert (result["drake_numpy_model_ms_per_evaluation"]
+            > result["drake_replay_model_ms_per_evaluation"] > 0.0)
 
 
 @pytest.mark.slow

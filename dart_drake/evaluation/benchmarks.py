@@ -163,6 +163,11 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     mpc = TrayTiltMpc(model, mpc_config(scenario))
     # The reference solves the full program: every input row (no screening).
     full = TrayTiltMpc(model, dc.replace(mpc_config(scenario), constraint_screening=0.0))
+    # The same MPC on the other rollout backend, solving the same instants from the same
+    # starts: the backends' times side by side (in this process).
+    other = "numpy" if mpc.config.rollout_backend == "numba" else "numba"
+    twin = TrayTiltMpc(model, dc.replace(mpc_config(scenario), rollout_backend=other))
+    model_ms = {"drake": [], f"drake_{other}": []}
     shift = max(1, int(round(mpc.config.resolved_period() / mpc.config.time_step)))
     tight = SolverOptions()
     for key, value in {**mpc.ipopt_option_values(), **casadi_mpc.TIGHT_OPTIONS,
@@ -195,6 +200,11 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
             continue
         limit_stops += int(sol.stopped_by_limit)
         row = {"drake": (sol.cost if sol.success else math.nan, sol.solve_time_ms)}
+        twin_sol = twin.solve(X0, goal, params, u_prev, initial_guess=guess)
+        row[f"drake_{other}"] = (twin_sol.cost if twin_sol.success else math.nan,
+                                 twin_sol.solve_time_ms)
+        for name, solution in (("drake", sol), (f"drake_{other}", twin_sol)):
+            model_ms[name].append(solution.model_ms / max(solution.evaluations, 1))
         ref = full.solve(X0, goal, params, u_prev, initial_guess=sol.decision_variables,
                          options=tight)
         row["drake_tight"] = (ref.cost if ref.success else math.nan, ref.solve_time_ms)
@@ -229,6 +239,13 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     result["cost_gap_median"] = mine["drake_replay_cost_gap_median"]
     result["cost_gap_p90"] = mine["drake_replay_cost_gap_p90"]
     result.update(figures("drake_tight", "drake_tight"))
+    result.update(figures(f"drake_{other}", f"drake_{other}"))
+    result["rollout_backend"] = mpc.config.rollout_backend
+    for name, values in model_ms.items():
+        prefix = "drake_replay" if name == "drake" else name
+        result[f"{prefix}_model_ms_per_evaluation"] = float(np.median(values))
+    result[f"ratio_drake_replay_to_drake_{other}"] = float(
+        np.median(ms["drake"]) / np.median(ms[f"drake_{other}"]))
     if programs is None:
         result["casadi"] = "not installed"
     for name in programs or {}:
