@@ -141,6 +141,19 @@ def test_heldout_evaluation_pairs_the_goals_and_counts_a_lost_object_against_its
     assert "(1 of 2 kept by both)" in text
     assert "the largest mean difference over their 1 configurations, 0.100 mm" in text
     assert "reaches 5 mm sooner on average in 0 of 2 configurations" in text
+    # Only the cube's e_ss interval (within [-2, -1] mm) excludes zero; its time interval
+    # spans -0.2..+0.4 s, and one sphere goal or one nominal pair gives no interval.
+    assert ("Of the 1 cube and cylinder configurations, intervals that exclude zero (e_ss: "
+            "1 favour LMPC and 0 favour RMPC; time into 5 mm: 0 favour LMPC and 0 favour "
+            "RMPC)") in text
+    assert "the frictions 0.15 are none of the training grid's." in text
+    grid = [dict(r, friction=0.1) for r in rows] + [dict(r, friction=0.2) for r in rows[:2]]
+    mixed = render_heldout({"config": {}}, heldout_evaluation(grid + rows, tmp_path),
+                           command="c", eval_command="e", seed=7)
+    assert "of the frictions 0.1 / 0.15 / 0.2, 0.1 / 0.2 are the training grid's." in mixed
+    trained = render_heldout({"config": {}}, heldout_evaluation(grid, tmp_path),
+                             command="c", eval_command="e", seed=7)
+    assert "the frictions 0.1 / 0.2 are the training grid's (the goals are new)." in trained
 
 
 def test_heldout_evaluation_reads_the_final_friction_of_the_adaptive_methods(tmp_path):

@@ -358,6 +358,36 @@ def _interval_text(v: dict, unit: str, digits: int) -> str:
     return text
 
 
+def _significance_text(ref: str, other: str, compared) -> str:
+    """How many of the ``compared`` (rough: not the placebo spheres) configurations' 95 %
+    intervals exclude zero, each way, per metric."""
+    parts = []
+    for metric, name in (("ess_mm", "e_ss"), ("t5_s", "time into 5 mm")):
+        intervals = [v[metric]["interval"] for _, v in compared
+                     if v[metric]["interval"] is not None]
+        better = sum(hi < 0 for lo, hi in intervals)
+        worse = sum(lo > 0 for lo, hi in intervals)
+        parts.append(f"{name}: {better} favour {ref.upper()} and {worse} favour "
+                     f"{other.upper()}")
+    return (f"Of the {len(compared)} cube and cylinder configurations, intervals that exclude "
+            "zero (" + "; ".join(parts) + "). ")
+
+
+def _frictions_text(evaluation: dict) -> str:
+    """Whether the evaluation's frictions are the training grid's (`grid.FRICTIONS`)."""
+    from dart_drake.grid import FRICTIONS
+    seen = sorted({float(g["true_friction"]) for c in evaluation["configurations"].values()
+                   for goals in c["methods"].values() for g in goals.values()})
+    names = " / ".join(f"{f:g}" for f in seen)
+    trained = [f for f in seen if any(abs(f - t) < 1e-12 for t in FRICTIONS)]
+    if not trained:
+        return f"the frictions {names} are none of the training grid's."
+    if len(trained) == len(seen):
+        return f"the frictions {names} are the training grid's (the goals are new)."
+    return (f"of the frictions {names}, " + " / ".join(f"{f:g}" for f in trained)
+            + " are the training grid's.")
+
+
 def _small_sample_text(compared) -> str:
     """A warning when the intervals rest on too few goals to be evidence."""
     goals = min((v["ess_mm"]["goals"] for _, v in compared), default=0)
@@ -439,8 +469,7 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
         "",
         f"* Command: `{eval_command}`",
         f"* Goal seed {seed} was drawn for held-out evaluations and used by no training, "
-        "tuning or selection run; the frictions 0.04 / 0.08 / 0.15 / 0.25 are none of the "
-        "training grid's.",
+        f"tuning or selection run; {_frictions_text(evaluation)}",
         "* Lost objects count as an infinite error and as never inside 5 mm.",
         "",
         "Per method (`dart-drake report`'s rows of the sweep):",
@@ -462,7 +491,8 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             "negative favours "
             f"{ref.upper()}) with its 95 % bootstrap interval. {ref.upper()} has the lower mean "
             f"e_ss in {lower_e} and reaches 5 mm sooner on average in {lower_t} of "
-            f"{len(compared)} configurations. {_placebo_text(placebo)}"
+            f"{len(compared)} configurations. {_significance_text(ref, other, rough)}"
+            f"{_placebo_text(placebo)}"
             + _small_sample_text(compared),
             "",
             "| Configuration | e_ss difference | Time into 5 mm difference |",
