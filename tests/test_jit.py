@@ -12,10 +12,11 @@ SOURCE = jit.HEADER + "@jit\ndef twice_sin(x, out):\n    for i in range(x.size):
     "        out[i] = 2.0 * math.sin(x[i])\n"
 
 
-def test_a_module_is_written_under_its_hash_and_loaded_once(tmp_path, monkeypatch):
+def test_a_module_is_written_under_its_hash_and_loaded_once(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("DART_DRAKE_CACHE", str(tmp_path / "cache"))
     source = SOURCE + "# test_a_module_is_written_under_its_hash\n"
     module = jit.load_module(source)
+    assert "compiling generated code with numba" in capsys.readouterr().err  # (first time)
     files = list((tmp_path / "cache").glob("dart_drake_jit_*.py"))
     assert len(files) == 1 and files[0].read_text() == source
     x, out = np.array([0.0, 0.5, -1.0]), np.empty(3)
@@ -23,6 +24,9 @@ def test_a_module_is_written_under_its_hash_and_loaded_once(tmp_path, monkeypatc
     np.testing.assert_array_equal(out, 2.0 * np.array([0.0, np.sin(0.5), np.sin(-1.0)]))
     assert jit.load_module(source) is module
     assert sys.modules[files[0].stem] is module
+    del sys.modules[files[0].stem]
+    jit.load_module(source)  # from the file already written: no note
+    assert capsys.readouterr().err == ""
 
 
 def test_an_unwritable_cache_falls_back_to_a_temporary_directory(tmp_path, monkeypatch):

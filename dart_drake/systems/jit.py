@@ -76,6 +76,9 @@ def load_module(source: str):
             directory.mkdir(parents=True, exist_ok=True)
             path = directory / f"{name}.py"
             if not path.exists() or path.read_text() != source:
+                # New here: numba compiles it at its first call (seconds, once).
+                print(f"dart_drake: compiling generated code with numba, once per model on "
+                      f"this machine (~10 s), cached in {directory}", file=sys.stderr)
                 fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
                 with os.fdopen(fd, "w") as f:
                     f.write(source)
