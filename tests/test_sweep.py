@@ -397,3 +397,27 @@ def test_a_stopped_sweep_leaves_no_worker_running(tmp_path, how):
     finished = [p.stem for p in (out / "episodes").glob("*.json")]
     assert all(read_json(out / "episodes" / f"{n}.json")["status"] == "ok" for n in finished)
     assert len(finished) < 6
+
+
+def test_git_state_is_the_commit_of_the_checkout_the_package_runs_from(tmp_path):
+    """The provenance the sweep records: this checkout's HEAD (asked of git directly), and
+    "unknown" for a copy of the package outside any checkout."""
+    import re
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from dart_drake.rl.provenance import git_state
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
+                              capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not run from a git checkout")
+    state = git_state()
+    assert re.fullmatch(r"[0-9a-f]{40}", state["git_commit"]) and state["git_commit"] == head
+    assert state["git_dirty"] in (True, False)
+    copy = tmp_path / "dart_drake"
+    copy.mkdir()
+    shutil.copyfile(root / "dart_drake" / "__init__.py", copy / "__init__.py")
+    assert git_state(copy) == {"git_commit": "unknown", "git_dirty": None}
