@@ -8,11 +8,11 @@ seed: 2026
 duration: 10.0
 station: dual_arm
 workers: 2
-out: /tmp/s/nb_adaptive
+out: docs/mpc/adaptive_numba
 backend: local
 ray_address: ''
 quick: false
-scenario: /tmp/s/nb_adaptive/base_scenario.yaml
+scenario: docs/mpc/adaptive_numba/base_scenario.yaml
 policy: ''
 max_episodes: 0
 log_rate_hz: 10.0

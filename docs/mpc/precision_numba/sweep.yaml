@@ -8,7 +8,7 @@ seed: 1515
 duration: 6.0
 station: dual_arm
 workers: 2
-out: /tmp/s/nb_precision
+out: docs/mpc/precision_numba
 backend: local
 ray_address: ''
 quick: false
