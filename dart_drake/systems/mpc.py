@@ -183,10 +183,10 @@ class TrayTiltMpcConfig:
         ipopt_extra_options: Further Ipopt options; values that parse as int or float are
             passed as numbers, the rest as strings.
         rollout_backend: How the rollout, the stage Jacobians and the sensitivities are
-            evaluated: "numba" (the generated statements compiled, cached on disk: about
-            0.15 ms per evaluation with gradient instead of 1.8 ms) or "numpy" (the same
-            statements interpreted; the reference). They agree to rounding (numpy's tanh
-            is not libm's), so closed loops differ as they do between BLAS kernels.
+            evaluated: "numba" (the generated statements compiled, cached on disk; several
+            times cheaper, `bench mpc`'s ``*_model_ms_per_evaluation``) or "numpy" (the
+            same statements interpreted; the reference). They agree to rounding (numpy's
+            tanh is not libm's), so closed loops differ as they do between BLAS kernels.
     """
 
     time_step: float = 0.05
