@@ -13,7 +13,10 @@ project's one integrator, `dart_drake.dynamics.base.integrate`:
   derivatives instead of states) into the per-step Jacobians A_k = dX_{k+1}/dX_k and
   B_k = dX_{k+1}/dU_k, and accumulates S_k = dX_k/dU (forward sensitivities).
 
-The derivatives are exact (to rounding): no finite differences.
+The derivatives are exact (to rounding): no finite differences. With ``backend="numba"``
+the same statements (and the chain, generated from `integrate` one derivative column at a
+time) are compiled instead (`dart_drake.systems.jit`); numpy's evaluation stays the
+reference they are tested against.
 """
 
 import math
@@ -179,6 +182,9 @@ class ShootingRollout:
         N: Number of steps.
         dt: Step, s.
         method: The integrator ("rk4" or "semi_implicit_euler", see `integrate`).
+        backend: "numpy" (the generated statements interpreted, the Jacobian batched in
+            numpy) or "numba" (the same statements, and the chain generated from
+            `integrate`, compiled by `dart_drake.systems.jit`).
     """
 
     def __init__(self, model: ObjectTrayModel, N: int, dt: float, method: str,
@@ -264,6 +270,7 @@ class ShootingRollout:
             self._compiled.jacobian(points, values)
             phi = np.empty((N, nx, nz))
             self._compiled.chain(values, phi)
+            self._compiled_phi = phi  # (for `sensitivities`)
             return phi[:, :, :nx], phi[:, :, nx:]
         J = self._jacobian(points).reshape(nx, nz, N, S).transpose(2, 3, 0, 1)
         calls = iter(range(S))
@@ -289,7 +296,7 @@ class ShootingRollout:
         N = self._N
         S = np.zeros((N + 1, NUM_STATES, NUM_INPUTS * N))
         if self._compiled is not None:
-            self._compiled.sensitivities(np.concatenate([A, B], axis=2), S)
+            self._compiled.sensitivities(self._compiled_phi, S)
             return S
         for k in range(N):
             S[k + 1, :, :NUM_INPUTS * k] = A[k] @ S[k, :, :NUM_INPUTS * k]
