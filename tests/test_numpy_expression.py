@@ -78,3 +78,26 @@ def test_unknown_variable_and_unsupported_kind_are_rejected():
         NumpyFunction([x + z], [x, y])
     with pytest.raises(NotImplementedError, match="IfThenElse"):
         NumpyFunction([if_then_else(x > y, x, y)], [x, y])
+
+
+def test_cached_shares_one_function_per_text_and_tells_constants_apart():
+    def build(scale):
+        x, y = Variable("x"), Variable("y")  # new Variables, the same names
+        return NumpyFunction.cached([scale * x * sin(y), x + y], [x, y])
+
+    first = build(0.1 + 0.2)
+    assert build(0.1 + 0.2) is first
+    # 0.30000000000000004 and 0.3 differ in the last digit of the text only.
+    other = build(0.3)
+    assert other is not first
+    z = np.array([[2.0], [1.0]])
+    np.testing.assert_array_equal(other(z)[0], 0.3 * 2.0 * np.sin(1.0))
+    np.testing.assert_array_equal(first(z)[0], (0.1 + 0.2) * 2.0 * np.sin(1.0))
+    # The order of the inputs is part of the key.
+    x, y = Variable("x"), Variable("y")
+    swapped = NumpyFunction.cached([(0.1 + 0.2) * x * sin(y), x + y], [y, x])
+    assert swapped is not first
+    np.testing.assert_array_equal(swapped(z[::-1])[0], first(z)[0])
+    # Two inputs with one name: their text cannot tell them apart, so nothing is shared.
+    a, b = Variable("v"), Variable("v")
+    assert NumpyFunction.cached([a - b], [a, b]) is not NumpyFunction.cached([a - b], [a, b])

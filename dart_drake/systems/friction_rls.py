@@ -138,9 +138,9 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     """The sliding samples (phi, target) of one period, each with target = phi mu for the
     model's friction law in the sliding regime (see the module docstring); [] when the
     object did not slide for the whole period along an axis that has friction."""
-    c = model.config
-    if c.shape == "sphere":
+    if model.shape == "sphere":
         return []
+    c = model.config
     params = model.nominal_parameters()
     ratio = params[model.parameter_index("stiction_ratio")]
     v_s = params[model.parameter_index("stribeck_velocity")]
@@ -185,7 +185,7 @@ def hold_drive(model: PhysicsObjectTrayModel, X, u_used) -> tuple[float, float, 
     """(g_t on the sliding axes, n) at X, per unit mass: the drive a held object's friction
     balances (x only for the cylinder; g_t_y is then 0) and the normal force."""
     g_eff, _, _ = effective_gravity(model, model.config, X, u_used)
-    gy = 0.0 if model.config.shape == "cylinder" else float(g_eff[1])
+    gy = 0.0 if model.shape == "cylinder" else float(g_eff[1])
     return float(g_eff[0]), gy, float(-g_eff[2])
 
 
@@ -198,7 +198,7 @@ def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float,
     contact). Summed over the window, not taken per instant: a brief spike of the drive (the
     tray's angular acceleration) does not move an object in a few milliseconds and proves
     nothing."""
-    if model.config.shape == "sphere" or normal_sum <= 0.0:
+    if model.shape == "sphere" or normal_sum <= 0.0:
         return math.nan
     ratio = model.nominal_parameters()[model.parameter_index("stiction_ratio")]
     dv = math.hypot(velocity_change[0], velocity_change[1])
@@ -208,7 +208,7 @@ def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float,
 
 def sliding_speed(model: PhysicsObjectTrayModel, X) -> float:
     """Speed on the axes where friction acts (x only for the cylinder), m/s."""
-    if model.config.shape == "cylinder":
+    if model.shape == "cylinder":
         return abs(float(X[2]))
     return math.hypot(float(X[2]), float(X[3]))
 
@@ -332,9 +332,9 @@ class FrictionRlsEstimator(LeafSystem):
             e[_P] = min(max((P - (P * phi) ** 2 / denom) / c.forgetting, c.p_min), c.p0)
             e[_UPDATES] += 1.0
             e[_INNOVATION] = innovation
-        cylinder = self._model.config.shape == "cylinder"
+        cylinder = self._model.shape == "cylinder"
         speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
-        if self._model.config.shape != "sphere" and speed < c.hold_speed:
+        if self._model.shape != "sphere" and speed < c.hold_speed:
             gx, gy, n = hold_drive(self._model, X_prev, u_used)
             if e[_HELD] == 0.0:
                 e[_VX], e[_VY] = X_prev[2], (0.0 if cylinder else X_prev[3])

@@ -10,8 +10,13 @@ with `ScalarMath` as ``np``: on one point a float operation is far cheaper than 
 
 Only the Expression kinds the object models use (and a few more) are supported; any other
 kind raises `NotImplementedError` naming it.
+
+`NumpyFunction.cached` returns one shared function per distinct (outputs, inputs) text: the
+training env builds a new MPC every episode, and walking the trees is what building costs.
 """
 
+import collections
+import hashlib
 import math
 import re
 
@@ -64,6 +69,29 @@ class NumpyFunction:
         self._function = namespace["_compiled"]
         self.num_inputs = len(self._inputs)
         self.num_outputs = len(results)
+
+    _cache: "collections.OrderedDict[tuple, NumpyFunction]" = collections.OrderedDict()
+    _cache_size = 16
+
+    @classmethod
+    def cached(cls, outputs, inputs) -> "NumpyFunction":
+        """``NumpyFunction(outputs, inputs)``, or the one built earlier in this process from
+        the same text: the outputs' ``to_string`` (every constant to full precision) and the
+        inputs' names, in order. Inputs whose names repeat are not cached (the text would
+        not tell them apart). The instance is immutable once built; sharing it is safe."""
+        names = tuple(v.get_name() for v in inputs)
+        if len(set(names)) != len(names):
+            return cls(outputs, inputs)
+        text = "\n".join(_as_expression(e).to_string() for e in outputs)
+        key = (names, hashlib.sha256(text.encode()).hexdigest())
+        function = cls._cache.get(key)
+        if function is None:
+            function = cls._cache[key] = cls(outputs, inputs)
+            while len(cls._cache) > cls._cache_size:
+                cls._cache.popitem(last=False)
+        else:
+            cls._cache.move_to_end(key)
+        return function
 
     @property
     def num_operations(self) -> int:

@@ -197,9 +197,9 @@ class ShootingRollout:
                    MakeVectorVariable(n_p, "p"))
         xdot = model.continuous_dynamics(x, u, p)
         inputs = list(x) + list(u) + list(p)
-        self._jacobian = NumpyFunction(
+        self._jacobian = NumpyFunction.cached(
             list(Jacobian(xdot, list(x) + list(u)).reshape(-1)), inputs)
-        dynamics = NumpyFunction(list(xdot), inputs)
+        dynamics = NumpyFunction.cached(list(xdot), inputs)
         self._step, self._num_stages = _generate_step(dynamics, n_p, self._dt, method)
         self._num_parameters = n_p
         self._stage_inputs = None
