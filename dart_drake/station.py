@@ -314,11 +314,9 @@ class TiltServoReference(LeafSystem):
         u = np.asarray(self._u.Eval(context))
         if not np.all(np.isfinite(u)):
             u = x[:2]  # Hold the current reference on a non-finite command.
-        theta, rate = x[:2].copy(), x[2:].copy()
-        for axis, shaper in enumerate(self._shapers):
-            th, r, _ = shaper.step(x[:2], x[2:], u)
-            theta[axis], rate[axis] = th[axis], r[axis]
-        discrete_state.set_value(np.concatenate([theta, rate]))
+        (th0, r0), (th1, r1) = (shaper.step_axis(float(x[i]), float(x[2 + i]), float(u[i]))
+                                for i, shaper in enumerate(self._shapers))
+        discrete_state.set_value([th0, th1, r0, r1])
 
     def _desired(self, context, output):
         x = context.get_discrete_state_vector().value()

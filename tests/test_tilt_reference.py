@@ -44,3 +44,22 @@ def test_command_beyond_max_tilt_is_clipped():
 def test_bad_period():
     with pytest.raises(ValueError, match="dt"):
         TiltShaper(TiltShaperConfig(), 0.0)
+
+
+def test_step_axis_gives_steps_numbers_bit_for_bit():
+    config = TiltShaperConfig(wn=17.0, zeta=0.7, rate_limit=0.8, accel_limit=30.0,
+                              max_tilt=0.4)
+    shaper = TiltShaper(config, 0.002)
+    rng = np.random.default_rng(3)
+    clipped = {"u": 0, "accel": 0, "rate": 0}
+    for _ in range(2000):
+        # Ranges past each limit, so every clip is exercised.
+        theta, rate, u = rng.uniform(-0.5, 0.5, 2), rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2)
+        th, r, _ = shaper.step(theta, rate, u)
+        for i in range(2):
+            assert shaper.step_axis(theta[i], rate[i], u[i]) == (th[i], r[i])
+        clipped["u"] += int(np.any(np.abs(u) > 0.4))
+        clipped["rate"] += int(np.any(np.abs(r) == 0.8))
+        accel = config.wn**2 * (np.clip(u, -0.4, 0.4) - theta) - 2 * 0.7 * 17.0 * rate
+        clipped["accel"] += int(np.any(np.abs(accel) > 30.0))
+    assert min(clipped.values()) > 100, clipped

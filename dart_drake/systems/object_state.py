@@ -42,8 +42,9 @@ def object_state_in_tray(X_WT: RigidTransform, V_WT: SpatialVelocity,
     p_TO_W = X_WO.translation() - X_WT.translation()
     w_WT = V_WT.rotational()
     v_rel_W = V_WO.translational() - V_WT.translational() - cross3(w_WT, p_TO_W)
-    p_TO = R_WT.inverse() @ p_TO_W
-    v_TO = R_WT.inverse() @ v_rel_W
+    R_TW = R_WT.inverse()
+    p_TO = R_TW @ p_TO_W
+    v_TO = R_TW @ v_rel_W
     rpy = RollPitchYaw(R_WT)
     rpy_dot = rpy.CalcRpyDtFromAngularVelocityInParent(w_WT)
     return np.array([p_TO[0], p_TO[1], v_TO[0], v_TO[1], rpy.roll_angle(),
@@ -106,9 +107,9 @@ class ObjectStateEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         state = context.get_discrete_state_vector().value()
         k = int(state[-1])
-        samples = state[:-1].reshape(self._n, 8)
-        new = np.vstack([samples[1:], self._measure(context, k)[None, :]])
-        discrete_state.set_value(np.concatenate([new.ravel(), [k + 1.0]]))
+        # The buffer shifts by one sample: drop the oldest 8, append the new one.
+        discrete_state.set_value(
+            np.concatenate([state[8:-1], self._measure(context, k), [k + 1.0]]))
 
     def _output(self, context, output):
         # The oldest sample in the buffer is `delay_steps` samples old.

@@ -56,3 +56,14 @@ class TiltShaper:
         new_rate = np.clip(rate + self.dt * a, -c.rate_limit, c.rate_limit)
         a = (new_rate - rate) / self.dt
         return theta + self.dt * new_rate, new_rate, a
+
+    def step_axis(self, theta: float, rate: float, u: float) -> tuple[float, float]:
+        """`step` on one axis, in floats: (theta', rate'). The same operations in the same
+        order (the same numbers); the gimbal's servo reference runs it at 500 Hz, where a
+        numpy call on two entries costs more than the arithmetic."""
+        c = self.config
+        u = min(max(u, -c.max_tilt), c.max_tilt)
+        a = c.wn**2 * (u - theta) - 2.0 * c.zeta * c.wn * rate
+        a = min(max(a, -c.accel_limit), c.accel_limit)
+        new_rate = min(max(rate + self.dt * a, -c.rate_limit), c.rate_limit)
+        return theta + self.dt * new_rate, new_rate
