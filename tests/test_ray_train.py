@@ -43,6 +43,28 @@ def _comparable(info: dict) -> dict:
     return info
 
 
+#: The two sides run in different processes (Ray's workers with one OpenMP thread): one CI
+#: run saw an observation differ by 1.4e-14, which 5 runs under load did not reproduce. A
+#: wrong env, order, seed or reset differs by far more than this.
+RTOL, ATOL = 1e-9, 1e-12
+
+
+def _assert_close(got, expected, where: str = "") -> None:
+    """Equal structure and types, numbers to RTOL/ATOL (bools and ints exactly)."""
+    if isinstance(expected, dict):
+        assert isinstance(got, dict) and got.keys() == expected.keys(), where
+        for key in expected:
+            _assert_close(got[key], expected[key], f"{where}.{key}")
+    elif isinstance(expected, (list, tuple)):
+        assert type(got) is type(expected) and len(got) == len(expected), where
+        for i, (a, b) in enumerate(zip(got, expected)):
+            _assert_close(a, b, f"{where}[{i}]")
+    elif isinstance(expected, (bool, int, str, np.bool_)) or expected is None:
+        assert got == expected and type(got) is type(expected), where
+    else:
+        np.testing.assert_allclose(got, expected, rtol=RTOL, atol=ATOL, err_msg=where)
+
+
 @pytest.mark.slow  # 25-50 s of the default run; CI runs it with the slow tests
 def test_ray_vec_env_gives_the_subprocess_envs_rollouts():
     from stable_baselines3.common.monitor import Monitor
@@ -84,20 +106,27 @@ def test_ray_vec_env_gives_the_subprocess_envs_rollouts():
         finally:
             vec.close()
 
-    np.testing.assert_array_equal(got["reset"], expected["reset"])
-    assert got["reset_infos"] == expected["reset_infos"]
+    # The tolerance tells the envs apart: theirs differ by far more.
+    assert np.abs(expected["reset"][0] - expected["reset"][1]).max() > 1e3 * ATOL
+    assert min(np.abs(o[0] - o[1]).max() for o, *_ in expected["steps"]) > 1e3 * ATOL
+    np.testing.assert_allclose(got["reset"], expected["reset"], rtol=RTOL, atol=ATOL)
+    _assert_close(got["reset_infos"], expected["reset_infos"], "reset_infos")
     ends = 0
-    for (obs, rewards, dones, infos), (obs0, rewards0, dones0, infos0) in zip(
-            got["steps"], expected["steps"], strict=True):
-        np.testing.assert_array_equal(obs, obs0)
-        np.testing.assert_array_equal(rewards, rewards0)
+    for k, ((obs, rewards, dones, infos), (obs0, rewards0, dones0, infos0)) in enumerate(zip(
+            got["steps"], expected["steps"], strict=True)):
+        np.testing.assert_allclose(obs, obs0, rtol=RTOL, atol=ATOL, err_msg=f"step {k}")
+        np.testing.assert_allclose(rewards, rewards0, rtol=RTOL, atol=ATOL,
+                                   err_msg=f"step {k}")
         np.testing.assert_array_equal(dones, dones0)
+        assert obs.dtype == obs0.dtype and obs.shape == obs0.shape
         assert rewards.dtype == rewards0.dtype and dones.dtype == dones0.dtype == bool
         for info, info0 in zip(infos, infos0, strict=True):
             terminal = info.pop("terminal_observation", None)
             terminal0 = info0.pop("terminal_observation", None)
-            np.testing.assert_array_equal(terminal, terminal0)
-            assert _comparable(info) == _comparable(info0)
+            assert (terminal is None) == (terminal0 is None)
+            if terminal is not None:
+                np.testing.assert_allclose(terminal, terminal0, rtol=RTOL, atol=ATOL)
+            _assert_close(_comparable(info), _comparable(info0), f"step {k} info")
             ends += terminal is not None
     assert ends == 2 * 2  # Each env's episodes ended after steps 6 and 12 (time limit).
     assert got["steps"][5][3][0]["TimeLimit.truncated"] is True
