@@ -56,9 +56,14 @@ def _method_rows(table_md: Path) -> list[str]:
             if line.startswith(("| PMPC", "| RMPC", "| LMPC"))]
 
 
+#: `run:key` = value quotes a figure of these files; other runs name
+#: docs/mpc/bench_mpc_dual_arm_<run>.json.
+BENCH_FILES = {"train": "docs/lmpc/bench_train.json"}
+
+
 def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     """(run, key, value) of each `key` = value (run "") and `run:key` = value quoted: the
-    latter is a figure of docs/mpc/bench_mpc_dual_arm_<run>.json."""
+    latter is a figure of `BENCH_FILES`[run] or docs/mpc/bench_mpc_dual_arm_<run>.json."""
     return re.findall(r"`(?:(\w+):)?(\w+)` =\s+([-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?)", doc)
 
 
@@ -74,7 +79,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("README.md", ["docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 0),
     ("docs/results/README.md", ["docs/results/sweep"], 0),
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
-                      "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 0),
+                      "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/lmpc/heldout_6978"], 0),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
@@ -91,7 +96,8 @@ def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     quoted = _quoted_bench_figures(doc)
     assert len(quoted) >= min_quoted
     for run, key, text in quoted:
-        name = f"bench_mpc_dual_arm_{run}.json" if run else "bench_mpc_dual_arm.json"
-        value = json.loads((ROOT / "docs" / "mpc" / name).read_text())[key]
+        name = (BENCH_FILES.get(run) or f"docs/mpc/bench_mpc_dual_arm_{run}.json" if run
+                else "docs/mpc/bench_mpc_dual_arm.json")
+        value = json.loads((ROOT / name).read_text())[key]
         mantissa = text.lstrip("-+").split("e")[0].replace(".", "").lstrip("0")
         assert float(f"{value:.{max(len(mantissa), 1)}g}") == pytest.approx(float(text)), key
