@@ -134,13 +134,14 @@ class FrictionRlsConfig:
 
 
 def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: float,
-                     min_speed: float) -> list[tuple[float, float]]:
+                     min_speed: float, config=None) -> list[tuple[float, float]]:
     """The sliding samples (phi, target) of one period, each with target = phi mu for the
     model's friction law in the sliding regime (see the module docstring); [] when the
-    object did not slide for the whole period along an axis that has friction."""
+    object did not slide for the whole period along an axis that has friction. ``config``:
+    the model's config if the caller holds a copy (``model.config`` copies it)."""
     if model.shape == "sphere":
         return []
-    c = model.config
+    c = config if config is not None else model.config
     params = model.nominal_parameters()
     ratio = params[model.parameter_index("stiction_ratio")]
     v_s = params[model.parameter_index("stribeck_velocity")]
@@ -181,10 +182,13 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     return [(n * stribeck(s), float(friction @ v_mid) / s)]
 
 
-def hold_drive(model: PhysicsObjectTrayModel, X, u_used) -> tuple[float, float, float]:
+def hold_drive(model: PhysicsObjectTrayModel, X, u_used,
+               config=None) -> tuple[float, float, float]:
     """(g_t on the sliding axes, n) at X, per unit mass: the drive a held object's friction
-    balances (x only for the cylinder; g_t_y is then 0) and the normal force."""
-    g_eff, _, _ = effective_gravity(model, model.config, X, u_used)
+    balances (x only for the cylinder; g_t_y is then 0) and the normal force. ``config`` as
+    in `friction_samples`."""
+    g_eff, _, _ = effective_gravity(
+        model, config if config is not None else model.config, X, u_used)
     gy = 0.0 if model.shape == "cylinder" else float(g_eff[1])
     return float(g_eff[0]), gy, float(-g_eff[2])
 
@@ -246,6 +250,7 @@ class FrictionRlsEstimator(LeafSystem):
         self._config.validate()
         c = self._config
         self._model = model
+        self._model_config = model.config  # a copy, read at 500 Hz
         self._nominal = np.array(model.nominal_parameters(), dtype=float)
         self._mu_index = model.parameter_index("mu")
         mu0 = float(np.clip(self._nominal[self._mu_index], c.mu_min, c.mu_max))
@@ -319,7 +324,7 @@ class FrictionRlsEstimator(LeafSystem):
             u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
         e = np.array(context.get_discrete_state(self._estimate_index).get_value())
         for phi, target in friction_samples(self._model, X_prev, X, u_used, c.period,
-                                            c.min_speed):
+                                            c.min_speed, self._model_config):
             if not (math.isfinite(phi) and math.isfinite(target)):
                 continue
             innovation = target - phi * e[_MU]
@@ -335,7 +340,7 @@ class FrictionRlsEstimator(LeafSystem):
         cylinder = self._model.shape == "cylinder"
         speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
         if self._model.shape != "sphere" and speed < c.hold_speed:
-            gx, gy, n = hold_drive(self._model, X_prev, u_used)
+            gx, gy, n = hold_drive(self._model, X_prev, u_used, self._model_config)
             if e[_HELD] == 0.0:
                 e[_VX], e[_VY] = X_prev[2], (0.0 if cylinder else X_prev[3])
             e[_HELD] += c.period
