@@ -132,13 +132,14 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     builder.Connect(goal.get_output_port(0), mpc.GetInputPort("goal"))
     builder.Connect(mpc.GetOutputPort("tilt_command"), station.GetInputPort("tilt_command"))
 
+    identifier = None  # a FrictionRlsEstimator, if the method has one: its estimate is logged
     if method in ("pmpc", "pmpc_nominal"):
         source = builder.AddNamedSystem(
             "nominal_parameters", ConstantVectorSource(model.nominal_parameters()))
         builder.Connect(source.get_output_port(0), mpc.GetInputPort("parameters"))
     elif method == "rmpc":
         if scenario.friction_rls.enabled:
-            source = builder.AddNamedSystem("rls", FrictionRlsEstimator(
+            source = identifier = builder.AddNamedSystem("rls", FrictionRlsEstimator(
                 model, friction_rls_config(scenario)))
         else:
             source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config(scenario)))
@@ -190,6 +191,9 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         "parameters": LogVectorOutput(source.get_output_port(0), builder, dt),
         "goal": LogVectorOutput(goal.get_output_port(0), builder, dt),
     }
+    if identifier is not None:
+        loggers["identifier"] = LogVectorOutput(identifier.GetOutputPort("diagnostics"),
+                                                builder, dt)
     if len(sensors) > 1:
         loggers["true_object_state"] = LogVectorOutput(
             sensors[1].GetOutputPort("object_state"), builder, dt)

@@ -32,6 +32,7 @@ from dart_drake.scenario import (
 )
 from dart_drake.systems import impedance_qp as qp
 from dart_drake.systems import mpc
+from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES as IDENTIFIER_NAMES
 
 # The EpisodeLog columns that hold wall-clock figures (solve times, ms): the only entries
 # two runs of the same scenario and seed may differ in (see `run_episode`).
@@ -63,6 +64,10 @@ class EpisodeLog:
         qp_status: dual_arm: the impedance QP's status port (n, 4); gimbal: (n, 0).
         weld_gap: dual_arm: the right grasp weld's [distance m, angle rad] (n, 2);
             gimbal: (n, 0).
+        identifier: the friction identifier's diagnostics (n, 7: `FrictionRlsEstimator`'s
+            ``DIAGNOSTIC_NAMES``) when the method has one (RMPC with ``friction_rls``, LMPC
+            with ``ppo_adapter.identifier``), else (n, 0): what it estimates, beside what
+            the plan uses (``parameters``).
 
     Logs saved before the last four fields existed load with them empty.
     """
@@ -85,6 +90,7 @@ class EpisodeLog:
     true_object_state: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
     qp_status: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
     weld_gap: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
+    identifier: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def p_TO(self) -> np.ndarray:
@@ -159,7 +165,7 @@ class EpisodeLog:
     # The signals `thinned` keeps: what the sweep report's figures and the metrics read, and
     # the model parameters (what the model card reads of an adapter: RMPC's and LMPC's mu).
     THIN_SIGNALS = ("object_state", "u", "tilt", "goals", "true_object_state", "weld_gap",
-                    "parameters")
+                    "parameters", "identifier")
 
     def thinned(self, rate_hz: float) -> "EpisodeLog":
         """A compact copy for archiving: samples at `rate_hz` (every k-th sample, k =
@@ -199,7 +205,7 @@ class EpisodeLog:
         arrays = {k: getattr(self, k) for k in ("t", "object_state", "goal", "u", "tilt",
                                                 "tau", "mpc_status", "parameters", "goals",
                                                 "true_object_state", "qp_status",
-                                                "weld_gap")}
+                                                "weld_gap", "identifier")}
         meta = {k: getattr(self, k) for k in ("status", "reason", "method", "station",
                                               "wall_time_s", "scenario_yaml")}
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -322,7 +328,8 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
         station=scenario.station, wall_time_s=wall, scenario_yaml=DumpScenario(scenario),
         goals=goals, true_object_state=take("true_object_state", 0),
         qp_status=take("qp_status", 4) if dual else np.zeros((n, 0)),
-        weld_gap=take("weld_gap", 2) if dual else np.zeros((n, 0)))
+        weld_gap=take("weld_gap", 2) if dual else np.zeros((n, 0)),
+        identifier=take("identifier", 0))
 
 
 def model_record(scenario: Scenario, method: str) -> dict:
@@ -342,7 +349,8 @@ def episode_summary(log: EpisodeLog) -> dict:
     ``goal_segments`` lists each goal's metrics. ``steady_command_rate_rms`` (rad/s) is the
     tilt command's chatter over the same window as e_ss (`metrics.command_rate_rms`). The
     fault counts are `EpisodeLog.fault_counts`; `model_record` says what the MPC's model
-    was given; dual_arm adds ``weld_gap_max_m``.
+    was given; dual_arm adds ``weld_gap_max_m``; a method with a friction identifier adds
+    its final ``identifier_mu_estimate``, ``identifier_mu_std`` and ``identifier_mu_planned``.
     """
     summary = {"status": log.status, "reason": log.reason, "method": log.method,
                "station": log.station, "sim_time_s": log.sim_time_s,
@@ -374,6 +382,10 @@ def episode_summary(log: EpisodeLog) -> dict:
             pass  # A log of an older version (renamed settings): its model is not known.
     if log.weld_gap.size:
         summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
+    if log.identifier.size:
+        final = dict(zip(IDENTIFIER_NAMES, log.identifier[-1].tolist(), strict=True))
+        summary.update({f"identifier_{k}": final[k]
+                        for k in ("mu_estimate", "mu_std", "mu_planned")})
     return json_safe(summary)
 
 

@@ -17,7 +17,7 @@ def _log(n: int, dt: float = 0.002) -> EpisodeLog:
         reason="left the tray", method="rmpc", station="dual_arm", wall_time_s=3.5,
         scenario_yaml="seed: 4\n", goals=np.tile([0.1, -0.05], (n, 1)),
         true_object_state=np.zeros((n, 0)), qp_status=np.ones((n, 4)),
-        weld_gap=ramp * [1e-6, 2e-6])
+        weld_gap=ramp * [1e-6, 2e-6], identifier=ramp * np.arange(7))
 
 
 def test_thinned_keeps_every_kth_sample_and_the_last_of_the_report_signals():
@@ -62,7 +62,7 @@ def test_reproducible_arrays_zero_only_the_solve_times_and_copy():
     arrays = log.reproducible_arrays()
     assert set(arrays) == {"t", "object_state", "goal", "u", "tilt", "tau", "mpc_status",
                            "parameters", "goals", "true_object_state", "qp_status",
-                           "weld_gap"}
+                           "weld_gap", "identifier"}
     np.testing.assert_array_equal(arrays["mpc_status"][:, 1], 0.0)
     np.testing.assert_array_equal(arrays["qp_status"][:, 1], 0.0)
     np.testing.assert_array_equal(np.delete(arrays["mpc_status"], 1, axis=1), 1.0)
@@ -85,3 +85,35 @@ def test_fault_counts_read_the_qp_status_by_field_and_code():
     log.qp_status = status
     counts = log.fault_counts()
     assert (counts["qp_failures"], counts["qp_rejected_commands"]) == (1, 1)
+
+
+def test_the_identifier_is_logged_beside_the_parameters_it_plans_with():
+    """RMPC's friction identifier (and LMPC's, which its policy observes) is logged; the
+    summary gives its final estimate; PMPC has none."""
+    import dataclasses as dc
+
+    from dart_drake.episode import episode_summary, run_episode
+    from dart_drake.scenario import LoadScenario, ScenarioOverlay
+    from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES
+
+    scenario = LoadScenario("default", scenario_text=[ScenarioOverlay(
+        {"station": "gimbal", "duration": 0.6, "model": {"protocol": "paper"},
+         "object": {"shape": "cube", "mass": 1.0, "friction": 0.05}, "goal": [0.08, 0.06]})])
+    assert scenario.friction_rls.enabled and scenario.ppo_adapter.identifier
+    for method in ("rmpc", "lmpc"):
+        log = run_episode(dc.replace(scenario), method)
+        assert log.identifier.shape == (len(log.t), len(DIAGNOSTIC_NAMES)), method
+        summary = episode_summary(log)
+        final = dict(zip(DIAGNOSTIC_NAMES, log.identifier[-1]))
+        assert summary["identifier_mu_estimate"] == final["mu_estimate"]
+        assert summary["identifier_mu_planned"] == final["mu_planned"]
+        assert summary["identifier_mu_std"] == final["mu_std"] > 0
+        # The object slid towards its goal: the estimate has moved off the nominal 0.1.
+        assert final["num_updates"] > 0 and final["mu_estimate"] < 0.09, method
+        if method == "rmpc":  # RMPC plans with exactly the identifier's planned mu
+            np.testing.assert_array_equal(log.parameters[:, 0], log.identifier[:, 3])
+        thin = log.thinned(10.0)
+        assert thin.identifier.shape == (len(thin.t), len(DIAGNOSTIC_NAMES))
+    log = run_episode(dc.replace(scenario), "pmpc")
+    assert log.identifier.shape == (len(log.t), 0)
+    assert "identifier_mu_estimate" not in episode_summary(log)
