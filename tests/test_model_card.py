@@ -175,6 +175,16 @@ def test_heldout_evaluation_reads_the_final_friction_of_the_adaptive_methods(tmp
     assert "LMPC's ends within 25% of the true friction in 1 of 1 episodes" in text
     assert "| cube 1 kg mu 0.15 | LMPC | 0.150 | 0% |" in text
     assert "| RMPC | 0.100" not in text  # RMPC's identification is docs/rmpc.md's
+    assert "identifier's estimate" not in text  # not logged in these episodes
+    # Logged: the identifier's final estimate, beside the mu the plan used.
+    rows = [dict(rows[0], identifier_mu_estimate=0.2), dict(rows[0], goal_index=1,
+                                                           identifier_mu_estimate=0.16)]
+    np.savez(tmp_path / "lmpc-cube-0.15-g1.npz", parameters=psi)
+    text = render_heldout({"config": {}}, heldout_evaluation(rows, tmp_path), command="c",
+                          eval_command="e", seed=7)
+    assert ("On cubes the estimate ends within 25% of the true friction in 1 of 2 episodes"
+            in text)
+    assert "| cube 1 kg mu 0.15 | 0.200, 0.160 | 33% |" in text
 
 
 def test_the_shipped_card_is_its_evaluation_file_rendered():

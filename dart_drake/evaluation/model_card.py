@@ -309,9 +309,11 @@ def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lm
             continue
         key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
         ess, t5 = _figures(s)
-        cells.setdefault(key, {}).setdefault(s["method"], {})[int(s.get("goal_index", 0))] = {
-            "ess_mm": ess, "t5_s": t5, "friction_final": _final_friction(s, episodes_dir),
-            "true_friction": float(s["friction"]), "object": s["object"]}
+        goal = {"ess_mm": ess, "t5_s": t5, "friction_final": _final_friction(s, episodes_dir),
+                "true_friction": float(s["friction"]), "object": s["object"]}
+        if s.get("identifier_mu_estimate") is not None:  # (logged since 9809302)
+            goal["identifier_estimate"] = float(s["identifier_mu_estimate"])
+        cells.setdefault(key, {}).setdefault(s["method"], {})[int(s.get("goal_index", 0))] = goal
     table = {}
     for key, per in cells.items():
         row = {"methods": per, "versus": {}}
@@ -501,8 +503,8 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             lines.append(f"| {key} | {_interval_text(v['ess_mm'], 'mm', 2)} | "
                          f"{_interval_text(v['t5_s'], 's', 2)} |")
         lines.append("")
-    rows, within = [], 0
-    cubes = 0
+    rows, estimate_rows = [], []
+    within = cubes = estimated = estimate_within = 0
     for key, c in configs.items():
         for method in (ref,):  # (RMPC's identification: docs/rmpc.md)
             goals = c["methods"].get(method, {})
@@ -516,11 +518,30 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             if method == ref and key.startswith("cube"):
                 cubes += len(finals)
                 within += sum(abs(f / true - 1.0) <= IDENTIFICATION_TOLERANCE for f in finals)
+            # Sweeps since the identifier was logged: its estimate beside the plan's mu.
+            estimates = [g.get("identifier_estimate") for g in goals.values()
+                         if g.get("identifier_estimate") is not None]
+            if estimates:
+                estimate_rows.append(
+                    f"| {key} | " + ", ".join(f"{f:.3f}" for f in estimates)
+                    + f" | {max(abs(f / true - 1.0) for f in estimates):.0%} |")
+                if key.startswith("cube"):
+                    estimated += len(estimates)
+                    estimate_within += sum(abs(f / true - 1.0) <= IDENTIFICATION_TOLERANCE
+                                           for f in estimates)
     lines += [f"### The friction {ref.upper()} plans with at the end", "",
               f"On cubes, {ref.upper()}'s ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
               f"friction in {within} of {cubes} episodes.", "",
               "| Configuration | Method | Final mu per goal | Largest relative error |",
               "|---|---|---|---|", *rows]
+    if estimate_rows:
+        lines += ["", "### The friction identifier's estimate at the end", "",
+                  f"The identifier {ref.upper()}'s policy observes plans caution x its "
+                  f"standard deviation below its estimate (`friction_rls.caution`). On cubes "
+                  f"the estimate ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
+                  f"friction in {estimate_within} of {estimated} episodes.", "",
+                  "| Configuration | Final estimate per goal | Largest relative error |",
+                  "|---|---|---|", *estimate_rows]
     return "\n".join(lines) + "\n"
 
 
