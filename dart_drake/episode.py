@@ -69,7 +69,7 @@ class EpisodeLog:
             with ``ppo_adapter.identifier``), else (n, 0): what it estimates, beside what
             the plan uses (``parameters``).
 
-    Logs saved before the last four fields existed load with them empty.
+    Logs saved before the last five fields existed load with them empty.
     """
 
     t: np.ndarray

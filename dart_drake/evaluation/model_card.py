@@ -536,8 +536,9 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
               "|---|---|---|---|", *rows]
     if estimate_rows:
         lines += ["", "### The friction identifier's estimate at the end", "",
-                  f"The identifier {ref.upper()}'s policy observes plans caution x its "
-                  f"standard deviation below its estimate (`friction_rls.caution`). On cubes "
+                  f"The friction identifier that {ref.upper()}'s policy observes reports a "
+                  f"planned mu `friction_rls.caution` standard deviations below its "
+                  f"estimate, which is what the policy was cloned to follow. On cubes "
                   f"the estimate ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
                   f"friction in {estimate_within} of {estimated} episodes.", "",
                   "| Configuration | Final estimate per goal | Largest relative error |",
