@@ -24,7 +24,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/precision_qru02", "docs/rmpc/before", "docs/rmpc/friction",
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
-            "docs/lmpc/heldout_9091"} <= names
+            "docs/lmpc/heldout_9091", "docs/results/table2"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
