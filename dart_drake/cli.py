@@ -384,7 +384,9 @@ def cmd_bench_mpc(args) -> int:
 def cmd_bench_sweep(args) -> int:
     from dart_drake.evaluation.sweep import bench_sweep
     check_writable(args.json, "--json file")
-    result = bench_sweep(_load(args), seconds=args.seconds, episodes=args.episodes)
+    result = bench_sweep(_load(args), seconds=args.seconds, episodes=args.episodes,
+                         worker_counts=_list_arg("--workers", args.workers, int),
+                         backend=args.backend)
     _print_figures(result)
     _write_json(args.json, result)
     return 0
@@ -575,13 +577,19 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=cmd_bench_mpc)
 
     p = which.add_parser("sweep", formatter_class=_Formatter,
-                         help="sweep episodes per minute with 1 and 2 workers and the "
-                              "projected wall time of the full sweep")
+                         help="sweep episodes per minute per worker count, the scaling "
+                              "efficiency and the projected wall time of the full sweep")
     _add_scenario_args(p)
     p.add_argument("--seconds", type=float, default=5.0, metavar="S",
                    help="simulated seconds per episode (default: 5)")
     p.add_argument("--episodes", type=int, default=4, metavar="N",
                    help="episodes per worker count (default: 4)")
+    p.add_argument("--workers", default="1,2", metavar="N,N",
+                   help="worker counts to time, increasing (default: 1,2)")
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local: worker processes; ray: Ray tasks on one local Ray "
+                        "(`pip install -e '.[ray]'`), started before the timing "
+                        "(default: local)")
     _json_arg(p)
     p.set_defaults(func=cmd_bench_sweep)
 

@@ -55,7 +55,8 @@ def ray_session(address: str, num_cpus: int):
 
     Args:
         address: The cluster to join (``HOST:PORT``, ``ray://HOST:PORT``, ``auto``); ""
-            starts a local Ray with `num_cpus` CPUs and no dashboard.
+            starts a local Ray with `num_cpus` CPUs, no dashboard and its workers at the
+            driver's priority (nice 0, not Ray's 15).
         num_cpus: The local Ray's CPUs (ignored when joining).
 
     A Ray this process had already initialised is used as it is and left running;
@@ -73,7 +74,11 @@ def ray_session(address: str, num_cpus: int):
             if address:
                 ray.init(address=address, log_to_driver=False)
             else:
-                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+                # Ray nices its workers to 15; on a machine doing anything else they
+                # then starve (a 0.3 s gimbal episode built in 99 s beside a running
+                # sweep), where the local backend's processes take their share.
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
+                         _system_config={"worker_niceness": 0})
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise ConfigError(f"cannot start or join Ray (--ray-address {address!r}): "
                               f"{e}") from e

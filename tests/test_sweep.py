@@ -421,3 +421,86 @@ def test_git_state_is_the_commit_of_the_checkout_the_package_runs_from(tmp_path)
     copy.mkdir()
     shutil.copyfile(root / "dart_drake" / "__init__.py", copy / "__init__.py")
     assert git_state(copy) == {"git_commit": "unknown", "git_dirty": None}
+
+
+# ------------------------------------------------------------------------------ bench
+def _bench_relations(result: dict, counts) -> None:
+    """What `bench sweep`'s figures must satisfy among themselves."""
+    from dart_drake.evaluation.sweep import FULL_SWEEP_EPISODES
+    first = counts[0]
+    label = {n: f"{n}_worker{'s' if n > 1 else ''}" for n in counts}
+    rates = {n: result[f"episodes_per_min_{label[n]}"] for n in counts}
+    assert all(math.isfinite(r) and r > 0 for r in rates.values())
+    assert result["projected_episode_wall_s"] > 0
+    serial_h = FULL_SWEEP_EPISODES * result["projected_episode_wall_s"] / 3600.0
+    for n in counts:
+        speedup = rates[n] / rates[first]
+        assert result[f"projected_full_sweep_h_{label[n]}"] == pytest.approx(
+            serial_h / speedup, rel=1e-12)
+        if n != first:
+            assert result[f"scaling_efficiency_{label[n]}"] == pytest.approx(
+                speedup * first / n, rel=1e-12)
+    assert f"scaling_efficiency_{label[first]}" not in result
+
+
+def test_bench_sweep_times_each_worker_count_and_projects_the_full_sweep(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "sweep", "--station", "gimbal", "--seconds", "0.3", "--episodes",
+                 "2", "--workers", "1,2", "--json", str(out)]) == 0
+    result = read_json(out)
+    assert result["backend"] == "local" and result["worker_counts"] == "1,2"
+    assert result["statuses_1_worker"] == "ok:2" and result["station"] == "gimbal"
+    _bench_relations(result, (1, 2))
+    assert "scaling_efficiency_2_workers" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--workers", "2,1"], "--workers must be increasing whole numbers >= 1, got 2,1"),
+    (["--workers", "0"], "--workers must be increasing whole numbers >= 1, got 0"),
+    (["--workers", "1,1"], "--workers must be increasing whole numbers >= 1, got 1,1"),
+    (["--workers", "1,two"], "--workers: 'two' is not a number"),
+    (["--seconds", "0"], "bench sweep needs --seconds > 0"),
+])
+def test_bench_sweep_bad_input_is_one_line_and_exit_2(argv, needle, capsys):
+    assert main(["bench", "sweep", "--station", "gimbal", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+
+
+def _max_overlap(intervals) -> int:
+    events = sorted([(s, 1) for _, s, _ in intervals] + [(e, -1) for _, _, e in intervals],
+                    key=lambda x: (x[0], x[1]))
+    running = peak = 0
+    for _, step in events:
+        running += step
+        peak = max(peak, running)
+    return peak
+
+
+@pytest.mark.slow  # a local Ray starts in 5-15 s
+def test_ray_backend_runs_at_most_workers_tasks_on_a_larger_local_ray_and_bench_scales():
+    pytest.importorskip("ray", reason="the Ray backend needs `pip install 'ray==2.61.*'`")
+    from dart_drake.evaluation.sweep import _run_ray, bench_sweep
+    from dart_drake.ray_cluster import ray_session
+    from dart_drake.scenario import LoadScenario, ScenarioOverlay
+
+    def sleep_and_time(task):  # Nested: Ray's workers get it by value, not by module.
+        start = time.monotonic()  # One host: one monotonic clock.
+        time.sleep(0.4)
+        return task, start, time.monotonic()
+
+    with ray_session("", 2) as ray:
+        # The local Ray's workers run at the driver's priority, not Ray's nice 15.
+        assert ray.get(ray.remote(lambda: os.nice(0)).remote()) == os.nice(0)
+        for workers, expected in ((1, 1), (2, 2)):
+            results = []
+            _run_ray(list(range(4)), workers, "", sleep_and_time, results.append)
+            assert sorted(r[0] for r in results) == [0, 1, 2, 3]
+            assert _max_overlap(results) == expected, workers
+        # The bench on the caller's Ray: it is reused, not restarted.
+        scenario = LoadScenario("default", scenario_text=[ScenarioOverlay(
+            {"station": "gimbal"})])
+        result = bench_sweep(scenario, seconds=0.3, episodes=2, backend="ray")
+    assert result["backend"] == "ray" and result["statuses_1_worker"] == "ok:2"
+    assert result["ray_start_s"] < 1.0  # already up
+    _bench_relations(result, (1, 2))

@@ -572,10 +572,13 @@ def _drain(pool, queue, workers: int, episode_fn, on_result) -> None:
 
 
 def _run_ray(tasks, workers: int, address: str, episode_fn, on_result) -> None:
-    """Runs `tasks` as Ray tasks (one CPU each) on a local Ray or the cluster at `address`."""
+    """Runs `tasks` as Ray tasks (one CPU each): at most `workers` at a time on a local Ray,
+    one per CPU of the cluster at `address`."""
     with ray_session(address, workers) as ray:
         remote = ray.remote(num_cpus=1, max_retries=0)(episode_fn)
         capacity = max(1, int(ray.cluster_resources().get("CPU", workers)))
+        if not address:  # A local Ray (maybe the caller's, larger): at most `workers`.
+            capacity = min(capacity, workers)
         queue, in_flight = deque(tasks), {}
         while queue or in_flight:
             while queue and len(in_flight) < capacity:
@@ -689,24 +692,37 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
 
 # ------------------------------------------------------------------------------ bench
 def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
-                worker_counts=(1, 2)) -> dict:
-    """Episodes per minute of short sweep episodes on ``scenario.station`` with 1 and 2
-    workers, and the projected wall time of the paper's full sweep (`FULL_SWEEP_EPISODES`
-    episodes of `FULL_SWEEP_SECONDS`) on that station.
+                worker_counts=(1, 2), backend: str = "local") -> dict:
+    """Episodes per minute of short sweep episodes on ``scenario.station`` per worker
+    count, how far they scale, and the projected wall time of the paper's full sweep
+    (`FULL_SWEEP_EPISODES` episodes of `FULL_SWEEP_SECONDS`) on that station.
 
     The same `episodes` episodes (goal-major: methods and shapes interleaved; pmpc and rmpc,
     and lmpc when the policy the scenario names exists) run once per worker count, each in a
-    fresh directory, timed from the pool's start (worker start-up included). The projection
-    takes each episode of the 1-worker run as its build time + its simulation wall time
-    scaled by `FULL_SWEEP_SECONDS` / `seconds` (unscaled for an episode that ended early: it
-    would end as early in a full run), averaged, times `FULL_SWEEP_EPISODES`, divided by the
+    fresh directory, timed from the pool's start (worker start-up included). With
+    ``backend="ray"`` they run as Ray tasks on one local Ray of ``max(worker_counts)`` CPUs,
+    started once before the timing (its start-up is reported apart, ``ray_start_s``), at
+    most that many tasks in flight. ``scaling_efficiency_N_workers`` is the speed-up over the
+    first count divided by the ratio of the counts: 1 is linear scaling. The projection
+    takes each episode of the first run as its build time + its simulation wall time scaled
+    by `FULL_SWEEP_SECONDS` / `seconds` (unscaled for an episode that ended early: it would
+    end as early in a full run), averaged, times `FULL_SWEEP_EPISODES`, divided by the
     measured speed-up of each worker count over the first.
     """
+    import contextlib
+
     from dart_drake.controllers import policy_file
     from dart_drake.scenario import DumpScenario
+    worker_counts = tuple(worker_counts)
     if seconds <= 0 or episodes < 1:
         raise ConfigError(f"bench sweep needs --seconds > 0 and --episodes >= 1, got "
                           f"{seconds!r}, {episodes!r}")
+    if (not worker_counts or any(int(n) != n or n < 1 for n in worker_counts)
+            or list(worker_counts) != sorted(set(worker_counts))):
+        raise ConfigError(f"--workers must be increasing whole numbers >= 1, got "
+                          f"{','.join(str(n) for n in worker_counts) or 'none'}")
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend must be one of {BACKENDS}, got {backend!r}")
     methods = ["pmpc", "rmpc"]
     try:
         policy_file(scenario)
@@ -714,22 +730,30 @@ def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
     except ConfigError:  # No such policy: LMPC is left out of the timing.
         pass
     result = {"station": scenario.station, "episode_seconds": seconds,
-              "episodes": episodes, "methods": ",".join(methods)}
-    costs, rates = [], {}
-    with tempfile.TemporaryDirectory(prefix="dart_drake_bench_sweep_") as tmp:
+              "episodes": episodes, "methods": ",".join(methods), "backend": backend,
+              "worker_counts": ",".join(str(n) for n in worker_counts)}
+    costs, rates, statuses = [], {}, {}
+    first = worker_counts[0]
+    with contextlib.ExitStack() as stack:
+        if backend == "ray":
+            check_ray_installed()
+            started = time.perf_counter()
+            stack.enter_context(ray_session("", max(worker_counts)))
+            result["ray_start_s"] = time.perf_counter() - started
+        tmp = stack.enter_context(tempfile.TemporaryDirectory(
+            prefix="dart_drake_bench_sweep_"))
         scenario_file = Path(tmp) / "base.yaml"
         scenario_file.write_text(DumpScenario(scenario))
         for workers in worker_counts:
             config = SweepConfig(methods=methods, masses=[1.0], frictions=[0.1],
                                  goals=episodes, duration=seconds, station=scenario.station,
                                  workers=workers, out=str(Path(tmp) / f"w{workers}"),
-                                 scenario=str(scenario_file), max_episodes=episodes)
+                                 scenario=str(scenario_file), max_episodes=episodes,
+                                 backend=backend)
             run = run_sweep(config, report=False, progress=False)
             rates[workers] = 60.0 * len(run.ran) / run.wall_time_s
-            result[f"episodes_per_min_{workers}_worker{'s' if workers > 1 else ''}"] = (
-                rates[workers])
-            if workers == worker_counts[0]:
-                statuses = {}
+            result[f"episodes_per_min_{_workers_label(workers)}"] = rates[workers]
+            if workers == first:
                 for name in run.ran:
                     s = read_json(run.out / "episodes" / f"{name}.json") or {}
                     statuses[s.get("status", "?")] = statuses.get(s.get("status", "?"), 0) + 1
@@ -740,15 +764,21 @@ def bench_sweep(scenario, seconds: float = 5.0, episodes: int = 4,
                     scale = (FULL_SWEEP_SECONDS / seconds if s["status"] == "ok"
                              else 1.0)
                     costs.append(s["build_time_s"] + s["wall_time_s"] * scale)
-    result["statuses_1_worker"] = ",".join(f"{k}:{n}" for k, n in sorted(statuses.items()))
+    result[f"statuses_{_workers_label(first)}"] = ",".join(
+        f"{k}:{n}" for k, n in sorted(statuses.items()))
     mean_cost = float(np.mean(costs)) if costs else math.nan
     result["projected_episode_wall_s"] = mean_cost
     serial_h = FULL_SWEEP_EPISODES * mean_cost / 3600.0
-    first = worker_counts[0]
     for workers in worker_counts:
         speedup = rates[workers] / rates[first]
-        label = f"{workers}_worker{'s' if workers > 1 else ''}"
+        label = _workers_label(workers)
+        if workers != first:
+            result[f"scaling_efficiency_{label}"] = speedup / (workers / first)
         result[f"projected_full_sweep_h_{label}"] = serial_h / speedup
     result["full_sweep"] = (f"{FULL_SWEEP_EPISODES} episodes x {FULL_SWEEP_SECONDS:g} s on "
                             f"{scenario.station}")
     return result
+
+
+def _workers_label(workers: int) -> str:
+    return f"{workers}_worker{'s' if workers > 1 else ''}"
