@@ -317,3 +317,50 @@ def test_time_section_splits_each_methods_wall_time():
     assert "| PMPC | 2 | 0.01 | 20.0 | 10 % | 30 % | 55 % | 5 % |" in lines
     assert "| RMPC | 1 | 0.01 | 20.0 | 5 % | n/a | n/a | 5 % |" in lines
     assert not any("The sweep ran" in line for line in time_section(rows))
+
+
+def _cell(**metrics):
+    from dart_drake.evaluation.report import CellStats
+    # metric -> (mean, low, high): std 0, n 4.
+    return CellStats(finished=4, ok=4, successes=4, metrics={
+        name: (mean, 0.0, 4, low, high) for name, (mean, low, high) in metrics.items()})
+
+
+def test_ranking_counts_the_lowest_method_ours_and_the_papers_per_configuration():
+    from dart_drake.evaluation.report import ranking_section, ranking_summary
+    st = "settling_time_s"
+    cells = {
+        # Ours: PMPC lowest, its interval below both others'. Paper: LMPC < PMPC < RMPC.
+        ("cube", 1.0, 0.05): {"pmpc": _cell(**{st: (1.0, 0.9, 1.1)}),
+                              "rmpc": _cell(**{st: (2.0, 1.8, 2.2)}),
+                              "lmpc": _cell(**{st: (1.5, 1.2, 1.8)})},
+        # Ours: LMPC < PMPC < RMPC, the paper's order; LMPC's interval overlaps PMPC's.
+        ("cube", 1.0, 0.1): {"pmpc": _cell(**{st: (1.2, 1.0, 1.4)}),
+                             "rmpc": _cell(**{st: (3.0, 2.0, 4.0)}),
+                             "lmpc": _cell(**{st: (1.0, 0.5, 1.5)})},
+        # Identical episodes: a tie, in no order.
+        ("sphere", 1.0, 0.2): {m: _cell(**{st: (5.0, 4.0, 6.0)})
+                               for m in ("pmpc", "rmpc", "lmpc")},
+        # RMPC has no value: not compared.
+        ("cylinder", 1.0, 0.1): {"pmpc": _cell(**{st: (1.0, 0.9, 1.1)}),
+                                 "rmpc": _cell(),
+                                 "lmpc": _cell(**{st: (2.0, 1.9, 2.1)})},
+    }
+    keys = list(cells)
+    summary = ranking_summary(cells, keys)
+    assert set(summary) == {"settling_time_s", "steady_state_error_m", "control_effort"}
+    row = summary["settling_time_s"]
+    assert row["methods"] == ["pmpc", "rmpc", "lmpc"] and row["configurations"] == 3
+    assert row["best_ours"] == {"pmpc": 1, "rmpc": 0, "lmpc": 1}
+    assert row["separated"] == {"pmpc": 1, "rmpc": 0, "lmpc": 0}
+    assert row["ties_ours"] == 1
+    assert row["best_paper"] == {"pmpc": 0, "rmpc": 0, "lmpc": 3}
+    assert (row["same_best"], row["same_order"]) == (1, 1)
+    assert summary["steady_state_error_m"]["configurations"] == 0
+    lines = ranking_section(cells, keys)
+    assert lines[1] == "## Ranking beside the paper's"
+    assert ("| Settling time, the paper's: into 1.01 x the episode's own e_ss (s) | 3 | "
+            "1 / 0 / 1 | 1 / 0 / 0 | 1 | 0 / 0 / 3 | 1 | 1 |") in lines
+    # One of the paper's methods (pmpc_nominal is not one): no ranking.
+    one = {k: {"pmpc": v["pmpc"], "pmpc_nominal": v["lmpc"]} for k, v in cells.items()}
+    assert ranking_summary(one, keys) == {} and ranking_section(one, keys) == []

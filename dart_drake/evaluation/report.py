@@ -247,6 +247,7 @@ def render_table(summaries, runs=()) -> tuple[str, str]:
                "the steady command rate is the largest over the episodes."), "",
               METHOD_TABLE_HEADER, "|" + "---|" * 9]
     lines += method_rows(summaries)
+    lines += ranking_section(cells, keys)
     lines += ["", *time_section(summaries, runs)]
     md = "\n".join(lines) + "\n"
 
@@ -278,6 +279,86 @@ def render_table(summaries, runs=()) -> tuple[str, str]:
                 row[f"{m}_errors"] = cell.errors if cell else 0
             writer.writerow(row)
         return md, f.getvalue()
+
+
+def ranking_summary(cells, keys) -> dict:
+    """Per metric with a paper number, how our ranking of the paper's methods compares with
+    the paper's, over the configurations where every one of them has our mean and a paper
+    number (at least two methods).
+
+    Returns metric -> {``methods``, ``configurations``, ``best_ours`` and ``best_paper``
+    (method -> configurations where it has the lowest mean / paper number), ``ties_ours``
+    (configurations whose lowest mean is shared: identical episodes), ``separated`` (of
+    each method's best configurations, those where its 95 % interval lies below every
+    other method's; never with a single goal, whose interval is a point), ``same_best``,
+    ``same_order`` (the whole order agrees; ties never do)}; empty when fewer than two of
+    the paper's methods ran.
+    """
+    present = {m for per_method in cells.values() for m in per_method}
+    methods = [m for m in PAPER_METHODS if m in present]
+    if len(methods) < 2:
+        return {}
+    out = {}
+    for name, _, _, attr in METRICS:
+        if attr is None:
+            continue
+        row = {"methods": methods, "configurations": 0, "ties_ours": 0, "same_best": 0,
+               "same_order": 0, "best_ours": dict.fromkeys(methods, 0),
+               "best_paper": dict.fromkeys(methods, 0),
+               "separated": dict.fromkeys(methods, 0)}
+        for key in keys:
+            ours, paper = {}, {}
+            for m in methods:
+                cell, cited = cells[key].get(m), paper_cell(*key, m)
+                if cell is not None and name in cell.metrics and cited is not None:
+                    ours[m], paper[m] = cell.metrics[name], getattr(cited, attr)
+            if len(ours) < len(methods):
+                continue
+            row["configurations"] += 1
+            order_paper = sorted(methods, key=lambda m: paper[m])
+            row["best_paper"][order_paper[0]] += 1
+            means = {m: ours[m][0] for m in methods}
+            low = min(means.values())
+            if sum(v == low for v in means.values()) > 1:
+                row["ties_ours"] += 1
+                continue
+            order_ours = sorted(methods, key=lambda m: means[m])
+            best = order_ours[0]
+            row["best_ours"][best] += 1
+            row["separated"][best] += all(ours[m][2] >= 2 for m in methods) and all(
+                ours[best][4] < ours[m][3] for m in methods if m != best)
+            row["same_best"] += best == order_paper[0]
+            row["same_order"] += order_ours == order_paper
+        out[name] = row
+    return out
+
+
+def ranking_section(cells, keys) -> list[str]:
+    """The ``## Ranking beside the paper's`` lines of ``table.md`` (`ranking_summary`);
+    none when fewer than two of the paper's methods ran."""
+    summary = ranking_summary(cells, keys)
+    if not summary:
+        return []
+    methods = next(iter(summary.values()))["methods"]
+    names = " / ".join(m.upper() for m in methods)
+    titles = {name: title for name, title, *_ in METRICS}
+    lines = ["", "## Ranking beside the paper's", "",
+             (f"Per configuration, which of {names} has the lowest value: our mean over the "
+              "goals (episodes that ran to the end, as in the tables above) and the paper's "
+              "number. Separated: our best's 95 % interval lies below every other method's (two "
+              "goals or more). "
+              "Tied: identical means (the same episodes: e.g. spheres, whose model has no "
+              "friction to adapt)."), "",
+             f"| Metric | Configurations | Lowest, ours ({names}) | Of which separated | "
+             f"Tied, ours | Lowest, paper ({names}) | Same lowest | Same order |",
+             "|" + "---|" * 8]
+    for name, row in summary.items():
+        count = lambda d: " / ".join(str(d[m]) for m in methods)  # noqa: E731
+        lines.append(f"| {titles[name]} | {row['configurations']} | "
+                     f"{count(row['best_ours'])} | {count(row['separated'])} | "
+                     f"{row['ties_ours']} | {count(row['best_paper'])} | "
+                     f"{row['same_best']} | {row['same_order']} |")
+    return lines
 
 
 def time_summary(summaries) -> dict:
