@@ -190,7 +190,7 @@ def test_heldout_evaluation_reads_the_final_friction_of_the_adaptive_methods(tmp
 def test_the_shipped_card_is_its_evaluation_file_rendered():
     """assets/policies/MODEL_CARD.md is what `render_heldout` makes of the
     lmpc_evaluation.json and lmpc_train.json beside it, and its held-out sweep is the one
-    committed in docs/lmpc (the evaluation file is that sweep's)."""
+    committed where the file says (the evaluation file is that sweep's)."""
     from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
     from dart_drake.evaluation.report import load_summaries
     from dart_drake.parser import assets_dir
@@ -203,7 +203,40 @@ def test_the_shipped_card_is_its_evaluation_file_rendered():
                           development=card["development"])
     assert (cards / "MODEL_CARD.md").read_text() == text
     from pathlib import Path
-    sweep = Path(__file__).resolve().parents[1] / "docs" / "lmpc" / f"heldout_{card['seed']}"
+    root = Path(__file__).resolve().parents[1]
+    sweep = root / card.get("eval_dir", f"docs/lmpc/heldout_{card['seed']}")
     rebuilt = heldout_evaluation(load_summaries(sweep), sweep / "episodes")
     from dart_drake.files import json_safe
     assert json.loads(json.dumps(json_safe(rebuilt))) == evaluation
+
+
+def test_heldout_card_command_ships_policy_recipe_and_records_the_sweep(tmp_path, capsys):
+    """`python -m dart_drake.evaluation.model_card --heldout-seed ...` writes the card, the
+    evaluation (recording the sweep directory as given) and ships the policy and recipe."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from dart_drake.evaluation.model_card import main as card_main
+    from dart_drake.parser import assets_dir
+    shipped = assets_dir() / "policies"
+    train = tmp_path / "train"
+    train.mkdir()
+    shutil.copyfile(shipped / "lmpc_policy.pt", train / "policy.pt")
+    shutil.copyfile(shipped / "lmpc_train.json", train / "train.json")
+    root = Path(__file__).resolve().parents[1]
+    sweep = Path(os.path.relpath(root / "docs" / "lmpc" / "heldout_9091"))  # as typed
+    development = tmp_path / "dev.md"
+    development.write_text("Chosen on the development set.\n")
+    out = tmp_path / "out"
+    assert card_main(["--train", str(train), "--eval", str(sweep), "--command", "train c",
+                      "--eval-command", "sweep c", "--heldout-seed", "9091",
+                      "--development", str(development), "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / "MODEL_CARD.md")
+    assert (out / "lmpc_policy.pt").read_bytes() == (shipped / "lmpc_policy.pt").read_bytes()
+    evaluation = json.loads((out / "lmpc_evaluation.json").read_text())
+    assert evaluation["card"] == {"command": "train c", "eval_command": "sweep c",
+                                  "seed": 9091, "development": ["Chosen on the development set."],
+                                  "eval_dir": sweep.as_posix()}
+    card = (out / "MODEL_CARD.md").read_text()
+    assert "goal seed 9091" in card and "Chosen on the development set." in card

@@ -550,7 +550,8 @@ def write_heldout_card(train_dir, eval_dir, *, command: str, eval_command: str, 
                        development: list[str] = (), out_dir=None) -> Path:
     """Ships the policy with its recipe and learning curve and writes MODEL_CARD.md with
     `render_heldout` over the held-out sweep `eval_dir`; the evaluation goes beside it as
-    ``lmpc_evaluation.json`` (with what the card was given, so that a test can rebuild it).
+    ``lmpc_evaluation.json`` (with what the card was given and `eval_dir` as given, e.g.
+    relative to the checkout, so that a test can rebuild it).
     Returns the card's path."""
     train_dir, eval_dir = Path(train_dir), Path(eval_dir)
     if out_dir is None:
@@ -559,7 +560,7 @@ def write_heldout_card(train_dir, eval_dir, *, command: str, eval_command: str, 
     train = json.loads((train_dir / "train.json").read_text())
     evaluation = heldout_evaluation(load_summaries(eval_dir), eval_dir / "episodes")
     evaluation["card"] = {"command": command, "eval_command": eval_command, "seed": seed,
-                          "development": list(development)}
+                          "development": list(development), "eval_dir": eval_dir.as_posix()}
     out_dir.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(train_dir / "policy.pt", out_dir / "lmpc_policy.pt")
     shutil.copyfile(train_dir / "train.json", out_dir / "lmpc_train.json")
