@@ -261,3 +261,21 @@ def test_reward_fit_term_charges_the_adapted_models_one_step_prediction_error():
     assert dut.GetOutputPort("reward").Eval(context)[0] == pytest.approx(expected)
     with pytest.raises(ValueError, match="w_fit"):
         TrayReward(config, 0.05, (0.2, 0.15))  # nothing to predict with
+
+
+def test_bench_train_reports_both_worker_counts_and_names_the_policy_as_the_scenario_does():
+    from dart_drake.rl.train import bench_train
+    from dart_drake.scenario import LoadScenario
+    result = bench_train("default", steps=3, seconds=0.2)
+    assert set(result) == {"env_steps_per_s_1_worker", "env_steps_per_s_2_workers",
+                           "speedup_2_workers", "env_step_sim_s",
+                           "lmpc_loop_realtime_factor", "lmpc_policy"}
+    one, two = result["env_steps_per_s_1_worker"], result["env_steps_per_s_2_workers"]
+    assert one > 0 and two > 0 and result["speedup_2_workers"] == two / one
+    base = LoadScenario("default")
+    assert result["env_step_sim_s"] == (base.ppo_adapter.update_every
+                                        * base.plant_config.time_step)
+    assert result["lmpc_loop_realtime_factor"] > 0
+    # Where the policy is on this machine is not a figure: the scenario's name is.
+    assert result["lmpc_policy"] == base.ppo_adapter.policy
+    assert result["lmpc_policy"].startswith("package://dart_drake/")

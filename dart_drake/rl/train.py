@@ -537,7 +537,8 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0) 
         path = None
     if path is not None:
         log = run_episode(scenario, "lmpc")
-        rtf, used = log.sim_time_s / log.wall_time_s, str(path)
+        # The name the scenario gives (package://...), not this machine's path.
+        rtf, used = log.sim_time_s / log.wall_time_s, scenario.ppo_adapter.policy
     else:
         from dart_drake.rl.env import make_training_env
         env = make_training_env(scenario, TrainingEnvConfig(episode_seconds=seconds))
