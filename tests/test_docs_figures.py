@@ -58,7 +58,9 @@ def _method_rows(table_md: Path) -> list[str]:
 
 #: `run:key` = value quotes a figure of these files; other runs name
 #: docs/mpc/bench_mpc_dual_arm_<run>.json.
-BENCH_FILES = {"train": "docs/lmpc/bench_train.json"}
+BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
+               "sweep_local": "docs/results/bench_sweep_local.json",
+               "sweep_ray": "docs/results/bench_sweep_ray.json"}
 
 
 def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
@@ -74,14 +76,15 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_it3", "docs/mpc/adaptive",
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba"], 8),
-    ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/sweep",
+    ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/table2",
                    "docs/mpc/precision_numba", "docs/mpc/adaptive_numba"], 4),
     ("README.md", ["docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 0),
-    ("docs/results/README.md", ["docs/results/sweep"], 0),
+    ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2"], 4),
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
-                      "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 3),
+                      "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
+                      "docs/results/table2"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
-    ("assets/policies/MODEL_CARD.md", ["docs/lmpc/heldout_6978"], 0),
+    ("assets/policies/MODEL_CARD.md", ["docs/results/table2"], 0),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given"], 0),
 ])
