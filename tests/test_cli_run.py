@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from dart_drake.cli import main
 from dart_drake.episode import EpisodeLog, run_episode
@@ -104,11 +105,22 @@ def test_record_frames_the_station_and_marks_the_goal(tmp_path, capsys):
     assert marker in animation
 
 
-def test_keep_serving_waits_for_ctrl_c(tmp_path):
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _block_sigint():
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
+@pytest.mark.parametrize("inherited", [None, _ignore_sigint, _block_sigint],
+                         ids=["default", "sigint-ignored", "sigint-blocked"])
+def test_keep_serving_waits_for_ctrl_c(tmp_path, inherited):
+    """Ctrl-C ends it, also when its parent started it with SIGINT ignored or blocked."""
     argv = [sys.executable, "-m", "dart_drake.cli", "run", "--station", "gimbal",
             "--duration", "0.3", "--keep-serving", "--out", str(tmp_path)]
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True, stdin=subprocess.DEVNULL)
+                               text=True, stdin=subprocess.DEVNULL, preexec_fn=inherited)
     lines = []
     try:
         for line in process.stdout:

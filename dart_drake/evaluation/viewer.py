@@ -5,6 +5,7 @@ The marker lives under the tray body's path in the visualizer's tree, so it tilt
 tray in the live view and in a recording; a goal sequence moves it at each goal's time.
 """
 
+import signal
 import sys
 import time
 
@@ -98,6 +99,13 @@ class MeshcatGoalView:
 
 def serve_until_interrupted(meshcat, out=print) -> None:
     """Keeps the process (and so `meshcat`'s server) alive until Ctrl-C."""
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        # The line below invites Ctrl-C: honour it even when the parent started this
+        # process with SIGINT ignored or blocked (both are inherited across exec).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     try:  # From before the line that invites Ctrl-C, so that no Ctrl-C escapes.
         out(f"Meshcat keeps serving at {meshcat.web_url()} (the episode replays from its "
             f"Animations panel); press Ctrl-C to exit")
