@@ -24,7 +24,14 @@ from dart_drake.grid import (
     GOALS_PER_CONFIGURATION,
     MASSES,
 )
-from dart_drake.names import METHODS, PROTOCOLS, SHAPES, STATIONS, TEACHERS
+from dart_drake.names import (
+    CONTACT_APPROXIMATIONS,
+    METHODS,
+    PROTOCOLS,
+    SHAPES,
+    STATIONS,
+    TEACHERS,
+)
 from dart_drake.ray_cluster import BACKENDS
 from dart_drake.scenario import ConfigError
 
@@ -372,6 +379,20 @@ def cmd_bench_station(args) -> int:
     return 0
 
 
+def cmd_bench_contact(args) -> int:
+    from dart_drake.evaluation import benchmarks
+    check_writable(args.json, "--json file")
+    approximations = _list_arg("--approximations", args.approximations)
+    for name in approximations:
+        if name not in CONTACT_APPROXIMATIONS:
+            raise ConfigError(f"--approximations: {name!r} is not one of "
+                              f"{', '.join(CONTACT_APPROXIMATIONS)}")
+    result = benchmarks.bench_contact(_load(args), approximations=approximations)
+    _print_figures(result)
+    _write_json(args.json, result)
+    return 0
+
+
 def cmd_bench_mpc(args) -> int:
     from dart_drake.evaluation import benchmarks
     check_writable(args.json, "--json file")
@@ -549,8 +570,8 @@ def _json_arg(p, what="the figures") -> None:
 
 def _add_bench(sub) -> None:
     bench = sub.add_parser(
-        "bench", help="benchmarks that print figures (station, mpc, sweep, robustness, "
-                      "train)", formatter_class=_Formatter,
+        "bench", help="benchmarks that print figures (station, contact, mpc, sweep, "
+                      "robustness, train)", formatter_class=_Formatter,
         description="Benchmarks that print figures; each has its own options "
                     "(`dart-drake bench NAME --help`).")
     which = bench.add_subparsers(dest="benchmark", metavar="NAME", parser_class=_ArgumentParser)
@@ -564,6 +585,18 @@ def _add_bench(sub) -> None:
                    help="simulated seconds per measurement (default: 5)")
     _json_arg(p)
     p.set_defaults(func=cmd_bench_station)
+
+    p = which.add_parser("contact", formatter_class=_Formatter,
+                         help="each discrete contact approximation's friction on an object "
+                              "sliding down the tilted tray (gimbal): contacts lost, friction "
+                              "per mu, the identifier's reading")
+    _add_scenario_file_args(p.add_argument_group("scenario"))
+    p.add_argument("--approximations", default=",".join(CONTACT_APPROXIMATIONS),
+                   metavar="A,B",
+                   help="comma-separated, of " + ", ".join(CONTACT_APPROXIMATIONS)
+                        + " (default: all)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_contact)
 
     p = which.add_parser("mpc", formatter_class=_Formatter,
                          help="one episode's MPC solve times and loop real-time factor; "

@@ -26,3 +26,8 @@ SHAPES = ("cube", "cylinder", "sphere")
 #: ``dart-drake train --teacher`` choices ("" = PPO from scratch): "identifier" clones
 #: `IdentifierTeacher`, the policy that follows the friction identifier.
 TEACHERS = ("", "identifier")
+
+#: ``plant_config.discrete_contact_approximation`` values the stations accept (SAP-family
+#: solvers: the dual-arm grasps are weld constraints). The default is "lagged": the others
+#: lift a sliding object off the tray (Drake's "gliding"; docs/simulation.md).
+CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged")

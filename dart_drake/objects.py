@@ -107,7 +107,8 @@ def AddObject(plant: MultibodyPlant, config: ObjectConfig,
         plant: a MultibodyPlant registered with a SceneGraph, not finalized.
         config: the object specification (validated here).
         point_stiffness: point-contact stiffness per contact sphere (N/m).
-        relaxation_time: SAP's dissipation time scale (s).
+        relaxation_time: SAP's dissipation time scale (s); unused by the default
+            ``lagged`` approximation, which dissipates by Hunt & Crossley's law.
         name: the model instance and body name.
 
     Returns:

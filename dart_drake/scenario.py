@@ -48,7 +48,10 @@ class ConfigError(ValueError):
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
-    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap",
+    # "lagged", not "sap": SAP's convex approximation lifts a sliding object off the tray
+    # (Drake's "gliding" artifact), so at 0.2 m/s it slides with no friction at all; the
+    # lagged approximation keeps Coulomb's law (docs/simulation.md).
+    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="lagged",
                                 contact_model="point")
 
 

@@ -50,6 +50,7 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer
 
+from dart_drake.names import CONTACT_APPROXIMATIONS
 from dart_drake.objects import AddObject
 from dart_drake.parser import TRAY_URL, XARM7_URL, ConfigureParser
 from dart_drake.scenario import ConfigError, Scenario, resting_height
@@ -338,9 +339,10 @@ class StationInfo:
 
 def _plant_config(scenario: Scenario) -> MultibodyPlantConfig:
     config = scenario.plant_config
-    if config.discrete_contact_approximation not in ("sap", "similar", "lagged"):
+    if config.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
         raise ConfigError(
-            "plant_config.discrete_contact_approximation must be sap, similar or lagged "
+            "plant_config.discrete_contact_approximation must be one of "
+            f"{', '.join(CONTACT_APPROXIMATIONS)} "
             "(weld constraints and implicit PD need SAP-family solvers), got "
             f"{config.discrete_contact_approximation!r}")
     return config

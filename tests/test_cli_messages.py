@@ -59,7 +59,7 @@ def test_run_help_gives_units_defaults_and_ranges(capsys):
 
 def test_bench_subcommands_each_have_their_own_options(capsys):
     bench = _stdout(capsys, ["bench"])
-    for name in ("station", "mpc", "sweep", "robustness", "train"):
+    for name in ("station", "contact", "mpc", "sweep", "robustness", "train"):
         assert f"\n    {name}" in bench
     robustness = _stdout(capsys, ["bench", "robustness", "--help"])
     assert "--conditions" in robustness and "--seconds" not in robustness
@@ -70,6 +70,8 @@ def test_bench_subcommands_each_have_their_own_options(capsys):
     line = _error_line(capsys, ["bench", "robustness", "--seconds", "3"])
     assert "--seconds" in line
     assert "'robustnes'" in _error_line(capsys, ["bench", "robustnes"])
+    line = _error_line(capsys, ["bench", "contact", "--approximations", "sap,tamsi"])
+    assert "--approximations: 'tamsi' is not one of sap, similar, lagged" in line
 
 
 def test_scenario_group_usage(capsys):
@@ -210,7 +212,8 @@ def test_bad_scenario_text(text, needle, capsys, tmp_path):
 def test_every_simulating_command_takes_scenario_text(capsys, tmp_path):
     bad = "{mpc: {horizn: 1}}"
     for argv in (["run"], ["scenario", "show"], ["diagram", "--out", str(tmp_path / "d.dot")],
-                 ["bench", "station"], ["bench", "mpc"], ["bench", "sweep"],
+                 ["bench", "station"], ["bench", "contact"], ["bench", "mpc"],
+                 ["bench", "sweep"],
                  ["bench", "robustness"], ["bench", "train"],
                  ["train", "--out", str(tmp_path / "t")],
                  ["sweep", "--out", str(tmp_path / "s")]):

@@ -60,7 +60,8 @@ def _method_rows(table_md: Path) -> list[str]:
 #: docs/mpc/bench_mpc_dual_arm_<run>.json.
 BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "sweep_local": "docs/results/bench_sweep_local.json",
-               "sweep_ray": "docs/results/bench_sweep_ray.json"}
+               "sweep_ray": "docs/results/bench_sweep_ray.json",
+               "contact": "docs/simulation/bench_contact.json"}
 
 
 def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
@@ -85,6 +86,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                       "docs/results/table2"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2"], 0),
+    ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given"], 0),
 ])

@@ -38,10 +38,14 @@ def test_rmpc_with_friction_wrong_by_2x_reaches_the_goal_and_beats_pmpc(shape):
     # its model predicts a creep the object does not make, and the RLS, which learns from
     # motion, does not correct it at rest. The cube then stops a few mm short, and its
     # command can chatter there (docs/rmpc.md: 0.3-6.3 mm and 1.2 rad/s across replicas,
-    # rollout backends and BLAS kernels), so its bound is the success radius, 1 cm.
+    # rollout backends and BLAS kernels), so its bound is the success radius, 1 cm. The
+    # cylinder slips along its axis against the same stiction: on the lagged contact it
+    # ended at 0.42-2.83 mm in five of six replicas and BLAS kernels, and at 5.13 mm,
+    # chattering at 1.02 rad/s, in the sixth (Sandybridge, replica 2), so its bound is 1 cm
+    # too. The default estimator's tests below hold the cube to 5 mm.
     scenario = _scenario(shape)
     rmpc = run_replicas(scenario, "rmpc")
-    check_bound(rmpc, ess, 1e-2 if shape == "cube" else 5e-3, "RMPC e_ss")
+    check_bound(rmpc, ess, 5e-3 if shape == "sphere" else 1e-2, "RMPC e_ss")
 
     def identified(run):
         # The RLS actually identified something (z moved off its nominal 0), stayed bounded.
@@ -80,7 +84,7 @@ def test_friction_rmpc_identifies_the_friction_and_reaches_the_goal(true_mu, mod
     # nominal 0.1 for a 0.2 object, and the 2x error of the test above) reaches the goal,
     # and the friction the MPC ends up planning with is the object's within 25 %.
     # Measured (2.2-3.1 mm for the 0.2 cube across the replicas and BLAS kernels): stiction
-    # stops it a few mm short, as the residual's 5 mm bound above allows.
+    # stops it a few mm short, within 5 mm.
     runs = run_replicas(_friction_scenario("cube", true_mu, model_mu), "rmpc")
     check_bound(runs, ess, 5e-3, "friction RMPC e_ss")
     check_bound(runs, lambda run: abs(_identified_mu(run) / true_mu - 1.0), 0.25,

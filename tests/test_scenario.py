@@ -28,7 +28,7 @@ def test_paper_preset_has_table_one_values():
     assert s.impedance_qp.rotational_stiffness == 50.0
     assert s.impedance_qp.null_stiffness == 7.0
     assert s.tilt_shaper.max_tilt == 0.6
-    assert s.plant_config.discrete_contact_approximation == "sap"
+    assert s.plant_config.discrete_contact_approximation == "lagged"
 
 
 def test_arm_bases_are_1_4_m_apart_and_facing():

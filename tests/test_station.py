@@ -1,11 +1,19 @@
-"""Stations: build, hold, track steps; initial IK posture; diagram wiring."""
+"""Stations: build, hold, track steps; initial IK posture; diagram wiring; sliding friction."""
 
 import numpy as np
 import pytest
 from pydrake.math import RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from dart_drake.scenario import Scenario
+from dart_drake.evaluation.benchmarks import (
+    CONTACT_CASES,
+    RESTING_CONTACTS,
+    bench_contact,
+    identified_friction,
+    sliding_contact,
+)
+from dart_drake.grid import SHAPE_SIZES
+from dart_drake.scenario import ApplyScenarioText, Scenario, ScenarioOverlay
 from dart_drake.station import (
     X_TG,
     MakeControllerPlant,
@@ -124,3 +132,42 @@ def test_gimbal_sliding_cube_moves_downhill():
     t, _, p_TO, _, _ = _simulate_gimbal(_gimbal_scenario(), lambda t: [0.0, 0.15], 0.8)
     assert p_TO[-1, 0] > 0.01
     assert abs(p_TO[-1, 1]) < 1e-3
+
+
+
+@pytest.mark.parametrize("shape, mu, pitch", CONTACT_CASES)
+def test_a_sliding_object_keeps_contact_and_coulomb_friction(shape, mu, pitch):
+    # With SAP's approximation (the default before) the cube lost its contacts from ~0.2
+    # m/s on and slid with no friction (docs/simulation.md); the identifier read it low.
+    s = ApplyScenarioText(_gimbal_scenario(), f"{{object: {{shape: {shape}, friction: {mu}}}}}")
+    run = sliding_contact(s, pitch)
+    assert len(run["contacts"]) >= 50, "the object never slid at 0.1 m/s"
+    assert (run["contacts"] == RESTING_CONTACTS[shape]).all(), sorted(set(run["contacts"]))
+    np.testing.assert_allclose(run["braking"] / run["normal"], mu, rtol=0.02)
+    # The identifier's sliding regression reads the same coefficient from the motion alone.
+    assert identified_friction(s, run["states"], run["period"]) == pytest.approx(mu, rel=0.03)
+
+
+def test_bench_contact_figures_follow_from_the_sliding_runs():
+    scenario = Scenario()
+    result = bench_contact(scenario, approximations=("lagged",),
+                           cases=(("cube", 0.2, 0.3), ("cylinder", 0.1, 0.2)))
+    for key, (shape, mu, pitch) in (("lagged_cube_mu020", CONTACT_CASES[0]),
+                                    ("lagged_cylinder_mu010", ("cylinder", 0.1, 0.2))):
+        run = sliding_contact(ApplyScenarioText(scenario, ScenarioOverlay({
+            "station": "gimbal", "object": {"shape": shape, "size": SHAPE_SIZES[shape][0],
+                                            "length": SHAPE_SIZES[shape][1],
+                                            "friction": mu}})), pitch)
+        assert result[f"{key}_sliding_samples"] == len(run["contacts"]) >= 50
+        assert result[f"{key}_contact_lost_fraction"] == 0.0
+        assert result[f"{key}_airborne_fraction"] == 0.0
+        assert result[f"{key}_normal_per_weight"] == pytest.approx(
+            run["normal"].sum() / run["weight"].sum())
+        assert result[f"{key}_friction_per_mu"] == pytest.approx(
+            run["braking"].sum() / (mu * run["normal"].sum()))
+        assert result[f"{key}_identified_per_mu"] == pytest.approx(1.0, abs=0.03)
+    assert set(result) == {f"{key}_{name}" for key in ("lagged_cube_mu020",
+                                                       "lagged_cylinder_mu010")
+                           for name in ("sliding_samples", "contact_lost_fraction",
+                                        "airborne_fraction", "normal_per_weight",
+                                        "friction_per_mu", "identified_per_mu")} | {"time_step"}

@@ -5,7 +5,7 @@ base: ""
 station: dual_arm
 plant_config:
   time_step: 0.002
-  discrete_contact_approximation: sap
+  discrete_contact_approximation: lagged  # not sap: docs/simulation.md
   contact_model: point
 object:
   shape: cube

@@ -5,7 +5,7 @@ base: ""
 station: dual_arm
 plant_config:
   time_step: 0.002  # Ts: simulation step 2 ms (500 Hz)
-  discrete_contact_approximation: sap
+  discrete_contact_approximation: lagged  # not sap: docs/simulation.md
   contact_model: point
 impedance_qp:
   period: 0.002

@@ -7,7 +7,9 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from dart_drake.scenario import Scenario
+from dart_drake.grid import grid_object
+from dart_drake.names import CONTACT_APPROXIMATIONS
+from dart_drake.scenario import ApplyScenarioText, Scenario, ScenarioOverlay
 
 
 def _timed_updates(system, context, n: int) -> np.ndarray:
@@ -63,6 +65,113 @@ def bench_station(scenario: Scenario, seconds: float = 5.0) -> dict:
         "sim_seconds": seconds,
         "object": scenario.object.shape,
     }
+
+
+#: (shape, mu, pitch command in rad) of `bench_contact`: each pitch exceeds atan(mu), so
+#: the object slides along x, accelerating, from the tray's centre.
+CONTACT_CASES = (("cube", 0.2, 0.3), ("cube", 0.05, 0.15), ("cylinder", 0.2, 0.3))
+#: Contacts of an object resting on the tray (cube: 4 corner spheres; cylinder: 2 wheels).
+RESTING_CONTACTS = {"cube": 4, "cylinder": 2, "sphere": 1}
+
+
+def sliding_contact(scenario: Scenario, pitch: float, seconds: float = 1.2,
+                    min_speed: float = 0.1, max_distance: float = 0.12) -> dict:
+    """The object sliding down the gimbal's tray under a constant pitch command.
+
+    Per sample while it slides at >= `min_speed` within `max_distance` of the centre:
+    ``contacts`` (point pairs), ``normal`` and ``braking`` (the tray's force on it in T
+    along the tray's normal and against the object's velocity, N), ``weight`` (the normal
+    component of its weight, N); ``states``: X in the tray frame at every sample (until it
+    leaves `max_distance`), and ``period``. Coulomb's law holds braking = mu normal with
+    every contact kept.
+    """
+    from dart_drake.station import MakeTrayStation
+    from dart_drake.systems.object_state import object_state_in_tray
+    diagram = MakeTrayStation(dc.replace(scenario, station="gimbal"))
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.GetInputPort("tilt_command").FixValue(context, [0.0, pitch])
+    object_index = diagram.GetSubsystemByName("plant").GetBodyByName("object").index()
+    ports = [diagram.GetOutputPort(name) for name in (
+        "tray_pose", "tray_spatial_velocity", "object_pose", "object_spatial_velocity")]
+    period = scenario.plant_config.time_step
+    rows, states = [], []
+    for k in range(1, int(round(seconds / period)) + 1):
+        simulator.AdvanceTo(k * period)
+        X = object_state_in_tray(*(port.Eval(context) for port in ports))
+        states.append(X)
+        if math.hypot(X[0], X[1]) > max_distance:
+            break
+        if math.hypot(X[2], X[3]) < min_speed:
+            continue
+        results = diagram.GetOutputPort("contact_results").Eval(context)
+        force = np.zeros(3)
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            force += (1.0 if info.bodyB_index() == object_index else -1.0) * info.contact_force()
+        f_T = ports[0].Eval(context).rotation().inverse() @ force
+        weight = scenario.object.mass * 9.81 * math.cos(X[4]) * math.cos(X[5])
+        braking = -(f_T[0] * X[2] + f_T[1] * X[3]) / math.hypot(X[2], X[3])
+        rows.append((results.num_point_pair_contacts(), f_T[2], braking, weight))
+    rows = np.array(rows).reshape(-1, 4)
+    return {"contacts": rows[:, 0], "normal": rows[:, 1], "braking": rows[:, 2],
+            "weight": rows[:, 3], "states": np.array(states), "period": period}
+
+
+def identified_friction(scenario: Scenario, states, period: float,
+                        min_speed: float = 0.1) -> float:
+    """The least-squares mu of the friction identifier's sliding regression
+    (`friction_rls.friction_samples`) over a state trajectory: what RMPC reads from it."""
+    from dart_drake.controllers import nominal_model_config
+    from dart_drake.dynamics.physics import PhysicsObjectTrayModel
+    from dart_drake.systems.friction_rls import friction_samples
+    from dart_drake.systems.rls import servo_command_for_measured_acceleration
+    model = PhysicsObjectTrayModel(nominal_model_config(scenario, "pmpc"))
+    samples = []
+    for X_prev, X in zip(states[:-1], states[1:]):
+        u_used = servo_command_for_measured_acceleration(model, X_prev, X, period)
+        samples += friction_samples(model, X_prev, X, u_used, period, min_speed)
+    if not samples:
+        return math.nan
+    phi, target = np.array(samples).T
+    return float(phi @ target / (phi @ phi))
+
+
+def bench_contact(scenario: Scenario, approximations=CONTACT_APPROXIMATIONS,
+                  cases=CONTACT_CASES) -> dict:
+    """Each discrete contact approximation's friction on a sliding object (gimbal, constant
+    pitch, `sliding_contact`), per case ``{approximation}_{shape}_mu{100 mu:03d}``:
+    ``sliding_samples``; ``contact_lost_fraction``, of those samples with fewer contacts than
+    at rest, and ``airborne_fraction``, with none; ``normal_per_weight``, sum f_n over the
+    sum of the weight's normal component; ``friction_per_mu``, the braking force's sum over
+    mu sum f_n (1 = Coulomb's law);
+    ``identified_per_mu``, the identifier's least-squares mu from the motion alone / mu."""
+    result = {}
+    for approximation in approximations:
+        for shape, mu, pitch in cases:
+            case = ApplyScenarioText(scenario, ScenarioOverlay({
+                "station": "gimbal",
+                "plant_config": {"discrete_contact_approximation": approximation}}),
+                where="bench contact")
+            case.object = grid_object(scenario.object, shape, scenario.object.mass, mu)
+            case.validate()
+            run = sliding_contact(case, pitch)
+            key = f"{approximation}_{shape}_mu{round(100 * mu):03d}"
+            n = len(run["contacts"])
+            normal = float(np.sum(run["normal"]))
+            result[f"{key}_sliding_samples"] = n
+            result[f"{key}_contact_lost_fraction"] = (
+                float(np.mean(run["contacts"] < RESTING_CONTACTS[shape])) if n else math.nan)
+            result[f"{key}_airborne_fraction"] = (
+                float(np.mean(run["contacts"] == 0)) if n else math.nan)
+            result[f"{key}_normal_per_weight"] = (
+                normal / float(np.sum(run["weight"])) if n else math.nan)
+            result[f"{key}_friction_per_mu"] = (
+                float(np.sum(run["braking"])) / (mu * normal) if normal > 0 else math.nan)
+            result[f"{key}_identified_per_mu"] = identified_friction(
+                case, run["states"], run["period"]) / mu
+    result["time_step"] = scenario.plant_config.time_step
+    return result
 
 
 def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
