@@ -24,7 +24,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/precision_qru02", "docs/rmpc/before", "docs/rmpc/friction",
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
-            "docs/lmpc/heldout_9091", "docs/results/table2"} <= names
+            "docs/lmpc/heldout_9091", "docs/results/table2",
+            "docs/results/table2_lagged"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -78,14 +79,16 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba"], 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/table2",
+                   "docs/results/table2_lagged",
                    "docs/mpc/precision_numba", "docs/mpc/adaptive_numba"], 4),
     ("README.md", ["docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 0),
-    ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2"], 4),
+    ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
+                                "docs/results/table2_lagged"], 4),
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
-                      "docs/results/table2"], 3),
+                      "docs/results/table2", "docs/results/table2_lagged"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
-    ("assets/policies/MODEL_CARD.md", ["docs/results/table2"], 0),
+    ("assets/policies/MODEL_CARD.md", ["docs/results/table2_lagged"], 0),
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given"], 0),
