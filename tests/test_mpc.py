@@ -658,7 +658,7 @@ class TestLeafSystem:
         groups = context.num_discrete_state_groups()
         record = lambda: context.get_discrete_state(groups - 1).get_value().copy()  # noqa: E731
         tried_with = lambda: context.get_discrete_state(  # noqa: E731
-            groups - 2).get_value()[1:].copy()
+            groups - 2).get_value()[1:-1].copy()
         calls = []  # breakaway flag of every update's solve
         solve = mpc.solve
         mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
@@ -693,6 +693,55 @@ class TestLeafSystem:
         n = len(calls)
         simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
         assert not any(calls[n:])  # held with them: shut again
+
+    @pytest.mark.parametrize("rest_speed", [1e-3, 0.0])
+    def test_a_pulse_lost_while_moving_is_tried_again_once_the_object_rests(self, rest_speed):
+        """The mu 0.2 cube 6 mm short, moving at 3 mm/s (slower than
+        ``breakaway_max_speed``, the input fixed): the first warm update's pulse loses and
+        records the speed; the gate stays shut after the cooldown while it moves, opens once
+        for one update when it is at 0.5 mm/s (below ``breakaway_rest_speed``), and is shut
+        again after that pulse, tried at rest. With ``breakaway_rest_speed`` 0 it stays
+        shut."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2),
+                          config_for_tests(breakaway_max_iter=1, breakaway_updates=1,
+                                           breakaway_rest_speed=rest_speed))
+        period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
+        assert mpc.config.breakaway_max_speed == 5e-3
+        context = mpc.CreateDefaultContext()
+        moving = np.array([0.094, 0.0, 0.003, 0.0, 0.0, 0.0, 0.0, 0.0])
+        mpc.GetInputPort("object_state").FixValue(context, moving)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        groups = context.num_discrete_state_groups()
+        tried_at_speed = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 2).get_value()[-1]
+        calls, outcomes = [], []
+        solve = mpc.solve
+
+        def spy(*a, breakaway=False, **k):
+            calls.append(breakaway)
+            solution = solve(*a, breakaway=breakaway, **k)
+            outcomes.append(solution.breakaway)
+            return solution
+
+        mpc.solve = spy
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(1.5 * period)  # cold, then the first warm update's pulse
+        assert len(calls) == 2 and calls[1] is True and outcomes[1] == "lost"
+        assert tried_at_speed() == pytest.approx(0.003)
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        assert not any(calls[2:])  # held, still moving: shut
+        mpc.GetInputPort("object_state").FixValue(context, moving * [1, 1, 0.5 / 3, 1, 1, 1,
+                                                                     1, 1])
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        if rest_speed == 0.0:
+            assert not any(calls[n:]) and tried_at_speed() == pytest.approx(0.003)
+            return
+        assert calls[n:] == [True, False]  # once, at rest
+        assert tried_at_speed() == pytest.approx(5e-4)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
+        assert not any(calls[n:])  # tried at rest: shut again
 
     @pytest.mark.parametrize("retry_change", [0.05, 0.0])
     def test_a_pulse_is_tried_again_once_it_would_be_judged_as_an_end_game(self,

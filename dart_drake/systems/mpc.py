@@ -153,6 +153,12 @@ class TrayTiltMpcConfig:
             stays there: `test_breakaway_is_judged_over_a_longer_future`). A pulse that
             wins plays out under this objective for one horizon (N knots); 0 judges pulses
             over the horizon alone.
+        breakaway_rest_speed: m/s: a pulse that lost while the object was still moving
+            faster than this (slower than ``breakaway_max_speed``: at a turning point) is
+            tried once more, whatever the gate says, once the cooldown has passed and the
+            object is slower than this: it was not the pulse an object at rest gets. 0 turns
+            it off. (Measured: a 1 kg cylinder at mu 0.2 whose pulse lost at 1.4 mm/s as
+            its roll reversed came to rest 0.17 mm away, held 11.2 mm short: docs/mpc.md.)
         breakaway_hold_radius: m: the longer future applies to pulses tried within this
             distance of the goal: the end game. Farther out, a pulse is judged over the
             horizon (a start from rest played out under the heavier final weight overshot
@@ -224,6 +230,7 @@ class TrayTiltMpcConfig:
     breakaway_retry_change: float = 0.05
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
+    breakaway_rest_speed: float = 0.0
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -282,7 +289,7 @@ class TrayTiltMpcConfig:
                        "v_max_weight", "edge_margin", "position_limit_weight", "breakaway_tilt",
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
                        "breakaway_hold_horizons", "breakaway_hold_radius", "breakaway_min_progress",
-                       "breakaway_retry_change",
+                       "breakaway_retry_change", "breakaway_rest_speed",
                        "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
@@ -438,9 +445,10 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [judged as an end game (0/1), the parameters input] of the last pulse tried: a
-        # pulse is tried again once either differs (breakaway_retry_change).
-        self._breakaway_parameters_index = self.DeclareDiscreteState(1 + n_params)
+        # [judged as an end game (0/1), the parameters input, the object's speed] of the
+        # last pulse tried: a pulse is tried again once either of the first two differs
+        # (breakaway_retry_change), or the object has come to rest (breakaway_rest_speed).
+        self._breakaway_parameters_index = self.DeclareDiscreteState(2 + n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
         # pulse last won (-1: none) and, while its solve continues, its iterate.
@@ -922,12 +930,17 @@ class TrayTiltMpc(LeafSystem):
             tried = np.array(
                 context.get_discrete_state(self._breakaway_parameters_index).get_value())
             near = bool(np.hypot(*(goal - X0[0:2])) <= c.breakaway_hold_radius)
+            tried_params, tried_speed = tried[1:-1], tried[-1]
             relearned = c.breakaway_retry_change > 0 and (near and tried[0] < 0.5 or bool(
-                np.any(np.abs(params - tried[1:])
-                       > c.breakaway_retry_change * np.maximum(np.abs(tried[1:]), 1e-12))))
+                np.any(np.abs(params - tried_params)
+                       > c.breakaway_retry_change * np.maximum(np.abs(tried_params), 1e-12))))
+            # ... or the object was still moving then and has come to rest since.
+            speed = float(np.hypot(*X0[2:4]))
+            settled = bool(c.breakaway_rest_speed > 0 and tried_speed > c.breakaway_rest_speed
+                           and speed <= c.breakaway_rest_speed)
             blocked = lost[0] > 0.5 and same_goal and (held or no_closer or not cooled)
             try_breakaway = bool(c.breakaway) and bool(
-                continuing or not blocked or (cooled and relearned))
+                continuing or not blocked or (cooled and (relearned or settled)))
             # A won pulse plays out under the objective it won by, for one horizon.
             end_game = bool(same_goal and lost[7] >= 0 and context.get_time() - lost[7]
                             < self._N * c.time_step - 1e-9)
@@ -953,7 +966,7 @@ class TrayTiltMpc(LeafSystem):
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, origin, goal, updates, won, iterate])
                 discrete_state.set_value(self._breakaway_parameters_index,
-                                         np.r_[float(near), params])
+                                         np.r_[float(near), params, speed])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
