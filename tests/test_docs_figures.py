@@ -25,7 +25,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/heldout_7331", "docs/rmpc/given", "docs/lmpc/dev_clone",
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
             "docs/lmpc/heldout_9091", "docs/results/table2",
-            "docs/results/table2_lagged"} <= names
+            "docs/results/table2_lagged", "docs/mpc/precision_lagged",
+            "docs/mpc/precision_lagged_rest"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -77,7 +78,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_tanh", "docs/mpc/precision_qru02",
                      "docs/mpc/precision_it3", "docs/mpc/adaptive",
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
-                     "docs/mpc/adaptive_numba"], 8),
+                     "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
+                     "docs/mpc/precision_lagged_rest"], 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/table2",
                    "docs/results/table2_lagged",
                    "docs/mpc/precision_numba", "docs/mpc/adaptive_numba"], 4),
