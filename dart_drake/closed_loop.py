@@ -38,6 +38,7 @@ from dart_drake.station import X_TG, MakeTrayStationWithInfo
 from dart_drake.systems.faults import MakeMpc
 from dart_drake.systems.friction_rls import FrictionRlsEstimator
 from dart_drake.systems.goal_schedule import GoalSchedule
+from dart_drake.systems.object_heading import ObjectHeadingSensor
 from dart_drake.systems.object_push import ObjectPush
 from dart_drake.systems.object_state import (
     ObjectStateEstimator,
@@ -207,6 +208,13 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
             X_TG(scenario, "right")))
         builder.Connect(station.GetOutputPort("body_poses"), weld_gap.GetInputPort("body_poses"))
         loggers["weld_gap"] = LogVectorOutput(weld_gap.GetOutputPort("weld_gap"), builder, dt)
+    if scenario.object.shape == "cylinder":
+        # The model has the cylinder's axis along the tray's x: log how far it turns.
+        heading = builder.AddNamedSystem("object_heading", ObjectHeadingSensor())
+        for name in ("tray_pose", "object_pose"):
+            builder.Connect(station.GetOutputPort(name), heading.GetInputPort(name))
+        loggers["object_heading"] = LogVectorOutput(heading.GetOutputPort("object_heading"),
+                                                    builder, dt)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     if prebuild_callback is not None:

@@ -68,8 +68,10 @@ class EpisodeLog:
             ``DIAGNOSTIC_NAMES``) when the method has one (RMPC with ``friction_rls``, LMPC
             with ``ppo_adapter.identifier``), else (n, 0): what it estimates, beside what
             the plan uses (``parameters``).
+        object_heading: cylinders: the heading of the cylinder's axis on the tray (n, 1),
+            rad (`ObjectHeadingSensor`; the model has it along the tray's x), else (n, 0).
 
-    Logs saved before the last five fields existed load with them empty.
+    Logs saved before the last six fields existed load with them empty.
     """
 
     t: np.ndarray
@@ -91,6 +93,7 @@ class EpisodeLog:
     qp_status: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
     weld_gap: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
     identifier: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
+    object_heading: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 0)))
 
     @property
     def p_TO(self) -> np.ndarray:
@@ -165,7 +168,7 @@ class EpisodeLog:
     # The signals `thinned` keeps: what the sweep report's figures and the metrics read, and
     # the model parameters (what the model card reads of an adapter: RMPC's and LMPC's mu).
     THIN_SIGNALS = ("object_state", "u", "tilt", "goals", "true_object_state", "weld_gap",
-                    "parameters", "identifier")
+                    "parameters", "identifier", "object_heading")
 
     def thinned(self, rate_hz: float) -> "EpisodeLog":
         """A compact copy for archiving: samples at `rate_hz` (every k-th sample, k =
@@ -205,7 +208,8 @@ class EpisodeLog:
         arrays = {k: getattr(self, k) for k in ("t", "object_state", "goal", "u", "tilt",
                                                 "tau", "mpc_status", "parameters", "goals",
                                                 "true_object_state", "qp_status",
-                                                "weld_gap", "identifier")}
+                                                "weld_gap", "identifier",
+                                                "object_heading")}
         meta = {k: getattr(self, k) for k in ("status", "reason", "method", "station",
                                               "wall_time_s", "scenario_yaml")}
         np.savez_compressed(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -329,7 +333,7 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
         goals=goals, true_object_state=take("true_object_state", 0),
         qp_status=take("qp_status", 4) if dual else np.zeros((n, 0)),
         weld_gap=take("weld_gap", 2) if dual else np.zeros((n, 0)),
-        identifier=take("identifier", 0))
+        identifier=take("identifier", 0), object_heading=take("object_heading", 0))
 
 
 def model_record(scenario: Scenario, method: str) -> dict:
@@ -350,7 +354,9 @@ def episode_summary(log: EpisodeLog) -> dict:
     tilt command's chatter over the same window as e_ss (`metrics.command_rate_rms`). The
     fault counts are `EpisodeLog.fault_counts`; `model_record` says what the MPC's model
     was given; dual_arm adds ``weld_gap_max_m``; a method with a friction identifier adds
-    its final ``identifier_mu_estimate``, ``identifier_mu_std`` and ``identifier_mu_planned``.
+    its final ``identifier_mu_estimate``, ``identifier_mu_std`` and ``identifier_mu_planned``;
+    a cylinder adds ``object_heading_deg``, its axis' final heading on the tray (degrees from
+    the tray's x, which the MPC's model assumes).
     """
     summary = {"status": log.status, "reason": log.reason, "method": log.method,
                "station": log.station, "sim_time_s": log.sim_time_s,
@@ -382,6 +388,8 @@ def episode_summary(log: EpisodeLog) -> dict:
             pass  # A log of an older version (renamed settings): its model is not known.
     if log.weld_gap.size:
         summary["weld_gap_max_m"] = float(np.max(log.weld_gap[:, 0]))
+    if log.object_heading.size:
+        summary["object_heading_deg"] = math.degrees(float(log.object_heading[-1, 0]))
     if log.identifier.size:
         final = dict(zip(IDENTIFIER_NAMES, log.identifier[-1].tolist(), strict=True))
         summary.update({f"identifier_{k}": final[k]

@@ -17,7 +17,8 @@ def _log(n: int, dt: float = 0.002) -> EpisodeLog:
         reason="left the tray", method="rmpc", station="dual_arm", wall_time_s=3.5,
         scenario_yaml="seed: 4\n", goals=np.tile([0.1, -0.05], (n, 1)),
         true_object_state=np.zeros((n, 0)), qp_status=np.ones((n, 4)),
-        weld_gap=ramp * [1e-6, 2e-6], identifier=ramp * np.arange(7))
+        weld_gap=ramp * [1e-6, 2e-6], identifier=ramp * np.arange(7),
+        object_heading=ramp * 1e-3)
 
 
 def test_thinned_keeps_every_kth_sample_and_the_last_of_the_report_signals():
@@ -46,6 +47,7 @@ def test_thinned_log_round_trips_and_a_rate_above_the_plant_rate_keeps_everythin
     same.save(tmp_path / "thin.npz")
     back = EpisodeLog.load(tmp_path / "thin.npz")
     np.testing.assert_array_equal(back.object_state, same.object_state)
+    np.testing.assert_array_equal(back.object_heading, same.object_heading)
     assert back.tau.shape == (11, 0) and back.fault_counts()["mpc_failures"] == 0
 
 
@@ -62,7 +64,7 @@ def test_reproducible_arrays_zero_only_the_solve_times_and_copy():
     arrays = log.reproducible_arrays()
     assert set(arrays) == {"t", "object_state", "goal", "u", "tilt", "tau", "mpc_status",
                            "parameters", "goals", "true_object_state", "qp_status",
-                           "weld_gap", "identifier"}
+                           "weld_gap", "identifier", "object_heading"}
     np.testing.assert_array_equal(arrays["mpc_status"][:, 1], 0.0)
     np.testing.assert_array_equal(arrays["qp_status"][:, 1], 0.0)
     np.testing.assert_array_equal(np.delete(arrays["mpc_status"], 1, axis=1), 1.0)

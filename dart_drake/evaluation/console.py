@@ -94,6 +94,7 @@ SUMMARY_LINES = (
     ("mpc_solve_ms_median", "ms", "no solves"),
     ("mpc_solve_ms_p99", "ms", "no solves"),
     ("realtime_factor", "x real time", ""),
+    ("object_heading_deg", "deg", ""),
 )
 
 
@@ -113,6 +114,8 @@ def summary_lines(summary: dict) -> list[str]:
         elif key == "control_effort":
             text = (f"{value:.4g} (w_E sum |tau|^2 dt + w_R sum |dtau/dt|^2 over both arms, "
                     f"weights in dart_drake/metrics.py)")
+        elif key == "object_heading_deg":
+            text = f"{value:.1f} deg (the cylinder's axis from the tray's x, as the model has it)"
         else:
             text = f"{value:.4g} {unit}".rstrip()
         if key == "status" and summary.get("reason"):

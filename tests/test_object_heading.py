@@ -1,0 +1,68 @@
+"""ObjectHeadingSensor: the object's heading on the tray, on its own and in the closed loop."""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from dart_drake.episode import episode_summary, run_episode
+from dart_drake.evaluation.console import summary_lines
+from dart_drake.scenario import LoadScenario
+from dart_drake.systems.object_heading import ObjectHeadingSensor, object_heading
+
+# A tray tilted and turned in the world; the object's pose is built in the tray frame.
+X_WT = RigidTransform(RollPitchYaw(0.2, -0.1, 0.3), [0.1, -0.2, 0.8])
+
+
+def _object(yaw: float, spin: float = 0.0) -> RigidTransform:
+    """X_WO of an object turned by `yaw` about the tray's z, rolled by `spin` about its own
+    x axis (a cylinder rolling about its axis), 2 cm from the tray's origin."""
+    R_TO = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeXRotation(spin)
+    return X_WT @ RigidTransform(R_TO, [0.02, 0.01, 0.03])
+
+
+@pytest.mark.parametrize("yaw, spin, expected", [
+    (0.0, 0.0, 0.0), (0.4, 0.0, 0.4), (0.4, 1.3, 0.4), (-0.2, -2.0, -0.2),
+    (2.0, 0.0, 2.0 - math.pi),            # an axis has no sign: wrapped by a half turn
+    (-2.0, 0.5, -2.0 + math.pi),
+    (math.pi / 2, 0.0, -math.pi / 2),     # [-pi/2, pi/2)
+])
+def test_the_heading_is_the_turn_about_the_tray_normal(yaw, spin, expected):
+    assert object_heading(X_WT, _object(yaw, spin)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_an_object_whose_x_axis_is_along_the_tray_normal_has_no_heading():
+    X_WO = X_WT @ RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2), [0, 0, 0.03])
+    assert math.isnan(object_heading(X_WT, X_WO))
+
+
+def test_the_sensor_outputs_the_heading_of_its_input_poses():
+    sensor = ObjectHeadingSensor()
+    context = sensor.CreateDefaultContext()
+    sensor.GetInputPort("tray_pose").FixValue(context, X_WT)
+    sensor.GetInputPort("object_pose").FixValue(context, _object(0.3, 0.7))
+    out = sensor.GetOutputPort("object_heading").Eval(context)
+    assert out.shape == (1,) and out[0] == pytest.approx(0.3, abs=1e-12)
+
+
+def test_a_cylinder_episode_logs_its_heading_and_a_cube_episode_does_not():
+    scenario = LoadScenario("default", scenario_text=(
+        "{station: gimbal, duration: 0.6, goal: [0.08, 0.06], "
+        "object: {shape: cylinder, mass: 1.0, friction: 0.2}}"))
+    log = run_episode(dc.replace(scenario), "pmpc")
+    assert log.object_heading.shape == (len(log.t), 1)
+    assert log.object_heading[0, 0] == pytest.approx(0.0, abs=1e-9)  # starts along x
+    assert np.all(np.isfinite(log.object_heading))
+    summary = episode_summary(log)
+    assert summary["object_heading_deg"] == pytest.approx(
+        math.degrees(log.object_heading[-1, 0]), rel=1e-12)
+    assert any(line.strip().startswith("object_heading_deg:") for line in summary_lines(summary))
+    thin = log.thinned(10.0)
+    assert thin.object_heading.shape == (len(thin.t), 1)
+
+    cube = dc.replace(scenario, object=dc.replace(scenario.object, shape="cube", size=0.05))
+    log = run_episode(cube, "pmpc")
+    assert log.object_heading.shape == (len(log.t), 0)
+    assert "object_heading_deg" not in episode_summary(log)
