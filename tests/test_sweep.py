@@ -248,6 +248,20 @@ def test_killed_sweep_resumes_exactly_the_missing_episodes(tmp_path):
     assert {r["git_commit"] for r in runs} == {git_state()["git_commit"]}
 
 
+def test_an_invocation_records_the_commit_it_started_from(tmp_path, monkeypatch):
+    """The code a sweep runs is the checkout at its start: a commit made while it runs is
+    not recorded as its code, and the record says that the checkout changed."""
+    import dart_drake.evaluation.sweep as sweep_module
+    states = iter([{"git_commit": "a" * 40, "git_dirty": False},
+                   {"git_commit": "b" * 40, "git_dirty": False}])
+    monkeypatch.setattr(sweep_module, "git_state", lambda: next(states))
+    out = tmp_path / "sweep"
+    run_sweep(_tiny(out, goals=1), report=False, progress=False)
+    (record,) = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert (record["git_commit"], record["git_dirty"]) == ("a" * 40, False)
+    assert record["git_changed_during_run"] is True
+
+
 def _crash_in_goal_0(task):
     """A worker function whose process dies in goal 0 (a native crash)."""
     if task.goal_index == 0:

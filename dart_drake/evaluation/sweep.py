@@ -8,8 +8,9 @@ A sweep directory DIR holds:
 * ``scenario.yaml``: the base scenario every episode is derived from (station and duration
   applied);
 * ``runs.jsonl``: one line per invocation (start, end, wall time, episodes run / skipped,
-  the command line, and the git commit of the code with whether its tracked files were
-  modified: `dart_drake.rl.provenance.git_state`);
+  the command line, and the git commit of the code at the start with whether its tracked
+  files were modified, `dart_drake.rl.provenance.git_state`, and whether that changed
+  before the end: ``git_changed_during_run``);
 * ``episodes/ID.npz``: the episode's `EpisodeLog`; ``episodes/ID.json``: its summary
   (`episode_summary` plus the configuration, goal and timings), written after the npz. An
   episode that raised (building or running it) leaves only ``ID.json`` with ``status:
@@ -659,6 +660,9 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
             errors.append(result.summary["episode_id"])
         bar.update(result.summary)
 
+    # The code this invocation runs is the code at its start (workers import it then):
+    # its commit is taken now, and the record says if the checkout changed meanwhile.
+    code = git_state()
     interrupted = True
     restore = _sigterm_as_interrupt()
     try:
@@ -678,7 +682,8 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
                   "wall_time_s": wall, "ran": len(ran),
                   "skipped": len(skipped), "errors": len(errors), "pending": len(pending),
                   "interrupted": interrupted, "backend": config.backend,
-                  "workers": config.workers, "argv": sys.argv[1:], **git_state()}
+                  "workers": config.workers, "argv": sys.argv[1:], **code,
+                  "git_changed_during_run": git_state() != code}
         with open(out / "runs.jsonl", "a") as f:
             f.write(json.dumps(record) + "\n")
     report_files = []
