@@ -26,7 +26,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
             "docs/lmpc/heldout_9091", "docs/results/table2",
             "docs/results/table2_lagged", "docs/mpc/precision_lagged",
-            "docs/mpc/precision_lagged_rest"} <= names
+            "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -93,7 +93,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_lagged"], 0),
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
-                      "docs/rmpc/given"], 0),
+                      "docs/rmpc/given", "docs/rmpc/given_6161"], 0),
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value
