@@ -26,7 +26,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
             "docs/lmpc/heldout_9091", "docs/results/table2",
             "docs/results/table2_lagged", "docs/mpc/precision_lagged",
-            "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161"} <= names
+            "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161",
+            "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest"} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -79,7 +80,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_it3", "docs/mpc/adaptive",
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
-                     "docs/mpc/precision_lagged_rest"], 8),
+                     "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
+                     "docs/mpc/adaptive_lagged_rest"], 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/table2",
                    "docs/results/table2_lagged", "docs/mpc/precision_lagged",
                    "docs/rmpc/given_6161",
