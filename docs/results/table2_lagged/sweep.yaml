@@ -14,5 +14,5 @@ ray_address: ''
 quick: false
 scenario: docs/results/table2_lagged/base_scenario.yaml
 policy: package://dart_drake/policies/lmpc_policy.pt
-max_episodes: 215
+max_episodes: 0
 log_rate_hz: 10.0
