@@ -23,6 +23,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from dart_drake.controllers import (
     TEACHER_POLICY,
     MakeMpcModel,
+    MakeMpcPlanModel,
     estimate_is_inexact,
     friction_rls_config,
     mpc_config,
@@ -118,7 +119,21 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
                      "object_spatial_velocity"):
             builder.Connect(station.GetOutputPort(name), sensor.GetInputPort(name))
     model = MakeMpcModel(scenario, method)
-    mpc = builder.AddNamedSystem("mpc", MakeMpc(model, mpc_config(scenario), scenario.faults))
+    adapter = None
+    if method == "lmpc":
+        # Before the MPC, whose rollout may compile first: a policy that does not fit the
+        # adapter is then the only line the user sees.
+        adapter_config = dc.replace(scenario.ppo_adapter,
+                                    period=scenario.plant_config.time_step,
+                                    use_external_action=external_action)
+        if isinstance(policy_handle, str):
+            try:
+                policy_handle = IdentifierTeacher(model, adapter_config)
+            except ValueError as e:
+                raise ConfigError(f"ppo_adapter.policy {TEACHER_POLICY!r}: {e}") from None
+        adapter = PpoParameterAdapter(model, adapter_config, policy_handle)
+    mpc = builder.AddNamedSystem("mpc", MakeMpc(MakeMpcPlanModel(scenario, model),
+                                                mpc_config(scenario), scenario.faults))
     builder.Connect(estimator.GetOutputPort("object_state"), mpc.GetInputPort("object_state"))
     if scenario.goals:
         goal = builder.AddNamedSystem("goal", GoalSchedule(scenario.goal, scenario.goals))
@@ -149,16 +164,7 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         builder.Connect(mpc.GetOutputPort("tilt_command"), source.GetInputPort("tilt_command"))
         builder.Connect(source.GetOutputPort("parameters"), mpc.GetInputPort("parameters"))
     else:
-        adapter_config = dc.replace(scenario.ppo_adapter,
-                                    period=scenario.plant_config.time_step,
-                                    use_external_action=external_action)
-        if isinstance(policy_handle, str):
-            try:
-                policy_handle = IdentifierTeacher(model, adapter_config)
-            except ValueError as e:
-                raise ConfigError(f"ppo_adapter.policy {TEACHER_POLICY!r}: {e}") from None
-        source = builder.AddNamedSystem("ppo_adapter", PpoParameterAdapter(
-            model, adapter_config, policy_handle))
+        source = builder.AddNamedSystem("ppo_adapter", adapter)
         if external_action:
             builder.ExportInput(source.GetInputPort("action"), "action")
             builder.ExportOutput(source.GetOutputPort("observation"), "observation")

@@ -118,6 +118,16 @@ def MakeMpcModel(scenario: Scenario, method: str):
     return LearnedObjectTrayModel(nominal_model_config(scenario, method), scenario.learned_model)
 
 
+def MakeMpcPlanModel(scenario: Scenario, model):
+    """The model the MPC plans with: `model` (`MakeMpcModel`), with the tilt shaper's
+    limits on its servo when ``model.servo_limits`` (the estimators and the adapter keep
+    `model` itself: they invert its linear servo)."""
+    if not scenario.model.servo_limits:
+        return model
+    return model.with_servo_limits(scenario.tilt_shaper.rate_limit,
+                                   scenario.tilt_shaper.accel_limit)
+
+
 #: ``ppo_adapter.policy`` value that runs `IdentifierTeacher` (no file): the policy that
 #: follows the friction identifier, PPO's starting point.
 TEACHER_POLICY = "teacher:identifier"

@@ -135,6 +135,12 @@ class NominalModelConfig:
             and lmpc under the "paper" protocol; LMPC's shipped policy was trained with 0.1.
         servo_natural_frequency: wn of the model's tilt servo (rad/s), fitted to the station.
         servo_damping_ratio: zeta of the model's tilt servo.
+        servo_limits: whether the MPC plans with the servo saturating softly at the tilt
+            shaper's rate and acceleration limits (``tilt_shaper.rate_limit``,
+            ``accel_limit``; `ObjectTrayModel.with_servo_limits`), which the stations'
+            realised tilt has: the linear servo (False) expects a large step in the
+            command to be followed up to ~2.4 rad/s, the shaper allows 1 rad/s. The
+            estimators and the adapter keep the linear servo (they invert it).
         stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction,
             friction_law: Stribeck friction parameters and law of the model.
     """
@@ -146,6 +152,7 @@ class NominalModelConfig:
     nominal_friction: float = 0.1
     servo_natural_frequency: float = PhysicsModelConfig.servo_natural_frequency
     servo_damping_ratio: float = PhysicsModelConfig.servo_damping_ratio
+    servo_limits: bool = True
     stiction_ratio: float = PhysicsModelConfig.stiction_ratio
     stribeck_velocity: float = PhysicsModelConfig.stribeck_velocity
     viscous_damping: float = PhysicsModelConfig.viscous_damping

@@ -32,9 +32,15 @@ def make_model(shape="cube", **kwargs):
 
 def config_for_tests(**kwargs) -> TrayTiltMpcConfig:
     """The default config with generous Ipopt time caps: a solve that hits a CPU-time cap
-    on a loaded machine would make results depend on the load (iteration counts do not)."""
+    on a loaded machine would make results depend on the load (iteration counts do not).
+    These tests' models have the linear servo (`make_model`), which reaches a pulse's tilt
+    within 3 knots: the pulse is 3 knots and not retried at rest, as tuned for it. The
+    defaults (5 knots, retried below 1 mm/s) go with the closed loop's servo limits:
+    `TestServoLimitedBreakaway`."""
     kwargs.setdefault("ipopt_max_cpu_time", 3.0)
     kwargs.setdefault("ipopt_max_cpu_time_cold", 6.0)
+    kwargs.setdefault("breakaway_steps", 3)
+    kwargs.setdefault("breakaway_rest_speed", 0.0)
     return TrayTiltMpcConfig(**kwargs)
 
 
@@ -914,3 +920,56 @@ class TestLeafSystem:
         # Updates at t = 0, period, ..., strictly before 2.0 s.
         assert status[4] == pytest.approx(round(2.0 / period))
         assert status[0] == STATUS_OK and status[3] <= 3
+
+
+class TestServoLimitedBreakaway:
+    """The default pulse on the closed loop's model: the servo limited to the tilt shaper's
+    1 rad/s and 40 rad/s^2 (`ObjectTrayModel.with_servo_limits`)."""
+
+    @staticmethod
+    def _mpc(friction, **kwargs):
+        model = make_model("cylinder", friction=friction).with_servo_limits(1.0, 40.0)
+        config = TrayTiltMpcConfig(ipopt_max_cpu_time=3.0, ipopt_max_cpu_time_cold=6.0,
+                                   **kwargs)
+        return TrayTiltMpc(model, config)
+
+    def test_the_default_pulse_guess_reaches_the_friction_angle_of_mu_0_2(self):
+        """The guess's modelled tilt: 0.23 rad in 5 knots, past atan(0.2) = 0.197 rad; in
+        the 3 knots tuned for the linear servo only 0.16."""
+        X0, goal = np.r_[0.1, np.zeros(7)], np.array([0.11, 0.0])
+        tilts = {}
+        for steps in (5, 3):
+            mpc = self._mpc(0.25) if steps == 5 else self._mpc(0.25, breakaway_steps=3)
+            guess = mpc.feasible_commands(mpc.breakaway_guess(X0, goal, None, (True, False)),
+                                          np.zeros(2))
+            X, params = X0, mpc.effective_parameters(None)
+            pitch = []
+            for u in guess.reshape(-1, 2):
+                X = np.asarray(mpc.model.discrete_step(X, u, params, 0.05, "rk4"), float)
+                pitch.append(X[5])
+            tilts[steps] = max(pitch)
+        assert tilts[5] > math.atan(0.2) > tilts[3]
+
+    def test_the_default_pulse_slides_a_stuck_cylinder_to_its_goal(self):
+        """The closed loop's MPC (`MakeMpcPlanModel`, `mpc_config` of the default scenario)
+        for a 1 kg cylinder at mu 0.25, held 7 mm short along its axis with the tray level
+        (a state of a closed-loop episode, docs/mpc.md): the default pulse wins and ends
+        the plan within 1 mm; the 3-knot pulse wins too but leaves it 4.9 mm short."""
+        from dart_drake.controllers import MakeMpcModel, MakeMpcPlanModel, mpc_config
+        from dart_drake.scenario import LoadScenario
+        scenario = LoadScenario("default")
+        scenario.object.shape, scenario.object.mass, scenario.object.friction = (
+            "cylinder", 1.0, 0.25)
+        model = MakeMpcPlanModel(scenario, MakeMpcModel(scenario, "pmpc"))
+        X0 = np.array([0.10112, 0.019696, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        goal = np.array([0.10808668, 0.01969499])
+        ends = {}
+        for steps in (5, 3):
+            config = dataclasses.replace(mpc_config(scenario), breakaway_steps=steps,
+                                         ipopt_max_cpu_time=3.0)
+            mpc = TrayTiltMpc(model, config)
+            sol = mpc.solve(X0, goal, initial_guess=np.zeros(2 * mpc.horizon), breakaway=True)
+            assert sol.success and sol.breakaway == "won"
+            ends[steps] = float(np.hypot(*(sol.X[-1, :2] - goal)))
+        assert mpc_config(scenario).breakaway_steps == 5
+        assert ends[5] < 1e-3 < 4e-3 < ends[3]

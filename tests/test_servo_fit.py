@@ -5,7 +5,13 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from dart_drake.evaluation.servo_fit import fit_second_order, measure_tilt_step, second_order_step
+from dart_drake.evaluation.servo_fit import (
+    command_at,
+    fit_second_order,
+    measure_tilt_step,
+    second_order_step,
+    servo_model_errors,
+)
 from dart_drake.scenario import LoadScenario
 
 
@@ -35,3 +41,18 @@ def test_gimbal_tilts_like_the_dual_arm_station(axis):
     _, y_gimbal = measure_tilt_step(dc.replace(base, station="gimbal"), axis, seconds=0.6)
     assert np.sqrt(np.mean((y_arms - y_gimbal) ** 2)) < 2e-3  # rad, on a 0.1 rad step
     assert abs(y_arms[-1] - 0.1) < 2e-3 and abs(y_gimbal[-1] - 0.1) < 2e-3
+
+
+def test_the_limited_servo_model_predicts_a_clipped_pulse_on_the_station():
+    """A 0.35 rad pulse then 0.15 rad (the shaper clips its rate at 1 rad/s): the MPC's servo
+    with the shaper's limits stays within 30 mrad of the gimbal's tilt; the linear one is
+    off by more than 0.1 rad."""
+    errors = servo_model_errors(dc.replace(LoadScenario("default"), station="gimbal"), 0)
+    assert errors["limited"] < 0.03, errors
+    assert errors["linear"] > 0.1, errors
+
+
+def test_command_at_holds_each_row_from_its_time():
+    schedule = ((0.1, 0.35), (0.5, 0.15))
+    assert [command_at(schedule, t) for t in (0.0, 0.1, 0.49, 0.5, 9.0)] == [
+        0.0, 0.35, 0.35, 0.15, 0.15]

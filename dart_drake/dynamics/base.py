@@ -22,6 +22,16 @@ servo (one per axis) standing in for the arms and their impedance controller,
 
     theta_ddot = wn^2 (u - theta) - 2 zeta wn theta_dot.
 
+Both stations shape the command with a rate- and acceleration-clipped filter
+(`dart_drake.systems.tilt_reference`), so a servo given those limits (`with_servo_limits`,
+what the MPC plans with) saturates smoothly: with c = 2 zeta wn,
+
+    theta_ddot = sat(c (sat(wn^2 (u - theta) / c, L) - theta_dot), A),
+    sat(x, M)  = x (1 + (x / M)^8)^(-1/8)
+
+which is the linear servo while |wn^2 (u - theta) / c| and |theta_ddot| are well below the
+rate and acceleration limits L and A, and approaches the rate L otherwise.
+
 Tray kinematics used by every model (derivations in the function docstrings):
 
     g_T      = (g sin(pitch), -g cos(pitch) sin(roll), -g cos(pitch) cos(roll))
@@ -34,6 +44,7 @@ so a positive pitch pushes the object toward +x and a positive roll toward -y.
 from __future__ import annotations
 
 import abc
+import copy
 import dataclasses
 import math
 from collections.abc import Sequence
@@ -47,6 +58,13 @@ NUM_STATES = len(STATE_NAMES)
 INPUT_NAMES = ("roll_cmd", "pitch_cmd")
 NUM_INPUTS = len(INPUT_NAMES)
 INTEGRATORS = ("rk4", "semi_implicit_euler")
+
+
+def soft_saturation(x, limit: float):
+    """x (1 + (x / limit)^8)^(-1/8): ~x while |x| << limit, -> limit sign(x) (smooth)."""
+    q = x * (1.0 / limit)
+    q2 = q * q
+    return x * (1.0 + (q2 * q2) * (q2 * q2)) ** (-0.125)
 
 
 
@@ -220,6 +238,8 @@ class ObjectTrayModel(abc.ABC):
     def __init__(self, servo_natural_frequency: float, servo_damping_ratio: float):
         self._wn = float(servo_natural_frequency)
         self._zeta = float(servo_damping_ratio)
+        self._rate_limit = math.inf
+        self._accel_limit = math.inf
         specs = tuple(self.parameter_specs())
         names = [s.name for s in specs]
         if len(set(names)) != len(names):
@@ -291,15 +311,53 @@ class ObjectTrayModel(abc.ABC):
     def servo_damping_ratio(self) -> float:
         return self._zeta
 
+    @property
+    def servo_rate_limit(self) -> float:
+        """L of the servo's soft rate limit, rad/s (inf: none; `with_servo_limits`)."""
+        return self._rate_limit
+
+    @property
+    def servo_accel_limit(self) -> float:
+        """A of the servo's soft acceleration limit, rad/s^2 (inf: none)."""
+        return self._accel_limit
+
+    def with_servo_limits(self, rate_limit: float, accel_limit: float) -> ObjectTrayModel:
+        """A copy of this model whose servo saturates softly at the tilt rate `rate_limit`
+        (rad/s) and acceleration `accel_limit` (rad/s^2), the stations' tilt shaper's limits
+        (module docstring); ``math.inf`` leaves that limit off. Only the servo differs: the
+        object's law, its parameters and their bounds are this model's.
+
+        Raises:
+            ValueError: for a limit that is not > 0.
+        """
+        for name, value in (("rate_limit", rate_limit), ("accel_limit", accel_limit)):
+            if not value > 0:
+                raise ValueError(f"with_servo_limits: {name} must be > 0, got {value!r}")
+        limited = copy.copy(self)
+        limited._rate_limit, limited._accel_limit = float(rate_limit), float(accel_limit)
+        return limited
+
     def tilt_acceleration(self, X, u) -> tuple:
-        """Servo acceleration (roll_ddot, pitch_ddot) of the realised tilt."""
+        """Servo acceleration (roll_ddot, pitch_ddot) of the realised tilt: linear, or with
+        the soft limits of `with_servo_limits` (module docstring)."""
         X = as_scalars(X, NUM_STATES, "X")
         u = as_scalars(u, NUM_INPUTS, "u")
         wn2, c = self._wn**2, 2.0 * self._zeta * self._wn
-        return (
-            wn2 * (u[0] - X[4]) - c * X[6],
-            wn2 * (u[1] - X[5]) - c * X[7],
-        )
+        if math.isinf(self._rate_limit) and math.isinf(self._accel_limit):
+            return (
+                wn2 * (u[0] - X[4]) - c * X[6],
+                wn2 * (u[1] - X[5]) - c * X[7],
+            )
+        accelerations = []
+        for error, rate in ((u[0] - X[4], X[6]), (u[1] - X[5], X[7])):
+            wanted_rate = wn2 / c * error
+            if not math.isinf(self._rate_limit):
+                wanted_rate = soft_saturation(wanted_rate, self._rate_limit)
+            acceleration = c * (wanted_rate - rate)
+            if not math.isinf(self._accel_limit):
+                acceleration = soft_saturation(acceleration, self._accel_limit)
+            accelerations.append(acceleration)
+        return tuple(accelerations)
 
     @abc.abstractmethod
     def object_acceleration(self, X, u, params) -> tuple:

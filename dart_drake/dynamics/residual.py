@@ -172,6 +172,13 @@ class ResidualObjectTrayModel(ObjectTrayModel):
         j = AXES.index(axis)
         return slice(j * self._m, (j + 1) * self._m)
 
+    def with_servo_limits(self, rate_limit: float, accel_limit: float):
+        """`ObjectTrayModel.with_servo_limits`, applied to the nominal part as well (its
+        object acceleration feels the servo's through the tray's angular acceleration)."""
+        limited = super().with_servo_limits(rate_limit, accel_limit)
+        limited._nominal = self._nominal.with_servo_limits(rate_limit, accel_limit)
+        return limited
+
     def parameter_specs(self):
         c = self._config
         specs = []

@@ -265,10 +265,10 @@ def mpc_plan_quality(scenario: Scenario, log, method: str = "pmpc", max_states: 
     """
     from pydrake.solvers import IpoptSolver, SolverOptions
 
-    from dart_drake.controllers import MakeMpcModel, mpc_config
+    from dart_drake.controllers import MakeMpcModel, MakeMpcPlanModel, mpc_config
     from dart_drake.evaluation import casadi_mpc
     from dart_drake.systems.mpc import TrayTiltMpc, status_index
-    model = MakeMpcModel(scenario, method)
+    model = MakeMpcPlanModel(scenario, MakeMpcModel(scenario, method))
     mpc = TrayTiltMpc(model, mpc_config(scenario))
     # The reference solves the full program: every input row (no screening).
     full = TrayTiltMpc(model, dc.replace(mpc_config(scenario), constraint_screening=0.0))

@@ -4,7 +4,9 @@ The MPC's object models describe the realised tilt as a second-order servo
 theta'' = wn^2 (u - theta) - 2 zeta wn theta'. `fit_second_order` finds (wn, zeta) that
 best reproduce a measured step response (least squares over a grid, refined); `python -m
 dart_drake.evaluation.servo_fit` measures both stations and prints the fits that
-``NominalModelConfig.servo_natural_frequency`` / ``servo_damping_ratio`` are set from.
+``NominalModelConfig.servo_natural_frequency`` / ``servo_damping_ratio`` are set from, and
+how far the model's servo, linear and with the tilt shaper's limits
+(``NominalModelConfig.servo_limits``), is from the stations on a pulse the shaper clips.
 """
 
 import dataclasses as dc
@@ -60,6 +62,16 @@ def measure_tilt_step(scenario: Scenario, axis: int = 0, amplitude: float = 0.1,
     Returns:
         (t, theta): sample times and the tray's measured angle about that axis.
     """
+    return measure_tilt_response(scenario, axis, ((t0, amplitude),), seconds)
+
+
+def measure_tilt_response(scenario: Scenario, axis: int, schedule, seconds: float):
+    """Simulates ``scenario.station`` under a piecewise-constant command on one axis (0 roll,
+    1 pitch): ``schedule`` rows (t, value), each holding from t on (0 before the first).
+
+    Returns:
+        (t, theta): sample times (every plant step) and the tray's measured angle.
+    """
     from dart_drake.station import MakeTrayStation
     s = dc.replace(scenario, object=dc.replace(scenario.object))
     diagram = MakeTrayStation(s)
@@ -68,19 +80,75 @@ def measure_tilt_step(scenario: Scenario, axis: int = 0, amplitude: float = 0.1,
     port = diagram.GetInputPort("tilt_command")
     dt = s.plant_config.time_step
     ts, ys = [], []
-    command = np.zeros(2)
-    port.FixValue(context, command)
+    port.FixValue(context, np.zeros(2))
     simulator.Initialize()
-    n = int(round(seconds / dt))
-    for k in range(1, n + 1):
-        if k * dt > t0 and command[axis] == 0.0:
-            command[axis] = amplitude
-            port.FixValue(context, command)
+    for k in range(1, int(round(seconds / dt)) + 1):
+        command = np.zeros(2)
+        command[axis] = command_at(schedule, k * dt - 0.5 * dt)
+        port.FixValue(context, command)
         simulator.AdvanceTo(k * dt)
         rpy = RollPitchYaw(diagram.GetOutputPort("tray_pose").Eval(context).rotation())
         ts.append(k * dt)
         ys.append(rpy.roll_angle() if axis == 0 else rpy.pitch_angle())
     return np.array(ts), np.array(ys)
+
+
+def command_at(schedule, t: float) -> float:
+    """The value of the piecewise-constant ``schedule`` (rows (t, value)) at time t."""
+    value = 0.0
+    for start, v in schedule:
+        if t >= start:
+            value = v
+    return value
+
+
+def model_tilt_response(model, axis: int, schedule, seconds: float, dt: float = 0.05):
+    """The tilt `model`'s servo predicts under ``schedule`` (as `measure_tilt_response`),
+    integrated as the MPC's rollouts are: RK4 steps of dt with the command held over each.
+
+    Returns:
+        (t, theta) at the ends of the steps.
+    """
+    def f(x, u):
+        a = model.tilt_acceleration(np.r_[np.zeros(4), x], u)
+        return np.array([x[2], x[3], a[0], a[1]])
+    x, ts, ys = np.zeros(4), [], []
+    for k in range(int(round(seconds / dt))):
+        u = np.zeros(2)
+        u[axis] = command_at(schedule, k * dt + 0.5 * dt)
+        k1 = f(x, u)
+        k2 = f(x + 0.5 * dt * k1, u)
+        k3 = f(x + 0.5 * dt * k2, u)
+        k4 = f(x + dt * k3, u)
+        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ts.append((k + 1) * dt)
+        ys.append(x[axis])
+    return np.array(ts), np.array(ys)
+
+
+#: The command `main` compares the servo models on: a 0.35 rad pulse held 0.4 s, then 0.15
+#: rad (a break-away pulse and its release), steps the tilt shaper's rate limit clips.
+PULSE_SCHEDULE = ((0.1, 0.35), (0.5, 0.15))
+
+
+def servo_model_errors(scenario: Scenario, axis: int, schedule=PULSE_SCHEDULE,
+                       seconds: float = 1.0) -> dict:
+    """Max |measured - predicted| tilt (rad) on ``scenario.station`` under ``schedule``,
+    for the MPC's model servo linear ("linear") and with the tilt shaper's limits
+    ("limited", `ObjectTrayModel.with_servo_limits`), at the MPC's step and integrator."""
+    from dart_drake.dynamics.physics import PhysicsModelConfig, PhysicsObjectTrayModel
+    t, y = measure_tilt_response(scenario, axis, schedule, seconds)
+    m = scenario.model
+    linear = PhysicsObjectTrayModel(PhysicsModelConfig(
+        servo_natural_frequency=m.servo_natural_frequency,
+        servo_damping_ratio=m.servo_damping_ratio))
+    limited = linear.with_servo_limits(scenario.tilt_shaper.rate_limit,
+                                       scenario.tilt_shaper.accel_limit)
+    errors = {}
+    for name, model in (("linear", linear), ("limited", limited)):
+        tm, ym = model_tilt_response(model, axis, schedule, seconds, scenario.mpc.time_step)
+        errors[name] = float(np.max(np.abs(np.interp(tm, t, y) - ym)))
+    return errors
 
 
 def main():  # pragma: no cover - a measurement script
@@ -93,6 +161,13 @@ def main():  # pragma: no cover - a measurement script
             wn, zeta, rms = fit_second_order(t, y, 0.1, t0=0.1)
             print(f"{station:>8s} {name:>5s}: wn {wn:6.2f} rad/s, zeta {zeta:4.2f}, "
                   f"rms {rms * 1e3:.2f} mrad")
+    print("max tilt error of the MPC's servo model on a 0.35 rad pulse, then 0.15 rad "
+          "(PULSE_SCHEDULE):")
+    for station in STATIONS:
+        for axis, name in ((0, "roll"), (1, "pitch")):
+            e = servo_model_errors(dc.replace(base, station=station), axis)
+            print(f"{station:>8s} {name:>5s}: linear {e['linear'] * 1e3:6.1f} mrad, "
+                  f"with the shaper's limits {e['limited'] * 1e3:6.1f} mrad")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -122,7 +122,9 @@ class TrayTiltMpcConfig:
             has moved by ``breakaway_min_error`` / 2 or the next pulse would not be the same
             one (``breakaway_retry_change``).
         breakaway_tilt: rad (<= u_max).
-        breakaway_steps: knots (1..horizon).
+        breakaway_steps: knots (1..horizon). With the servo's rate limit (1 rad/s, the
+            tilt shaper's) the guess's modelled tilt reaches 0.23 rad by the fifth knot,
+            past the friction angle of mu 0.2; by the third only 0.16 (docs/mpc.md).
         breakaway_min_error: m.
         breakaway_max_speed: m/s.
         breakaway_max_iter: Ipopt ``max_iter`` of each round of the break-away solve.
@@ -159,6 +161,7 @@ class TrayTiltMpcConfig:
             object is slower than this: it was not the pulse an object at rest gets. 0 turns
             it off. (Measured: a 1 kg cylinder at mu 0.2 whose pulse lost at 1.4 mm/s as
             its roll reversed came to rest 0.17 mm away, held 11.2 mm short: docs/mpc.md.)
+            The default 1 mm/s, with the servo limits and five-knot pulses: docs/mpc.md.
         breakaway_hold_radius: m: the longer future applies to pulses tried within this
             distance of the goal: the end game. Farther out, a pulse is judged over the
             horizon (a start from rest played out under the heavier final weight overshot
@@ -219,7 +222,7 @@ class TrayTiltMpcConfig:
     cold_start_rounds: int = 4
     breakaway: bool = True
     breakaway_tilt: float = 0.3
-    breakaway_steps: int = 3
+    breakaway_steps: int = 5
     breakaway_min_error: float = 1e-3
     breakaway_max_speed: float = 5e-3
     breakaway_max_iter: int = 6
@@ -230,7 +233,7 @@ class TrayTiltMpcConfig:
     breakaway_retry_change: float = 0.05
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
-    breakaway_rest_speed: float = 0.0
+    breakaway_rest_speed: float = 1e-3
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2

@@ -3,8 +3,9 @@
 Both stations pass the MPC's tilt command u = (roll, pitch) through the same shaper
 before tracking it: a critically-damped-ish second-order filter (natural frequency wn,
 damping ratio zeta) whose rate and acceleration are clipped. A step in u therefore never
-asks the arms (or the gimbal) for an unbounded tilt acceleration, and the MPC's servo
-model (wn, zeta) describes what the station does.
+asks the arms (or the gimbal) for an unbounded tilt acceleration. The MPC's servo model
+(wn, zeta) describes what the station does, with these rate and acceleration limits as
+soft saturations (`ObjectTrayModel.with_servo_limits`, ``model.servo_limits``).
 """
 
 import dataclasses as dc
