@@ -262,6 +262,46 @@ def test_an_invocation_records_the_commit_it_started_from(tmp_path, monkeypatch)
     assert record["git_changed_during_run"] is True
 
 
+def _journal(out, pid, **fields):
+    import socket
+    record = {"started": "2026-12-18T16:08:00+00:00", "finished": "2026-12-18T16:11:00+00:00",
+              "wall_time_s": 180.0, "ran": 16, "skipped": 0, "errors": 0, "pending": 40,
+              "interrupted": True, "backend": "local", "workers": 2, "argv": ["sweep"],
+              "pid": pid, "host": socket.gethostname(), **fields}
+    (out / "running.json").write_text(json.dumps(record))
+
+
+def test_a_killed_invocation_is_recorded_by_the_next(tmp_path):
+    """A sweep killed outright leaves its journal (running.json: its record so far); the
+    next invocation appends it to runs.jsonl as killed, and the report counts it."""
+    out = tmp_path / "sweep"
+    run_sweep(_tiny(out, goals=1), report=False, progress=False)
+    assert not (out / "running.json").exists()  # removed at a normal end
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    _journal(out, dead.pid)
+    run_sweep(_tiny(out, goals=1), report=False, progress=False)
+    first, killed, last = (json.loads(line) for line in
+                           (out / "runs.jsonl").read_text().splitlines())
+    assert killed["killed"] is True and killed["ran"] == 16 and killed["wall_time_s"] == 180.0
+    assert "pid" not in killed and "host" not in killed
+    assert "killed" not in first and "killed" not in last and last["skipped"] == 1
+    assert not (out / "running.json").exists()
+    from dart_drake.evaluation.report import load_runs, time_section
+    text = "\n".join(time_section([], load_runs(out)))
+    assert "in 3 invocations" in text and f"ran {1 + 16 + 0} episodes" in text
+
+
+def test_a_live_journal_stops_a_second_sweep_in_the_directory(tmp_path):
+    out = tmp_path / "sweep"
+    run_sweep(_tiny(out, goals=1), report=False, progress=False)
+    _journal(out, os.getppid())  # a process that is alive
+    with pytest.raises(ConfigError, match=r"another sweep \(pid \d+, started 2026-12-18"):
+        run_sweep(_tiny(out, goals=2), report=False, progress=False)
+    assert (out / "running.json").exists()  # nothing of the other sweep's is touched
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 1
+
+
 def _crash_in_goal_0(task):
     """A worker function whose process dies in goal 0 (a native crash)."""
     if task.goal_index == 0:

@@ -10,7 +10,9 @@ A sweep directory DIR holds:
 * ``runs.jsonl``: one line per invocation (start, end, wall time, episodes run / skipped,
   the command line, and the git commit of the code at the start with whether its tracked
   files were modified, `dart_drake.rl.provenance.git_state`, and whether that changed
-  before the end: ``git_changed_during_run``);
+  before the end: ``git_changed_during_run``). An invocation killed outright (SIGKILL,
+  a lost machine) cannot write its line: while it runs it keeps ``running.json``, its record
+  so far, and the next invocation appends that with ``killed: true``;
 * ``episodes/ID.npz``: the episode's `EpisodeLog`; ``episodes/ID.json``: its summary
   (`episode_summary` plus the configuration, goal and timings), written after the npz. An
   episode that raised (building or running it) leaves only ``ID.json`` with ``status:
@@ -50,6 +52,7 @@ import logging
 import math
 import multiprocessing
 import os
+import socket
 import sys
 import tempfile
 import time
@@ -385,6 +388,48 @@ def is_finished(episodes_dir: Path, name: str) -> bool:
     return (episodes_dir / f"{name}.npz").is_file()
 
 
+#: The journal of the invocation writing a sweep directory: its `runs.jsonl` record so far
+#: (``pid`` and ``host`` added), rewritten after each episode and removed at its end.
+RUNNING_FILE = "running.json"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _recover_journal(out: Path) -> None:
+    """Appends the record of a killed invocation (its journal, `RUNNING_FILE`) to
+    ``runs.jsonl`` with ``killed: true``, its last update as ``finished``.
+
+    Raises:
+        ConfigError: if the journal's process is alive on this host: another sweep is
+            writing the directory.
+    """
+    path = out / RUNNING_FILE
+    if not path.is_file():
+        return
+    try:
+        record = read_json(path)
+    except (OSError, ValueError):
+        record = {}
+    pid, host = record.pop("pid", None), record.pop("host", None)
+    if (isinstance(pid, int) and pid != os.getpid() and host == socket.gethostname()
+            and _pid_alive(pid)):
+        raise ConfigError(f"sweep directory {out}: another sweep (pid {pid}, started "
+                          f"{record.get('started')}) is writing it; wait for it or stop it "
+                          f"(if no such sweep runs, delete {path})")
+    record.update(killed=True, interrupted=True)
+    with open(out / "runs.jsonl", "a") as f:
+        f.write(json.dumps(record) + "\n")
+    path.unlink()
+
+
 def _prepare_out_dir(out: Path) -> Path:
     episodes = out / "episodes"
     check_writable(episodes, "sweep directory", directory=True)
@@ -645,6 +690,7 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
     _check_resumable(out, config, scenario_yaml)
     _write_manifest(out, config, scenario_yaml)
 
+    _recover_journal(out)
     skipped = [t.episode_id for t in tasks if is_finished(episodes, t.episode_id)]
     done_before = set(skipped)
     pending = [t for t in tasks if t.episode_id not in done_before]
@@ -653,16 +699,34 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
     ran, errors = [], []
     bar = SweepProgress(len(pending), enabled=progress)
 
+    # The code this invocation runs is the code at its start (workers import it then):
+    # its commit is taken now, and the record says if the checkout changed meanwhile.
+    code = git_state()
+
+    def record(interrupted: bool) -> dict:
+        return {"started": started_at,
+                "finished": datetime.datetime.now().astimezone().isoformat(
+                    timespec="seconds"),
+                "wall_time_s": time.perf_counter() - started, "ran": len(ran),
+                "skipped": len(skipped), "errors": len(errors), "pending": len(pending),
+                "interrupted": interrupted, "backend": config.backend,
+                "workers": config.workers, "argv": sys.argv[1:], **code}
+
+    journal = out / RUNNING_FILE
+
+    def write_journal() -> None:
+        write_json(journal, {**record(True), "pid": os.getpid(),
+                             "host": socket.gethostname()}, "sweep journal")
+
     def on_result(result: EpisodeResult) -> None:
         write_result(episodes, result)
         ran.append(result.summary["episode_id"])
         if result.summary.get("status") == "error":
             errors.append(result.summary["episode_id"])
+        write_journal()
         bar.update(result.summary)
 
-    # The code this invocation runs is the code at its start (workers import it then):
-    # its commit is taken now, and the record says if the checkout changed meanwhile.
-    code = git_state()
+    write_journal()
     interrupted = True
     restore = _sigterm_as_interrupt()
     try:
@@ -675,17 +739,10 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
     finally:
         restore()
         bar.close()
-        wall = time.perf_counter() - started
-        record = {"started": started_at,
-                  "finished": datetime.datetime.now().astimezone().isoformat(
-                      timespec="seconds"),
-                  "wall_time_s": wall, "ran": len(ran),
-                  "skipped": len(skipped), "errors": len(errors), "pending": len(pending),
-                  "interrupted": interrupted, "backend": config.backend,
-                  "workers": config.workers, "argv": sys.argv[1:], **code,
-                  "git_changed_during_run": git_state() != code}
+        final = {**record(interrupted), "git_changed_during_run": git_state() != code}
         with open(out / "runs.jsonl", "a") as f:
-            f.write(json.dumps(record) + "\n")
+            f.write(json.dumps(final) + "\n")
+        journal.unlink(missing_ok=True)
     report_files = []
     if report:
         from dart_drake.evaluation.report import build_report
