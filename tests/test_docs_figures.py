@@ -16,6 +16,13 @@ SWEEPS = sorted(p.parent for p in (ROOT / "docs").rglob("table.md")
                 if (p.parent / "episodes").is_dir())
 
 
+#: The servo limits' development and held-out sweeps (docs/mpc.md, "The servo's rate limit").
+SERVO_SWEEPS = [f"docs/mpc/servo_{name}" for name in (
+    "dev_precision_limits", "dev_precision_limits_rest", "dev_precision_s5",
+    "dev_precision_s5_rest", "dev_adaptive_s5", "dev_adaptive_s5_rest", "precision_5775",
+    "precision_5775_before", "adaptive_5775", "adaptive_5775_before")]
+
+
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
     assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_6060",
@@ -28,16 +35,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/results/table2_lagged", "docs/mpc/precision_lagged",
             "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161",
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
-            "docs/mpc/servo_dev_precision_limits",
-            "docs/mpc/servo_dev_precision_limits_rest",
-            "docs/mpc/servo_dev_precision_s5",
-            "docs/mpc/servo_dev_precision_s5_rest",
-            "docs/mpc/servo_dev_adaptive_s5",
-            "docs/mpc/servo_dev_adaptive_s5_rest",
-            "docs/mpc/servo_precision_5775",
-            "docs/mpc/servo_precision_5775_before",
-            "docs/mpc/servo_adaptive_5775",
-            "docs/mpc/servo_adaptive_5775_before"} <= names
+            *SERVO_SWEEPS} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -91,17 +89,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
-                     "docs/mpc/adaptive_lagged_rest",
-                     "docs/mpc/servo_dev_precision_limits",
-                     "docs/mpc/servo_dev_precision_limits_rest",
-                     "docs/mpc/servo_dev_precision_s5",
-                     "docs/mpc/servo_dev_precision_s5_rest",
-                     "docs/mpc/servo_dev_adaptive_s5",
-                     "docs/mpc/servo_dev_adaptive_s5_rest",
-                     "docs/mpc/servo_precision_5775",
-                     "docs/mpc/servo_precision_5775_before",
-                     "docs/mpc/servo_adaptive_5775",
-                     "docs/mpc/servo_adaptive_5775_before"], 8),
+                     "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS, 8),
     ("README.md", ["docs/mpc/precision", "docs/mpc/precision_8383", "docs/results/table2",
                    "docs/results/table2_lagged", "docs/mpc/precision_lagged",
                    "docs/rmpc/given_6161", "docs/mpc/servo_precision_5775",

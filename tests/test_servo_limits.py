@@ -19,19 +19,12 @@ def _state(roll=0.0, pitch=0.0, roll_rate=0.0, pitch_rate=0.0):
 
 
 def _servo_rollout(model, commands, dt):
-    """RK4 of the model's servo (tilt only) at the MPC's step under piecewise-constant
-    commands: the tilt at the end of each step."""
-    def f(x, u):
-        a = model.tilt_acceleration(np.r_[np.zeros(4), x], u)
-        return np.array([x[2], x[3], a[0], a[1]])
-    x, out = np.zeros(4), []
+    """The model's tilt at the end of each MPC step (RK4 `discrete_step`) under
+    piecewise-constant commands."""
+    X, params, out = np.zeros(8), model.nominal_parameters(), []
     for u in commands:
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * dt * k1, u)
-        k3 = f(x + 0.5 * dt * k2, u)
-        k4 = f(x + dt * k3, u)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(x[:2].copy())
+        X = np.asarray(model.discrete_step(X, np.asarray(u, float), params, dt, "rk4"), float)
+        out.append(X[4:6].copy())
     return np.array(out)
 
 

@@ -104,25 +104,20 @@ def command_at(schedule, t: float) -> float:
 
 def model_tilt_response(model, axis: int, schedule, seconds: float, dt: float = 0.05):
     """The tilt `model`'s servo predicts under ``schedule`` (as `measure_tilt_response`),
-    integrated as the MPC's rollouts are: RK4 steps of dt with the command held over each.
+    integrated as the MPC's rollouts are: `ObjectTrayModel.discrete_step` (RK4) of dt with
+    the command held over each step (the object, at rest at the tray's centre, does not
+    act on the tilt).
 
     Returns:
         (t, theta) at the ends of the steps.
     """
-    def f(x, u):
-        a = model.tilt_acceleration(np.r_[np.zeros(4), x], u)
-        return np.array([x[2], x[3], a[0], a[1]])
-    x, ts, ys = np.zeros(4), [], []
+    X, params, ts, ys = np.zeros(8), model.nominal_parameters(), [], []
     for k in range(int(round(seconds / dt))):
         u = np.zeros(2)
         u[axis] = command_at(schedule, k * dt + 0.5 * dt)
-        k1 = f(x, u)
-        k2 = f(x + 0.5 * dt * k1, u)
-        k3 = f(x + 0.5 * dt * k2, u)
-        k4 = f(x + dt * k3, u)
-        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        X = np.asarray(model.discrete_step(X, u, params, dt, "rk4"), dtype=float)
         ts.append((k + 1) * dt)
-        ys.append(x[axis])
+        ys.append(X[4 + axis])
     return np.array(ts), np.array(ys)
 
 
