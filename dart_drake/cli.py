@@ -475,7 +475,7 @@ def _list_arg(flag: str, text, convert=str):
 
 
 def cmd_sweep(args) -> int:
-    from dart_drake.evaluation.sweep import SweepConfig, run_sweep
+    from dart_drake.evaluation.sweep import SweepConfig, check_no_live_sweep, run_sweep
     _check_policy(args.policy, _list_arg("--methods", args.methods) or METHODS)
     config = SweepConfig.create(
         quick=args.quick, methods=_list_arg("--methods", args.methods),
@@ -487,6 +487,7 @@ def cmd_sweep(args) -> int:
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
     config.validate()
+    check_no_live_sweep(config.out)  # before anything is written into the directory
     if args.protocol:
         args.scenario_text = [*(args.scenario_text or []),
                               f"{{model: {{protocol: {args.protocol}}}}}"]

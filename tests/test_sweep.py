@@ -300,6 +300,14 @@ def test_a_live_journal_stops_a_second_sweep_in_the_directory(tmp_path):
         run_sweep(_tiny(out, goals=2), report=False, progress=False)
     assert (out / "running.json").exists()  # nothing of the other sweep's is touched
     assert len((out / "runs.jsonl").read_text().splitlines()) == 1
+    # The command line stops before it writes its scenario or manifest there.
+    manifest = (out / "sweep.yaml").read_text()
+    code = main(["sweep", "--methods", "pmpc", "--objects", "cube", "--masses", "1",
+                 "--frictions", "0.2", "--goals", "3", "--station", "gimbal",
+                 "--duration", "0.3", "--scenario-text", "{seed: 7}", "--out", str(out)])
+    assert code == 2
+    assert not (out / "base_scenario.yaml").exists()
+    assert (out / "sweep.yaml").read_text() == manifest
 
 
 def _crash_in_goal_0(task):

@@ -403,31 +403,46 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _read_journal(out: Path) -> dict | None:
+    path = Path(out) / RUNNING_FILE
+    if not path.is_file():
+        return None
+    try:
+        return read_json(path)
+    except (OSError, ValueError):
+        return {}
+
+
+def check_no_live_sweep(out) -> None:
+    """Raises ConfigError if a sweep is writing directory `out`: its journal
+    (`RUNNING_FILE`) names a process alive on this host. The command line calls it before
+    it writes anything there."""
+    record = _read_journal(out) or {}
+    pid, host = record.get("pid"), record.get("host")
+    if (isinstance(pid, int) and pid != os.getpid() and host == socket.gethostname()
+            and _pid_alive(pid)):
+        raise ConfigError(f"sweep directory {out}: another sweep (pid {pid}, started "
+                          f"{record.get('started')}) is writing it; wait for it or stop it "
+                          f"(if no such sweep runs, delete {Path(out) / RUNNING_FILE})")
+
+
 def _recover_journal(out: Path) -> None:
     """Appends the record of a killed invocation (its journal, `RUNNING_FILE`) to
     ``runs.jsonl`` with ``killed: true``, its last update as ``finished``.
 
     Raises:
-        ConfigError: if the journal's process is alive on this host: another sweep is
-            writing the directory.
+        ConfigError: if the journal's process is alive (`check_no_live_sweep`).
     """
-    path = out / RUNNING_FILE
-    if not path.is_file():
+    record = _read_journal(out)
+    if record is None:
         return
-    try:
-        record = read_json(path)
-    except (OSError, ValueError):
-        record = {}
-    pid, host = record.pop("pid", None), record.pop("host", None)
-    if (isinstance(pid, int) and pid != os.getpid() and host == socket.gethostname()
-            and _pid_alive(pid)):
-        raise ConfigError(f"sweep directory {out}: another sweep (pid {pid}, started "
-                          f"{record.get('started')}) is writing it; wait for it or stop it "
-                          f"(if no such sweep runs, delete {path})")
+    check_no_live_sweep(out)
+    record.pop("pid", None)
+    record.pop("host", None)
     record.update(killed=True, interrupted=True)
     with open(out / "runs.jsonl", "a") as f:
         f.write(json.dumps(record) + "\n")
-    path.unlink()
+    (out / RUNNING_FILE).unlink()
 
 
 def _prepare_out_dir(out: Path) -> Path:
