@@ -475,7 +475,7 @@ def _list_arg(flag: str, text, convert=str):
 
 
 def cmd_sweep(args) -> int:
-    from dart_drake.evaluation.sweep import SweepConfig, check_no_live_sweep, run_sweep
+    from dart_drake.evaluation.sweep import SweepConfig, check_resumable, run_sweep
     _check_policy(args.policy, _list_arg("--methods", args.methods) or METHODS)
     config = SweepConfig.create(
         quick=args.quick, methods=_list_arg("--methods", args.methods),
@@ -487,13 +487,16 @@ def cmd_sweep(args) -> int:
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
     config.validate()
-    check_no_live_sweep(config.out)  # before anything is written into the directory
     if args.protocol:
         args.scenario_text = [*(args.scenario_text or []),
                               f"{{model: {{protocol: {args.protocol}}}}}"]
-    if args.scenario_text:
-        from dart_drake.scenario import LoadScenario
+    if not args.scenario_text:
+        check_resumable(config)  # before anything is written into the directory
+    else:
+        from dart_drake.scenario import DumpScenario, LoadScenario
         scenario = LoadScenario(args.scenario, scenario_text=args.scenario_text)
+        # A directory holding another sweep keeps its base_scenario.yaml: checked first.
+        check_resumable(config, DumpScenario(scenario))
         config.scenario = _scenario_file_for_workers(args, scenario, Path(config.out))
     result = run_sweep(config)
     print(f"{len(result.ran)} episodes run ({len(result.errors)} errors), "

@@ -310,6 +310,28 @@ def test_a_live_journal_stops_a_second_sweep_in_the_directory(tmp_path):
     assert (out / "sweep.yaml").read_text() == manifest
 
 
+def test_resuming_with_another_overlay_leaves_the_directory_as_it_was(tmp_path, capsys):
+    """A second sweep with another --scenario-text stops with one line (exit 2) before it
+    writes its base_scenario.yaml: the first sweep's file, the one its episodes and
+    scenario.yaml come from, stays."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--methods", "pmpc", "--objects", "cube", "--masses", "1", "--frictions",
+            "0.2", "--goals", "1", "--station", "gimbal", "--duration", "0.3", "--out", str(out)]
+    assert main([*argv, "--scenario-text", "{monitor: {lift_off_height: 0.02}}"]) == 0
+    before = {name: (out / name).read_text()
+              for name in ("base_scenario.yaml", "scenario.yaml", "sweep.yaml")}
+    capsys.readouterr()
+    assert main([*argv, "--scenario-text", "{monitor: {lift_off_height: 0.03}}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds a sweep of another scenario" in err[0], err
+    assert "0.03" in err[0], err
+    assert {name: (out / name).read_text() for name in before} == before
+    # The same overlay resumes: nothing to run, and the file is the same.
+    assert main([*argv, "--scenario-text", "{monitor: {lift_off_height: 0.02}}"]) == 0
+    assert "0 episodes run" in capsys.readouterr().out
+    assert (out / "base_scenario.yaml").read_text() == before["base_scenario.yaml"]
+
+
 def _crash_in_goal_0(task):
     """A worker function whose process dies in goal 0 (a native crash)."""
     if task.goal_index == 0:

@@ -259,13 +259,15 @@ class EpisodeResult:
     npz: bytes | None = None
 
 
-def base_scenario(config: SweepConfig):
+def base_scenario(config: SweepConfig, data: str | None = None):
     """The scenario every episode derives from: the base file with station and duration,
-    and ``policy`` as its ``ppo_adapter.policy`` (so scenario.yaml records the policy)."""
+    and ``policy`` as its ``ppo_adapter.policy`` (so scenario.yaml records the policy).
+    ``data``: the base file's text instead of ``config.scenario`` (`check_resumable`)."""
     from dart_drake.scenario import LoadScenario, ScenarioOverlay
     overlays = ([ScenarioOverlay({"ppo_adapter": {"policy": config.policy}})]
                 if config.policy else [])
-    scenario = LoadScenario(config.scenario, scenario_text=overlays)
+    scenario = LoadScenario(None if data is not None else config.scenario, data=data,
+                            scenario_text=overlays)
     scenario.station = config.station  # Both checked by SweepConfig.validate.
     scenario.duration = config.duration
     return scenario
@@ -424,6 +426,18 @@ def check_no_live_sweep(out) -> None:
         raise ConfigError(f"sweep directory {out}: another sweep (pid {pid}, started "
                           f"{record.get('started')}) is writing it; wait for it or stop it "
                           f"(if no such sweep runs, delete {Path(out) / RUNNING_FILE})")
+
+
+def check_resumable(config: SweepConfig, scenario_yaml: str | None = None) -> None:
+    """Raises ConfigError unless `config` may write its directory: no live sweep there
+    (`check_no_live_sweep`), and any sweep already there has the same goals and scenario.
+    ``scenario_yaml``: the base scenario's text when it is not yet in a file (the command
+    line checks an overlaid scenario before it writes ``base_scenario.yaml``)."""
+    from dart_drake.scenario import DumpScenario
+    out = Path(config.out)
+    check_no_live_sweep(out)
+    config.validate()
+    _check_resumable(out, config, DumpScenario(base_scenario(config, scenario_yaml)))
 
 
 def _recover_journal(out: Path) -> None:
