@@ -157,6 +157,8 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         if scenario.friction_rls.enabled:
             source = identifier = builder.AddNamedSystem("rls", FrictionRlsEstimator(
                 model, friction_rls_config(scenario)))
+            builder.Connect(estimator.GetOutputPort("tray_velocity"),
+                            source.GetInputPort("tray_velocity"))
         else:
             source = builder.AddNamedSystem("rls", RlsEstimator(model, rls_config(scenario)))
         builder.Connect(estimator.GetOutputPort("object_state"),
@@ -182,6 +184,8 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
                             identifier.GetInputPort("object_state"))
             builder.Connect(mpc.GetOutputPort("tilt_command"),
                             identifier.GetInputPort("tilt_command"))
+            builder.Connect(estimator.GetOutputPort("tray_velocity"),
+                            identifier.GetInputPort("tray_velocity"))
             builder.Connect(identifier.GetOutputPort("diagnostics"),
                             source.GetInputPort("friction_identification"))
 

@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RollPitchYaw
 
+from dart_drake.dynamics.base import vector_in_tray
 from dart_drake.dynamics.physics import (
     PhysicsModelConfig,
     PhysicsObjectTrayModel,
@@ -18,6 +20,7 @@ from dart_drake.systems.friction_rls import (
     friction_samples,
     hold_bound,
     hold_drive,
+    tray_acceleration_in_tray,
 )
 
 DT = 0.002
@@ -74,6 +77,7 @@ def test_config_round_trips_and_bad_fields_are_named():
     assert yaml_load_typed(schema=FrictionRlsConfig, data=yaml_dump_typed(c)) == c
     for field, value in [("forgetting", 0.0), ("p0", -1.0), ("hold_margin", 1.5),
                          ("caution", -1.0), ("mu_min", 2.0), ("enabled", 1),
+                         ("tray_acceleration", "yes"),
                          ("tilt_acceleration", "x"), ("command_lag", -1)]:
         with pytest.raises(ValueError, match=f"FrictionRlsConfig.{field}"):
             FrictionRlsConfig(**{field: value})
@@ -114,6 +118,86 @@ def test_the_cylinder_identifies_from_its_sliding_axis_only():
     B = model.config.viscous_damping
     f_x, f_y = g_eff[0] - B * 0.05, g_eff[1] - B * 0.08 - 0.01 / DT
     assert target == pytest.approx(math.copysign(math.hypot(f_x, f_y), f_x), rel=1e-12)
+
+
+def test_vector_in_tray_is_the_tilt_rotations_transpose():
+    roll, pitch, v_W = 0.3, -0.7, np.array([0.4, -1.1, 2.5])
+    R_WT = RollPitchYaw(roll, pitch, 0.0).ToRotationMatrix().matrix()
+    np.testing.assert_allclose(vector_in_tray(roll, pitch, v_W), R_WT.T @ v_W, atol=1e-15)
+    X_prev = np.array([0, 0, 0, 0, roll, pitch, 0, 0])
+    np.testing.assert_allclose(
+        tray_acceleration_in_tray(X_prev, [0.1, 0.2, 0.3], 0.1 + DT * v_W, DT),
+        R_WT.T @ ((0.1 + DT * v_W - [0.1, 0.2, 0.3]) / DT), atol=1e-9)
+
+
+def _shaken_pair(model, v, a_T, mu=MU_TRUE, roll=0.05, pitch=-0.08):
+    """As `_sliding_pair`, on a tray whose origin accelerates at a_T (in T): the object
+    feels -a_T beside the drive, and its normal force is n + a_T_z."""
+    X_prev, _, u, n = _sliding_pair(model, v, mu, roll, pitch)
+    g_eff, _, _ = effective_gravity(model, model.config, X_prev, u)
+    n_shaken = n + a_T[2]
+    v = np.asarray(v, dtype=float)
+    a = (np.array(g_eff[:2]) - np.asarray(a_T[:2]) - model.config.viscous_damping * v
+         - mu * n_shaken * v / np.linalg.norm(v))
+    X = X_prev.copy()
+    X[2:4] = v + a * DT
+    return X_prev, X, u, n_shaken
+
+
+def test_the_tray_origins_acceleration_enters_the_drive_and_the_normal_force():
+    """A tray shaken at a_T: given a_T, the sample reads mu as on a still tray; without it,
+    what the origin's acceleration did reads as friction."""
+    model = _model()
+    a_T = (-0.6, 0.3, 0.8)  # m/s^2, the size the dual-arm's grasps shake the tray
+    X_prev, X, u, n = _shaken_pair(model, (0.06, 0.03), a_T)
+    ((phi, target),) = friction_samples(model, X_prev, X, u, DT, 0.01, a_T=a_T)
+    assert phi == pytest.approx(n, rel=1e-12)
+    assert target / phi == pytest.approx(MU_TRUE, abs=2e-4)
+    ((phi0, target0),) = friction_samples(model, X_prev, X, u, DT, 0.01)
+    assert abs(target0 / phi0 - MU_TRUE) > 0.02  # 12 % off
+    gx, gy, n_hold = hold_drive(model, X_prev, u, a_T=a_T)
+    g_eff, _, _ = effective_gravity(model, model.config, X_prev, u)
+    assert (gx, gy, n_hold) == pytest.approx((g_eff[0] + 0.6, g_eff[1] - 0.3,
+                                              0.8 - g_eff[2]), rel=1e-12)
+
+
+def test_the_estimator_differences_the_tray_velocity_it_is_given():
+    """With ``tray_acceleration`` and ``tray_velocity`` connected, one update is the RLS
+    step on the sample of the tray's acceleration between two samples of it; unconnected,
+    or with ``tray_acceleration`` false (the default), the origin is fixed."""
+    model = _model(mu=0.1)
+    roll, pitch = 0.05, -0.08
+    a_W = np.array([0.5, -0.4, 0.9])
+    a_T = vector_in_tray(roll, pitch, a_W)
+    X_prev, X, u, _ = _shaken_pair(model, (0.06, 0.03), a_T, roll=roll, pitch=pitch)
+    v0 = np.array([0.01, 0.02, -0.03])
+    config = FrictionRlsConfig(command_lag=1, tilt_acceleration="command", caution=0.0,
+                               tray_acceleration=True)
+
+    def estimate(config, tray_velocities):
+        estimator = FrictionRlsEstimator(model, config)
+        context = estimator.CreateDefaultContext()
+        for state, v_WT in zip((X_prev, X), tray_velocities or (None, None), strict=True):
+            if v_WT is not None:
+                estimator.GetInputPort("tray_velocity").FixValue(context, v_WT)
+            _step(estimator, context, state, u)
+        return _diagnostics(estimator, context)["mu_estimate"]
+
+    def rls_step(phi, target):
+        p0, lam = config.p0, config.forgetting
+        return 0.1 + p0 * phi * (target - phi * 0.1) / (lam + phi * phi * p0)
+
+    moved = (v0, v0 + DT * a_W)
+    ((phi, target),) = friction_samples(model, X_prev, X, u, DT, 0.01,
+                                        a_T=tray_acceleration_in_tray(X_prev, *moved, DT))
+    assert estimate(config, moved) == pytest.approx(rls_step(phi, target), rel=1e-12)
+    ((phi0, target0),) = friction_samples(model, X_prev, X, u, DT, 0.01)
+    fixed = rls_step(phi0, target0)
+    assert abs(fixed - rls_step(phi, target)) > 1e-3
+    assert estimate(config, None) == fixed
+    off = FrictionRlsConfig(command_lag=1, tilt_acceleration="command", caution=0.0)
+    assert not off.tray_acceleration  # the default (docs/simulation.md says why)
+    assert estimate(off, moved) == fixed
 
 
 def test_one_update_is_the_scalar_rls_step():

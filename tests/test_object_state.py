@@ -81,6 +81,28 @@ def test_system_samples_and_delays():
     np.testing.assert_allclose(history, [0.01, 0.01, 0.02, 0.03], atol=1e-15)
 
 
+def test_the_tray_velocity_is_sampled_and_delayed_with_the_state():
+    """``tray_velocity`` is V_WT's translational part of the same sample as
+    ``object_state``, behind by the same delay, with no noise added."""
+    dut = ObjectStateEstimator(ObjectStateEstimatorConfig(delay_steps=1, velocity_noise=0.1))
+    assert dut.GetOutputPort("tray_velocity").size() == 3
+    X_WT = RigidTransform([0, 0, 0.35])
+    context = dut.CreateDefaultContext()
+    _fix(dut, context, X_WT, SpatialVelocity([0, 0, 0, 0.1, 0.0, 0.0]),
+         RigidTransform([0.01, 0, 0.38]), SpatialVelocity(np.zeros(6)))
+    dut.ExecuteInitializationEvents(context)
+    port = dut.GetOutputPort("tray_velocity")
+    np.testing.assert_array_equal(port.Eval(context), [0.1, 0.0, 0.0])
+    history = []
+    for vz in [0.2, 0.3, 0.4]:
+        dut.GetInputPort("tray_spatial_velocity").FixValue(
+            context, SpatialVelocity([0.5, 0, 0, 0.1, -0.2, vz]))
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).value())
+        history.append(port.Eval(context).copy())
+    np.testing.assert_array_equal(history, [[0.1, 0.0, 0.0], [0.1, -0.2, 0.2],
+                                            [0.1, -0.2, 0.3]])
+
+
 def test_noise_is_deterministic_per_seed_and_has_the_set_scale():
     zero = SpatialVelocity(np.zeros(6))
     inputs = (RigidTransform([0, 0, 0.35]), zero, RigidTransform([0, 0, 0.38]), zero)

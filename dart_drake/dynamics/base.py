@@ -148,6 +148,15 @@ def gravity_in_tray(roll, pitch, g: float) -> tuple:
     return (g * sp, -g * cp * sr, -g * cp * cr)
 
 
+def vector_in_tray(roll, pitch, v_W) -> tuple:
+    """A vector expressed in W, expressed in T: R_WT^T v_W with R_WT = Ry(pitch) Rx(roll)
+    (`gravity_in_tray` is the case v_W = (0, 0, -g))."""
+    cr, sr, cp, sp = cos(roll), sin(roll), cos(pitch), sin(pitch)
+    x, y, z = v_W
+    return (cp * x - sp * z, sp * sr * x + cr * y + cp * sr * z,
+            sp * cr * x - sr * y + cp * cr * z)
+
+
 def tray_angular_velocity(roll, pitch, roll_rate, pitch_rate) -> tuple:
     """Angular velocity w_WT of the tray, expressed in T.
 

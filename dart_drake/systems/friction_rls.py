@@ -17,6 +17,12 @@ friction. Two kinds of evidence, both exact consequences of that law:
   ``hold_margin``) is a floor under the estimate from then on: an object that a 0.15 rad
   tilt does not move has mu > 0.15 whatever the sliding samples said.
 
+Both read the drive of a tray whose origin is fixed (the model's assumption, which the gimbal
+meets). The dual-arm's tray is held by compliant grasps and shakes (0.4-0.7 m/s^2 RMS while the
+object slides); with ``tray_acceleration`` the drive and the normal force include the tray
+origin's measured translational acceleration, from the ``tray_velocity`` input
+(docs/simulation.md, "The dual-arm's tray shakes").
+
 Caution: the output plans with mu_plan = max(floor, mu_hat - caution sqrt(P)), the low end of
 what the estimator still allows. A low friction is the dangerous error (the object slides
 farther than planned, towards the edge); as sliding data shrink P the plan tightens to mu_hat.
@@ -28,7 +34,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES
+from dart_drake.dynamics.base import NUM_INPUTS, NUM_STATES, vector_in_tray
 from dart_drake.dynamics.physics import PhysicsObjectTrayModel, effective_gravity
 from dart_drake.systems.rls import servo_command_for_measured_acceleration
 
@@ -67,6 +73,11 @@ class FrictionRlsConfig:
         mu_min, mu_max: Bounds on the estimate.
         caution: Standard deviations below the estimate the plan uses (>= 0; 0 = plan
             with the estimate).
+        tray_acceleration: Subtract the tray origin's translational acceleration (the
+            ``tray_velocity`` input differenced over the period) from the drive;
+            without the input connected, or false, the origin is taken as fixed. Off by
+            default: on the dual-arm it brings the estimate closer to mu, but in 20 s
+            development episodes more of them ended 2-4 mm short (docs/rmpc.md).
     """
 
     enabled: bool = False
@@ -84,6 +95,7 @@ class FrictionRlsConfig:
     mu_min: float = 0.01
     mu_max: float = 1.0
     caution: float = 1.0
+    tray_acceleration: bool = False
 
     def __post_init__(self):
         self.validate()
@@ -101,8 +113,10 @@ class FrictionRlsConfig:
                                         or not math.isfinite(value)):
                 raise ValueError(f"FrictionRlsConfig.{field.name} must be a finite number, "
                                  f"got {value!r}")
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"FrictionRlsConfig.enabled must be a bool, got {self.enabled!r}")
+        for name in ("enabled", "tray_acceleration"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"FrictionRlsConfig.{name} must be a bool, "
+                                 f"got {getattr(self, name)!r}")
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"FrictionRlsConfig.forgetting must be in (0, 1], "
                              f"got {self.forgetting!r}")
@@ -134,11 +148,14 @@ class FrictionRlsConfig:
 
 
 def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: float,
-                     min_speed: float, config=None) -> list[tuple[float, float]]:
+                     min_speed: float, config=None,
+                     a_T=(0.0, 0.0, 0.0)) -> list[tuple[float, float]]:
     """The sliding samples (phi, target) of one period, each with target = phi mu for the
     model's friction law in the sliding regime (see the module docstring); [] when the
     object did not slide for the whole period along an axis that has friction. ``config``:
-    the model's config if the caller holds a copy (``model.config`` copies it)."""
+    the model's config if the caller holds a copy (``model.config`` copies it). ``a_T``: the
+    tray origin's translational acceleration over the period, in T (m/s^2), which acts on
+    the object as the specific force -a_T (`tray_acceleration_in_tray`)."""
     if model.shape == "sphere":
         return []
     c = config if config is not None else model.config
@@ -147,12 +164,12 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     v_s = params[model.parameter_index("stribeck_velocity")]
     B = params[model.parameter_index("viscous_damping")]
     g_eff, _, _ = effective_gravity(model, c, X_prev, u_used)
-    n = -g_eff[2]
+    n = a_T[2] - g_eff[2]
     if n <= 0.0:
         return []
     accel = (np.asarray(X[2:4]) - np.asarray(X_prev[2:4])) / period
     v0, v1 = np.asarray(X_prev[2:4]), np.asarray(X[2:4])
-    friction = np.array([g_eff[0], g_eff[1]]) - B * v0 - accel
+    friction = np.array([g_eff[0] - a_T[0], g_eff[1] - a_T[1]]) - B * v0 - accel
 
     def stribeck(s):
         return 1.0 + (ratio - 1.0) * math.exp(-s / v_s)
@@ -182,15 +199,22 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     return [(n * stribeck(s), float(friction @ v_mid) / s)]
 
 
-def hold_drive(model: PhysicsObjectTrayModel, X, u_used,
-               config=None) -> tuple[float, float, float]:
+def hold_drive(model: PhysicsObjectTrayModel, X, u_used, config=None,
+               a_T=(0.0, 0.0, 0.0)) -> tuple[float, float, float]:
     """(g_t on the sliding axes, n) at X, per unit mass: the drive a held object's friction
-    balances (x only for the cylinder; g_t_y is then 0) and the normal force. ``config`` as
-    in `friction_samples`."""
+    balances (x only for the cylinder; g_t_y is then 0) and the normal force. ``config`` and
+    ``a_T`` as in `friction_samples`."""
     g_eff, _, _ = effective_gravity(
         model, config if config is not None else model.config, X, u_used)
-    gy = 0.0 if model.shape == "cylinder" else float(g_eff[1])
-    return float(g_eff[0]), gy, float(-g_eff[2])
+    gy = 0.0 if model.shape == "cylinder" else float(g_eff[1] - a_T[1])
+    return float(g_eff[0] - a_T[0]), gy, float(a_T[2] - g_eff[2])
+
+
+def tray_acceleration_in_tray(X_prev, v_WT_prev, v_WT, period: float) -> tuple:
+    """The tray origin's translational acceleration over one period, expressed in T at
+    X_prev's tilt: R_WT^T (v_WT - v_WT_prev) / period (the velocities in W, m/s)."""
+    return vector_in_tray(X_prev[4], X_prev[5],
+                          [(v_WT[i] - v_WT_prev[i]) / period for i in range(3)])
 
 
 def hold_bound(model: PhysicsObjectTrayModel, drive_sum, normal_sum: float,
@@ -227,13 +251,18 @@ class FrictionRlsEstimator(LeafSystem):
     Input ports:
         object_state (8): X as in ``dart_drake.dynamics.base``.
         tilt_command (2): (roll_cmd, pitch_cmd), rad.
+        tray_velocity (3, optional): v_WT, the tray origin's velocity in W (m/s), sampled
+            with object_state (`ObjectStateEstimator`'s port of that name); differenced
+            over the period it is the origin's acceleration (``tray_acceleration``).
+            Unconnected: the origin is fixed.
 
     State (discrete groups; H = max(1, command_lag)):
         0 ``estimate`` (12): mu_hat, P, floor, time held in the current window (s),
           updates, floors raised, last innovation (m/s^2), the window's sums of the
           drive (x, y) and of the normal force (m/s^2), and the velocity at its start (m/s;
           x only for the cylinder).
-        1 ``samples`` (8 + 2 H + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, samples stored (0..H).
+        1 ``samples`` (8 + 2 H + 3 + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, v_WT_{k-1} (the
+          tray origin's velocity, m/s), samples stored (0..H).
 
     Output ports:
         parameters (model.num_parameters): the model's nominal parameters with mu replaced by
@@ -258,9 +287,10 @@ class FrictionRlsEstimator(LeafSystem):
         self._estimate_index = self.DeclareDiscreteState(
             np.array([mu0, c.p0] + [0.0] * 10))
         self._samples_index = self.DeclareDiscreteState(
-            np.zeros(NUM_STATES + NUM_INPUTS * self._history + 1))
+            np.zeros(NUM_STATES + NUM_INPUTS * self._history + 3 + 1))
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
         self._command_port = self.DeclareVectorInputPort("tilt_command", NUM_INPUTS)
+        self._tray_velocity_port = self.DeclareVectorInputPort("tray_velocity", 3)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=c.period, offset_sec=0.0,
                                                 update=self._update)
         self.DeclareForcedDiscreteUpdateEvent(self._update)
@@ -305,18 +335,22 @@ class FrictionRlsEstimator(LeafSystem):
         c = self._config
         X = np.array(self._state_port.Eval(context), dtype=float)
         u = np.array(self._command_port.Eval(context), dtype=float)
+        v_WT = np.zeros(3)
+        if c.tray_acceleration and self._tray_velocity_port.HasValue(context):
+            v_WT = np.array(self._tray_velocity_port.Eval(context), dtype=float)
         samples = context.get_discrete_state(self._samples_index).get_value()
         samples_out = discrete_state.get_mutable_vector(self._samples_index)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(u))):
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(u)) and np.all(np.isfinite(v_WT))):
             samples_out.SetAtIndex(samples.size - 1, 0.0)
             return
-        history = samples[NUM_STATES:-1]
+        history = samples[NUM_STATES:-4]
         stored = int(samples[-1])
         samples_out.SetFromVector(np.concatenate(
-            [X, u, history[:-NUM_INPUTS], [min(stored + 1, self._history)]]))
+            [X, u, history[:-NUM_INPUTS], v_WT, [min(stored + 1, self._history)]]))
         if stored < self._history:
             return
         X_prev = samples[:NUM_STATES]
+        a_T = tray_acceleration_in_tray(X_prev, samples[-4:-1], v_WT, c.period)
         if c.tilt_acceleration == "measured":
             u_used = servo_command_for_measured_acceleration(self._model, X_prev, X, c.period)
         else:
@@ -324,7 +358,7 @@ class FrictionRlsEstimator(LeafSystem):
             u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
         e = np.array(context.get_discrete_state(self._estimate_index).get_value())
         for phi, target in friction_samples(self._model, X_prev, X, u_used, c.period,
-                                            c.min_speed, self._model_config):
+                                            c.min_speed, self._model_config, a_T):
             if not (math.isfinite(phi) and math.isfinite(target)):
                 continue
             innovation = target - phi * e[_MU]
@@ -340,7 +374,7 @@ class FrictionRlsEstimator(LeafSystem):
         cylinder = self._model.shape == "cylinder"
         speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
         if self._model.shape != "sphere" and speed < c.hold_speed:
-            gx, gy, n = hold_drive(self._model, X_prev, u_used, self._model_config)
+            gx, gy, n = hold_drive(self._model, X_prev, u_used, self._model_config, a_T)
             if e[_HELD] == 0.0:
                 e[_VX], e[_VY] = X_prev[2], (0.0 if cylinder else X_prev[3])
             e[_HELD] += c.period

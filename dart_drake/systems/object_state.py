@@ -11,6 +11,8 @@ from pydrake.systems.framework import LeafSystem
 from dart_drake.systems.vector3 import cross3
 
 STATE_NAMES = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate")
+#: Entries of one buffered sample: the object state (8) and the tray's velocity v_WT (3).
+_SAMPLE = 11
 
 
 @dc.dataclass
@@ -57,8 +59,10 @@ class ObjectStateEstimator(LeafSystem):
     Input ports: ``tray_pose`` (RigidTransform X_WT), ``tray_spatial_velocity`` (V_WT),
     ``object_pose`` (X_WO), ``object_spatial_velocity`` (V_WO).
     State: a buffer of the last ``delay_steps + 1`` samples (8 each) and the sample count.
-    Output port: ``object_state`` (8: x, y [m], vx, vy [m/s], roll, pitch [rad],
-    roll_rate, pitch_rate [rad/s]); see `object_state_in_tray`.
+    Output ports: ``object_state`` (8: x, y [m], vx, vy [m/s], roll, pitch [rad],
+    roll_rate, pitch_rate [rad/s]); see `object_state_in_tray`. ``tray_velocity`` (3: v_WT,
+    the tray origin's translational velocity in W, m/s), sampled and delayed with it and
+    without noise: the friction identifier differences it (the dual-arm's tray shakes).
     """
 
     def __init__(self, config: ObjectStateEstimatorConfig | None = None):
@@ -80,17 +84,20 @@ class ObjectStateEstimator(LeafSystem):
         self._object_velocity = self.DeclareAbstractInputPort(
             "object_spatial_velocity", Value(SpatialVelocity()))
         self._n = config.delay_steps + 1
-        self._buffer = self.DeclareDiscreteState(8 * self._n + 1)
+        self._buffer = self.DeclareDiscreteState(_SAMPLE * self._n + 1)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=config.period, offset_sec=0.0,
                                                 update=self._update)
         # Sample once at initialization so the first output is the true initial state.
         self.DeclareInitializationDiscreteUpdateEvent(update=self._initialize)
         self.DeclareVectorOutputPort("object_state", 8, self._output,
                                      prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("tray_velocity", 3, self._output_tray_velocity,
+                                     prerequisites_of_calc={self.xd_ticket()})
 
     def _measure(self, context, k: int) -> np.ndarray:
-        x = object_state_in_tray(self._tray_pose.Eval(context),
-                                 self._tray_velocity.Eval(context),
+        """One sample: the object state (8) and v_WT (3)."""
+        V_WT = self._tray_velocity.Eval(context)
+        x = object_state_in_tray(self._tray_pose.Eval(context), V_WT,
                                  self._object_pose.Eval(context),
                                  self._object_velocity.Eval(context))
         c = self._config
@@ -98,7 +105,7 @@ class ObjectStateEstimator(LeafSystem):
             rng = np.random.default_rng([c.seed, k])
             x[0:2] += c.position_noise * rng.standard_normal(2)
             x[2:4] += c.velocity_noise * rng.standard_normal(2)
-        return x
+        return np.concatenate([x, V_WT.translational()])
 
     def _initialize(self, context, discrete_state):
         x = self._measure(context, 0)
@@ -107,10 +114,13 @@ class ObjectStateEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         state = context.get_discrete_state_vector().value()
         k = int(state[-1])
-        # The buffer shifts by one sample: drop the oldest 8, append the new one.
+        # The buffer shifts by one sample: drop the oldest, append the new one.
         discrete_state.set_value(
-            np.concatenate([state[8:-1], self._measure(context, k), [k + 1.0]]))
+            np.concatenate([state[_SAMPLE:-1], self._measure(context, k), [k + 1.0]]))
 
     def _output(self, context, output):
         # The oldest sample in the buffer is `delay_steps` samples old.
         output.SetFromVector(context.get_discrete_state_vector().value()[:8])
+
+    def _output_tray_velocity(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[8:_SAMPLE])
