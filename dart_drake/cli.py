@@ -393,6 +393,32 @@ def cmd_bench_contact(args) -> int:
     return 0
 
 
+def cmd_bench_identifier(args) -> int:
+    from dart_drake.evaluation import benchmarks
+    check_writable(args.json, "--json file")
+    for name in ("goals", "seconds"):
+        value = getattr(args, name)
+        if not value > 0:
+            raise ConfigError(f"--{name} must be > 0, got {value!r}")
+    objects = _list_arg("--objects", args.objects) or ["cube", "cylinder"]
+    for name in objects:
+        if name not in ("cube", "cylinder"):
+            raise ConfigError(f"--objects: {name!r} is not cube or cylinder (friction does "
+                              f"not enter the sphere's model)")
+    masses = _list_arg("--masses", args.masses, float) or [1.0, 2.0]
+    frictions = _list_arg("--frictions", args.frictions, float) or [0.05, 0.1, 0.2]
+    for flag, values in (("--masses", masses), ("--frictions", frictions)):
+        for value in values:
+            if not value > 0:
+                raise ConfigError(f"{flag}: each value must be > 0, got {value!r}")
+    cases = [(shape, mass, mu) for shape in objects for mass in masses for mu in frictions]
+    result = benchmarks.bench_identifier(_load(args), goals=args.goals, seed=args.seed,
+                                         seconds=args.seconds, cases=cases)
+    _print_figures(result)
+    _write_json(args.json, result)
+    return 0
+
+
 def cmd_bench_mpc(args) -> int:
     from dart_drake.evaluation import benchmarks
     check_writable(args.json, "--json file")
@@ -601,6 +627,24 @@ def _add_bench(sub) -> None:
                         + " (default: all)")
     _json_arg(p)
     p.set_defaults(func=cmd_bench_contact)
+
+    p = which.add_parser("identifier", formatter_class=_Formatter,
+                         help="the friction identifier's reading at the end of RMPC "
+                              "episodes (cubes and cylinders, the paper's masses and "
+                              "frictions), with and without the tray's own acceleration")
+    _add_scenario_args(p, station_default="dual_arm")
+    p.add_argument("--goals", type=int, default=2, metavar="N",
+                   help="goals per configuration (default: 2)")
+    p.add_argument("--seed", type=int, default=9411, metavar="N",
+                   help="goal seed, as the sweep's (default: 9411, a development seed)")
+    p.add_argument("--seconds", type=float, default=5.0, metavar="S",
+                   help="simulated seconds per episode (default: 5)")
+    p.add_argument("--objects", metavar="A,B", help="cube, cylinder (default: both)")
+    p.add_argument("--masses", metavar="KG,KG", help="comma-separated kg (default: 1,2)")
+    p.add_argument("--frictions", metavar="MU,MU",
+                   help="comma-separated (default: 0.05,0.1,0.2)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bench_identifier)
 
     p = which.add_parser("mpc", formatter_class=_Formatter,
                          help="one episode's MPC solve times and loop real-time factor; "

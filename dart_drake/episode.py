@@ -282,11 +282,14 @@ def _logged(logger, context):
 
 
 def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=None,
-                loop: ClosedLoop | None = None, realtime: bool | None = None) -> EpisodeLog:
+                loop: ClosedLoop | None = None, realtime: bool | None = None,
+                observer=None) -> EpisodeLog:
     """Simulates one episode of ``scenario.duration`` seconds.
 
     ``realtime`` paces the simulation at real time (default: when ``meshcat`` is given, so
     a live view runs at the speed of the real thing; a recording needs no pacing).
+    ``observer(root_context)``, if given, is called after every step the episode goes on
+    from (a measurement that reads the plant, e.g. `benchmarks.bench_identifier`'s).
 
     The episode ends early with status "dropped" when the object leaves the tray or loses
     contact with it, and "failed" when the state turns non-finite (or the simulator
@@ -299,7 +302,15 @@ def run_episode(scenario: Scenario, method: str = "pmpc", meshcat=None, policy=N
     simulator = Simulator(loop.diagram)
     root = simulator.get_mutable_context()
     monitor = EpisodeMonitor(loop, root)
-    simulator.set_monitor(monitor)
+    if observer is None:
+        simulator.set_monitor(monitor)
+    else:
+        def observed(context):
+            status = monitor(context)
+            if status.severity() == EventStatus.Severity.kSucceeded:
+                observer(context)
+            return status
+        simulator.set_monitor(observed)
     if (meshcat is not None) if realtime is None else realtime:
         simulator.set_target_realtime_rate(1.0)
     start = time.perf_counter()

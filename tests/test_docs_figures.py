@@ -35,6 +35,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/results/table2_lagged", "docs/mpc/precision_lagged",
             "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161",
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
+            "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             *SERVO_SWEEPS} <= names
 
 
@@ -72,7 +73,11 @@ def _method_rows(table_md: Path) -> list[str]:
 BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "sweep_local": "docs/results/bench_sweep_local.json",
                "sweep_ray": "docs/results/bench_sweep_ray.json",
-               "contact": "docs/simulation/bench_contact.json"}
+               "contact": "docs/simulation/bench_contact.json",
+               "identifier": "docs/simulation/bench_identifier.json",
+               "identifier_cube": "docs/simulation/bench_identifier_cube_m2_mu005.json",
+               "identifier_cube_gimbal":
+                   "docs/simulation/bench_identifier_cube_m2_mu005_gimbal.json"}
 
 
 def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
@@ -105,7 +110,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_lagged"], 0),
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
-                      "docs/rmpc/given", "docs/rmpc/given_6161"], 0),
+                      "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",
+                      "docs/rmpc/tray_accel_9411"], 0),
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value

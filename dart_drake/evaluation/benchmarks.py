@@ -174,6 +174,128 @@ def bench_contact(scenario: Scenario, approximations=CONTACT_APPROXIMATIONS,
     return result
 
 
+#: Issue 17's identification bound (target 3): the friction within 25 %.
+IDENTIFICATION_TOLERANCE = 0.25
+#: `bench_identifier`'s grid: the shapes friction enters, the paper's masses and frictions.
+IDENTIFIER_CASES = tuple((shape, mass, mu) for shape in ("cube", "cylinder")
+                         for mass in (1.0, 2.0) for mu in (0.05, 0.1, 0.2))
+
+
+class SlidingContactFriction:
+    """An episode observer (`run_episode`'s ``observer``): over the steps where the contact
+    slips at >= `min_speed` (the cube's speed on the tray; the cylinder's along its axis,
+    since rolling across does not slip), the sums of the contact's normal force and of the
+    magnitude of its tangential force, both in T from the plant's contact results (N).
+    ``per_mu(mu)`` is their ratio over mu: 1 when the simulated contact obeys Coulomb's
+    law with the configured mu."""
+
+    def __init__(self, loop, min_speed: float = 0.03):
+        from dart_drake.systems.object_state import object_state_in_tray
+        self._state = object_state_in_tray
+        self._station = loop.station
+        self._ports = [loop.station.GetOutputPort(name) for name in (
+            "tray_pose", "tray_spatial_velocity", "object_pose", "object_spatial_velocity")]
+        self._contacts = loop.station.GetOutputPort("contact_results")
+        self._object = loop.station_info.object_body.index()
+        self._cylinder = loop.scenario.object.shape == "cylinder"
+        self._min_speed = min_speed
+        self.normal = self.tangential = 0.0
+        self.samples = 0
+
+    def __call__(self, root_context) -> None:
+        context = self._station.GetMyContextFromRoot(root_context)
+        X_WT, *others = (port.Eval(context) for port in self._ports)
+        X = self._state(X_WT, *others)
+        if (abs(X[2]) if self._cylinder else math.hypot(X[2], X[3])) < self._min_speed:
+            return
+        results = self._contacts.Eval(context)
+        force = np.zeros(3)
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            force += (1.0 if info.bodyB_index() == self._object else -1.0) * info.contact_force()
+        f_T = X_WT.rotation().inverse() @ force
+        self.normal += f_T[2]
+        self.tangential += math.hypot(f_T[0], f_T[1])
+        self.samples += 1
+
+    def per_mu(self, mu: float) -> float:
+        return float(self.tangential / (mu * self.normal)) if self.normal > 0 else math.nan
+
+
+#: `bench_identifier`'s grid: the shapes friction enters, the paper's masses and frictions.
+IDENTIFIER_CASES = tuple((shape, mass, mu) for shape in ("cube", "cylinder")
+                         for mass in (1.0, 2.0) for mu in (0.05, 0.1, 0.2))
+
+
+def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
+                     seconds: float = 5.0, cases=IDENTIFIER_CASES) -> dict:
+    """The friction identifier's reading in RMPC's closed loop, with and without the tray's
+    own acceleration (``friction_rls.tray_acceleration``), from the nominal mu of the
+    paper's protocol, beside what the simulated contact did.
+
+    Per case and goal (the sweep's goals of `seed`), one RMPC episode of `seconds` per
+    setting; per setting (``on``, ``off``), over the episodes kept on the tray
+    (``..._kept``): ``..._estimate_mean_relative_error``, the mean of mu_hat / mu - 1 at
+    the end, ``..._estimate_max_abs_relative_error``, and the fractions of episodes whose
+    estimate (``..._estimate_within_25pct``) and planned mu (mu_hat less the caution,
+    ``..._planned_within_25pct``) end within 25 % of mu (issue 17's identification bound);
+    ``..._contact_friction_per_mu``, the contact's tangential force over mu times its
+    normal force while it slipped (`SlidingContactFriction`, pooled), and
+    ``..._estimate_per_contact_mean_relative_error``, the mean of mu_hat over each
+    episode's contact friction (tangential / normal), less 1: what the identifier read
+    against what the simulated world did.
+    """
+    from dart_drake.closed_loop import MakeClosedLoop
+    from dart_drake.episode import run_episode
+    from dart_drake.evaluation.sweep import sample_sweep_goal
+    from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES
+    est_col = DIAGNOSTIC_NAMES.index("mu_estimate")
+    plan_col = DIAGNOSTIC_NAMES.index("mu_planned")
+    rows = {"on": [], "off": []}
+    contact = {"on": [0.0, 0.0], "off": [0.0, 0.0]}
+    for shape, mass, mu in cases:
+        for index in range(goals):
+            goal, episode_seed = sample_sweep_goal(seed, shape, mass, mu, index)
+            for setting in rows:
+                case = ApplyScenarioText(scenario, ScenarioOverlay({
+                    "duration": seconds, "model": {"protocol": "paper"},
+                    "friction_rls": {"enabled": True,
+                                     "tray_acceleration": setting == "on"}}),
+                    where="bench identifier")
+                case.object = grid_object(scenario.object, shape, mass, mu)
+                case.goal, case.seed = list(goal), episode_seed
+                case.validate()
+                loop = MakeClosedLoop(case, "rmpc")
+                friction = SlidingContactFriction(loop)
+                log = run_episode(case, "rmpc", loop=loop, observer=friction)
+                if log.status != "ok" or len(log.identifier) == 0:
+                    continue
+                estimate = log.identifier[-1, est_col]
+                rows[setting].append((estimate / mu - 1.0,
+                                      log.identifier[-1, plan_col] / mu - 1.0,
+                                      estimate / (mu * friction.per_mu(mu)) - 1.0))
+                contact[setting][0] += friction.tangential
+                contact[setting][1] += mu * friction.normal
+    result = {"episodes_per_setting": len(cases) * goals, "seconds": seconds,
+              "goal_seed": seed}
+    for setting, values in rows.items():
+        errors = np.array(values, dtype=float).reshape(-1, 3)
+        result[f"{setting}_kept"] = len(errors)
+        if not len(errors):
+            continue
+        within = np.abs(errors) <= IDENTIFICATION_TOLERANCE
+        result[f"{setting}_estimate_mean_relative_error"] = float(errors[:, 0].mean())
+        result[f"{setting}_estimate_max_abs_relative_error"] = float(np.abs(errors[:, 0]).max())
+        result[f"{setting}_estimate_within_25pct"] = float(within[:, 0].mean())
+        result[f"{setting}_planned_within_25pct"] = float(within[:, 1].mean())
+        tangential, mu_normal = contact[setting]
+        result[f"{setting}_contact_friction_per_mu"] = (
+            float(tangential / mu_normal) if mu_normal > 0 else math.nan)
+        result[f"{setting}_estimate_per_contact_mean_relative_error"] = float(
+            np.nanmean(errors[:, 2]))
+    return result
+
+
 def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
               max_states: int = 100, casadi: bool = True) -> dict:
     """MPC solve times inside a closed-loop episode, the loop's real-time factor, the plans'
