@@ -335,9 +335,9 @@ class FrictionRlsEstimator(LeafSystem):
         c = self._config
         X = np.array(self._state_port.Eval(context), dtype=float)
         u = np.array(self._command_port.Eval(context), dtype=float)
-        v_WT = np.zeros(3)
-        if c.tray_acceleration and self._tray_velocity_port.HasValue(context):
-            v_WT = np.array(self._tray_velocity_port.Eval(context), dtype=float)
+        shaken = c.tray_acceleration and self._tray_velocity_port.HasValue(context)
+        v_WT = (np.array(self._tray_velocity_port.Eval(context), dtype=float) if shaken
+                else np.zeros(3))
         samples = context.get_discrete_state(self._samples_index).get_value()
         samples_out = discrete_state.get_mutable_vector(self._samples_index)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(u)) and np.all(np.isfinite(v_WT))):
@@ -350,7 +350,8 @@ class FrictionRlsEstimator(LeafSystem):
         if stored < self._history:
             return
         X_prev = samples[:NUM_STATES]
-        a_T = tray_acceleration_in_tray(X_prev, samples[-4:-1], v_WT, c.period)
+        a_T = (tray_acceleration_in_tray(X_prev, samples[-4:-1], v_WT, c.period) if shaken
+               else (0.0, 0.0, 0.0))
         if c.tilt_acceleration == "measured":
             u_used = servo_command_for_measured_acceleration(self._model, X_prev, X, c.period)
         else:
