@@ -58,7 +58,8 @@ class ObjectStateEstimator(LeafSystem):
 
     Input ports: ``tray_pose`` (RigidTransform X_WT), ``tray_spatial_velocity`` (V_WT),
     ``object_pose`` (X_WO), ``object_spatial_velocity`` (V_WO).
-    State: a buffer of the last ``delay_steps + 1`` samples (8 each) and the sample count.
+    State: a buffer of the last ``delay_steps + 1`` samples (11 each: the object state and
+    v_WT) and the sample count.
     Output ports: ``object_state`` (8: x, y [m], vx, vy [m/s], roll, pitch [rad],
     roll_rate, pitch_rate [rad/s]); see `object_state_in_tray`. ``tray_velocity`` (3: v_WT,
     the tray origin's translational velocity in W, m/s), sampled and delayed with it and
