@@ -77,7 +77,9 @@ BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "identifier": "docs/simulation/bench_identifier.json",
                "identifier_cube": "docs/simulation/bench_identifier_cube_m2_mu005.json",
                "identifier_cube_gimbal":
-                   "docs/simulation/bench_identifier_cube_m2_mu005_gimbal.json"}
+                   "docs/simulation/bench_identifier_cube_m2_mu005_gimbal.json",
+               "identifier_1ms": "docs/simulation/bench_identifier_1ms.json",
+               "identifier_cube_1ms": "docs/simulation/bench_identifier_cube_m2_mu005_1ms.json"}
 
 
 def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
