@@ -74,6 +74,16 @@ CONTACT_CASES = (("cube", 0.2, 0.3), ("cube", 0.05, 0.15), ("cylinder", 0.2, 0.3
 RESTING_CONTACTS = {"cube": 4, "cylinder": 2, "sphere": 1}
 
 
+def contact_force_on(results, body_index) -> np.ndarray:
+    """The sum of the point contacts' forces on body `body_index` (in W, N), from a
+    plant's ContactResults."""
+    force = np.zeros(3)
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        force += (1.0 if info.bodyB_index() == body_index else -1.0) * info.contact_force()
+    return force
+
+
 def sliding_contact(scenario: Scenario, pitch: float, seconds: float = 1.2,
                     min_speed: float = 0.1, max_distance: float = 0.12) -> dict:
     """The object sliding down the gimbal's tray under a constant pitch command.
@@ -105,10 +115,7 @@ def sliding_contact(scenario: Scenario, pitch: float, seconds: float = 1.2,
         if math.hypot(X[2], X[3]) < min_speed:
             continue
         results = diagram.GetOutputPort("contact_results").Eval(context)
-        force = np.zeros(3)
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            force += (1.0 if info.bodyB_index() == object_index else -1.0) * info.contact_force()
+        force = contact_force_on(results, object_index)
         f_T = ports[0].Eval(context).rotation().inverse() @ force
         weight = scenario.object.mass * 9.81 * math.cos(X[4]) * math.cos(X[5])
         braking = -(f_T[0] * X[2] + f_T[1] * X[3]) / math.hypot(X[2], X[3])
@@ -174,11 +181,6 @@ def bench_contact(scenario: Scenario, approximations=CONTACT_APPROXIMATIONS,
     return result
 
 
-#: Issue 17's identification bound (target 3): the friction within 25 %.
-IDENTIFICATION_TOLERANCE = 0.25
-#: `bench_identifier`'s grid: the shapes friction enters, the paper's masses and frictions.
-IDENTIFIER_CASES = tuple((shape, mass, mu) for shape in ("cube", "cylinder")
-                         for mass in (1.0, 2.0) for mu in (0.05, 0.1, 0.2))
 
 
 class SlidingContactFriction:
@@ -209,10 +211,7 @@ class SlidingContactFriction:
         if (abs(X[2]) if self._cylinder else math.hypot(X[2], X[3])) < self._min_speed:
             return
         results = self._contacts.Eval(context)
-        force = np.zeros(3)
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            force += (1.0 if info.bodyB_index() == self._object else -1.0) * info.contact_force()
+        force = contact_force_on(results, self._object)
         f_T = X_WT.rotation().inverse() @ force
         self.normal += f_T[2]
         self.tangential += math.hypot(f_T[0], f_T[1])
@@ -247,6 +246,7 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
     """
     from dart_drake.closed_loop import MakeClosedLoop
     from dart_drake.episode import run_episode
+    from dart_drake.evaluation.model_card import IDENTIFICATION_TOLERANCE
     from dart_drake.evaluation.sweep import sample_sweep_goal
     from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES
     est_col = DIAGNOSTIC_NAMES.index("mu_estimate")
