@@ -18,8 +18,8 @@ friction. Two kinds of evidence, both exact consequences of that law:
   tilt does not move has mu > 0.15 whatever the sliding samples said.
 
 Both read the drive of a tray whose origin is fixed (the model's assumption, which the gimbal
-meets). The dual-arm's tray is held by compliant grasps and shakes (0.4-0.7 m/s^2 RMS while the
-object slides); with ``tray_acceleration`` the drive and the normal force include the tray
+meets). The dual-arm's tray is held by compliant grasps and shakes while the object slides;
+with ``tray_acceleration`` the drive and the normal force include the tray
 origin's measured translational acceleration, from the ``tray_velocity`` input
 (docs/simulation.md, "The dual-arm's tray shakes").
 
