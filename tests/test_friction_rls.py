@@ -76,7 +76,8 @@ def test_config_round_trips_and_bad_fields_are_named():
     c = FrictionRlsConfig(enabled=True, caution=0.5)
     assert yaml_load_typed(schema=FrictionRlsConfig, data=yaml_dump_typed(c)) == c
     for field, value in [("forgetting", 0.0), ("p0", -1.0), ("hold_margin", 1.5),
-                         ("caution", -1.0), ("mu_min", 2.0), ("enabled", 1),
+                         ("caution", -1.0), ("rest_caution", -0.5), ("rest_time", 0.0),
+                         ("mu_min", 2.0), ("enabled", 1),
                          ("tray_acceleration", "yes"),
                          ("tilt_acceleration", "x"), ("command_lag", -1)]:
         with pytest.raises(ValueError, match=f"FrictionRlsConfig.{field}"):
@@ -311,3 +312,69 @@ def test_a_non_finite_sample_changes_nothing():
     bad[2] = np.nan
     _step(estimator, context, bad, u)
     assert _diagnostics(estimator, context) == before
+
+
+def test_rest_caution_applies_after_sliding_and_rest_time_and_motion_restores_caution():
+    """``rest_caution`` replaces ``caution`` once something has slid and the object has then
+    rested ``rest_time``; a start at rest never counts, and a new sliding sample undoes it."""
+    model = _model(mu=0.1)
+    config = FrictionRlsConfig(tilt_acceleration="command", caution=1.0, rest_caution=0.25,
+                               rest_time=0.02, hold_time=10.0)
+    estimator = FrictionRlsEstimator(model, config)
+    X_rest = np.array([0.03, 0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    u = np.zeros(2)
+    context = estimator.CreateDefaultContext()
+    for _ in range(30):  # 58 ms at rest before anything slid: still the full caution
+        _step(estimator, context, X_rest, u)
+    d = _diagnostics(estimator, context)
+    assert d["num_updates"] == 0.0
+    assert d["mu_planned"] == pytest.approx(0.1 - math.sqrt(config.p0), rel=1e-12)
+
+    X_prev, X, u_slide, _ = _sliding_pair(model, (0.06, 0.03))
+    context = _feed(estimator, [(X_prev, X, u_slide)], context)
+    d = _diagnostics(estimator, context)
+    assert d["num_updates"] == 1.0
+    full = d["mu_estimate"] - d["mu_std"]
+    assert d["mu_planned"] == pytest.approx(full, rel=1e-12)
+    # At rest: the first update after X differences a moving sample, then 10 periods of
+    # rest (the 10th reaches rest_time = 20 ms) switch the plan to rest_caution.
+    _step(estimator, context, X_rest, u)
+    for k in range(10):
+        assert _diagnostics(estimator, context)["mu_planned"] == pytest.approx(full,
+                                                                               rel=1e-12), k
+        _step(estimator, context, X_rest, u)
+    d = _diagnostics(estimator, context)
+    assert d["mu_planned"] == pytest.approx(d["mu_estimate"] - 0.25 * d["mu_std"], rel=1e-12)
+    # Motion again: the full caution at once.
+    context = _feed(estimator, [(X_prev, X, u_slide)], context)
+    d = _diagnostics(estimator, context)
+    assert d["num_updates"] == 2.0
+    assert d["mu_planned"] == pytest.approx(d["mu_estimate"] - d["mu_std"], rel=1e-12)
+
+
+def test_rest_caution_defaults_to_caution():
+    config = FrictionRlsConfig()
+    assert config.rest_caution == config.caution
+
+
+def test_a_cylinder_rolling_along_y_is_not_at_rest():
+    """The cylinder's friction acts on x only, but rest is on both axes: rolling along y
+    keeps the full caution however long it lasts."""
+    model = _model("cylinder", mu=0.1)
+    config = FrictionRlsConfig(tilt_acceleration="command", caution=1.0, rest_caution=0.0,
+                               rest_time=0.02, hold_time=10.0)
+    estimator = FrictionRlsEstimator(model, config)
+    X_prev, X, u, _ = _sliding_pair(model, (0.06, 0.0))
+    context = _feed(estimator, [(X_prev, X, u)])
+    assert _diagnostics(estimator, context)["num_updates"] == 1.0
+    rolling = np.array([0.03, 0.02, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0])
+    for _ in range(30):
+        _step(estimator, context, rolling, np.zeros(2))
+    d = _diagnostics(estimator, context)
+    assert d["mu_planned"] == pytest.approx(d["mu_estimate"] - d["mu_std"], rel=1e-12)
+    still = rolling.copy()
+    still[3] = 0.0
+    for _ in range(12):
+        _step(estimator, context, still, np.zeros(2))
+    d = _diagnostics(estimator, context)
+    assert d["mu_planned"] == pytest.approx(d["mu_estimate"], rel=1e-12)

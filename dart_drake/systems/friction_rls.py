@@ -26,6 +26,10 @@ origin's measured translational acceleration, from the ``tray_velocity`` input
 Caution: the output plans with mu_plan = max(floor, mu_hat - caution sqrt(P)), the low end of
 what the estimator still allows. A low friction is the dangerous error (the object slides
 farther than planned, towards the edge); as sliding data shrink P the plan tightens to mu_hat.
+Forgetting keeps P above a floor (about (1 - lambda) / phi^2), so the plan stays below mu_hat
+while anything slides. Once the object has slid (an update) and then rested for ``rest_time``,
+the plan uses ``rest_caution`` standard deviations instead: the risk caution guards against is
+gone at rest, and a low mu there makes the end game's tilt too small to break stiction.
 """
 
 import dataclasses
@@ -42,7 +46,8 @@ from dart_drake.systems.rls import servo_command_for_measured_acceleration
 DIAGNOSTIC_NAMES = ("mu_estimate", "mu_std", "mu_floor", "mu_planned", "num_updates",
                     "num_hold_bounds", "innovation")
 #: Entries of the ``estimate`` state, in order.
-(_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N, _VX, _VY) = range(12)
+(_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N, _VX, _VY,
+ _REST) = range(13)
 
 
 @dataclasses.dataclass
@@ -73,6 +78,10 @@ class FrictionRlsConfig:
         mu_min, mu_max: Bounds on the estimate.
         caution: Standard deviations below the estimate the plan uses (>= 0; 0 = plan
             with the estimate).
+        rest_caution: ...instead, once the object has slid and then been slower than
+            ``hold_speed`` (on both axes, for every shape) for ``rest_time`` s (>= 0); any
+            motion restores ``caution``.
+        rest_time: s (> 0).
         tray_acceleration: Subtract the tray origin's translational acceleration (the
             ``tray_velocity`` input differenced over the period) from the drive;
             without the input connected, or false, the origin is taken as fixed. Off by
@@ -95,6 +104,8 @@ class FrictionRlsConfig:
     mu_min: float = 0.01
     mu_max: float = 1.0
     caution: float = 1.0
+    rest_caution: float = 1.0
+    rest_time: float = 0.5
     tray_acceleration: bool = False
 
     def __post_init__(self):
@@ -123,12 +134,12 @@ class FrictionRlsConfig:
         if not 0.0 < self.hold_margin <= 1.0:
             raise ValueError(f"FrictionRlsConfig.hold_margin must be in (0, 1], "
                              f"got {self.hold_margin!r}")
-        for name in ("p0", "p_min", "period", "mu_max"):
+        for name in ("p0", "p_min", "period", "mu_max", "rest_time"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"FrictionRlsConfig.{name} must be > 0, "
                                  f"got {getattr(self, name)!r}")
         for name in ("min_speed", "max_innovation", "hold_speed", "hold_time", "mu_min",
-                     "caution"):
+                     "caution", "rest_caution"):
             if getattr(self, name) < 0:
                 raise ValueError(f"FrictionRlsConfig.{name} must be >= 0, "
                                  f"got {getattr(self, name)!r}")
@@ -257,16 +268,18 @@ class FrictionRlsEstimator(LeafSystem):
             Unconnected: the origin is fixed.
 
     State (discrete groups; H = max(1, command_lag)):
-        0 ``estimate`` (12): mu_hat, P, floor, time held in the current window (s),
+        0 ``estimate`` (13): mu_hat, P, floor, time held in the current window (s),
           updates, floors raised, last innovation (m/s^2), the window's sums of the
-          drive (x, y) and of the normal force (m/s^2), and the velocity at its start (m/s;
-          x only for the cylinder).
+          drive (x, y) and of the normal force (m/s^2), the velocity at its start (m/s;
+          x only for the cylinder), and the time at rest since the last motion (s; counted
+          once something has slid).
         1 ``samples`` (8 + 2 H + 3 + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, v_WT_{k-1} (the
           tray origin's velocity, m/s), samples stored (0..H).
 
     Output ports:
         parameters (model.num_parameters): the model's nominal parameters with mu replaced by
-            the planned mu = clip(max(floor, mu_hat - caution sqrt(P)), mu_min, mu_max).
+            the planned mu = clip(max(floor, mu_hat - k sqrt(P)), mu_min, mu_max), k =
+            ``caution`` or, at rest, ``rest_caution``.
         diagnostics (7): see ``DIAGNOSTIC_NAMES``.
 
     A sample with a non-finite entry is skipped and the estimator re-primes (as
@@ -285,7 +298,7 @@ class FrictionRlsEstimator(LeafSystem):
         mu0 = float(np.clip(self._nominal[self._mu_index], c.mu_min, c.mu_max))
         self._history = max(1, c.command_lag)
         self._estimate_index = self.DeclareDiscreteState(
-            np.array([mu0, c.p0] + [0.0] * 10))
+            np.array([mu0, c.p0] + [0.0] * 11))
         self._samples_index = self.DeclareDiscreteState(
             np.zeros(NUM_STATES + NUM_INPUTS * self._history + 3 + 1))
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
@@ -317,7 +330,8 @@ class FrictionRlsEstimator(LeafSystem):
     def planned_friction(self, estimate) -> float:
         """The mu the MPC plans with, from an ``estimate`` state vector."""
         c = self._config
-        mu = max(estimate[_FLOOR], estimate[_MU] - c.caution * math.sqrt(estimate[_P]))
+        k = c.rest_caution if estimate[_REST] >= c.rest_time - 1e-12 else c.caution
+        mu = max(estimate[_FLOOR], estimate[_MU] - k * math.sqrt(estimate[_P]))
         return float(min(max(mu, c.mu_min), c.mu_max))
 
     def _calc_parameters(self, context, output):
@@ -390,9 +404,12 @@ class FrictionRlsEstimator(LeafSystem):
                     e[_FLOOR] = min(bound, c.mu_max)
                     e[_BOUNDS] += 1.0
                 e[_HELD] = 0.0
-                e[_GX:] = 0.0  # the next window
+                e[_GX:_REST] = 0.0  # the next window
         else:
             e[_HELD] = 0.0
-            e[_GX:] = 0.0
+            e[_GX:_REST] = 0.0
+        # At rest on both axes (a cylinder rolling along y is not at rest).
+        still = max(math.hypot(X_prev[2], X_prev[3]), math.hypot(X[2], X[3])) < c.hold_speed
+        e[_REST] = e[_REST] + c.period if still and e[_UPDATES] > 0 else 0.0
         e[_MU] = min(max(e[_MU], c.mu_min, e[_FLOOR]), c.mu_max)
         discrete_state.get_mutable_vector(self._estimate_index).SetFromVector(e)
