@@ -364,3 +364,45 @@ def test_ranking_counts_the_lowest_method_ours_and_the_papers_per_configuration(
     # One of the paper's methods (pmpc_nominal is not one): no ranking.
     one = {k: {"pmpc": v["pmpc"], "pmpc_nominal": v["lmpc"]} for k, v in cells.items()}
     assert ranking_summary(one, keys) == {} and ranking_section(one, keys) == []
+
+
+def test_friction_section_counts_the_planned_friction_at_the_end(tmp_path):
+    """`friction_summary` reads each adaptive episode's last ``parameters`` row (RMPC's mu,
+    LMPC's mean of mu_x, mu_y) against the object's friction; spheres, other methods and
+    episodes that did not run to the end are left out."""
+    import numpy as np
+
+    from dart_drake.evaluation.report import friction_section, friction_summary
+
+    def episode(episode_id, method, shape, mu, last, status="ok", estimate=None):
+        columns = 10 if method == "lmpc" else 6
+        parameters = np.zeros((3, columns))
+        parameters[-1, [2, 3] if method == "lmpc" else [0]] = last
+        np.savez(tmp_path / f"{episode_id}.npz", parameters=parameters)
+        summary = {"episode_id": episode_id, "method": method, "object": shape,
+                   "friction": mu, "status": status}
+        if estimate is not None:
+            summary["identifier_mu_estimate"] = estimate
+        return summary
+
+    summaries = [
+        episode("l0", "lmpc", "cube", 0.2, [0.14, 0.16], estimate=0.19),  # 25 % low: in
+        episode("l1", "lmpc", "cube", 0.2, [0.1, 0.1], estimate=0.1),     # 50 % low
+        episode("l2", "lmpc", "cube", 0.2, [0.2, 0.2], status="dropped"),
+        episode("l3", "lmpc", "sphere", 0.2, [0.0, 0.0]),
+        episode("r0", "rmpc", "cylinder", 0.05, 0.06),                    # 20 % high
+        episode("p0", "pmpc", "cube", 0.05, 0.05),
+    ]
+    rows = friction_summary(summaries, tmp_path)
+    assert set(rows) == {("lmpc", "cube"), ("rmpc", "cylinder")}
+    lmpc = rows[("lmpc", "cube")]
+    assert (lmpc["episodes"], lmpc["planned_within"]) == (2, 1)
+    assert lmpc["planned_median_abs_error"] == pytest.approx(0.375)
+    assert lmpc["planned_max_abs_error"] == pytest.approx(0.5)
+    assert (lmpc["estimates"], lmpc["estimate_within"]) == (2, 1)
+    rmpc = rows[("rmpc", "cylinder")]
+    assert (rmpc["episodes"], rmpc["planned_within"], rmpc["estimates"]) == (1, 1, 0)
+    text = "\n".join(friction_section(summaries, tmp_path))
+    assert "| LMPC | cube | 2 | 1 | 37.5% | 50.0% | 1 of 2 |" in text
+    assert "| RMPC | cylinder | 1 | 1 | 20.0% | 20.0% | n/a |" in text
+    assert friction_section(summaries[-1:], tmp_path) == []

@@ -246,7 +246,7 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
     """
     from dart_drake.closed_loop import MakeClosedLoop
     from dart_drake.episode import run_episode
-    from dart_drake.evaluation.model_card import IDENTIFICATION_TOLERANCE
+    from dart_drake.evaluation.report import IDENTIFICATION_TOLERANCE
     from dart_drake.evaluation.sweep import sample_sweep_goal
     from dart_drake.systems.friction_rls import DIAGNOSTIC_NAMES
     est_col = DIAGNOSTIC_NAMES.index("mu_estimate")

@@ -22,7 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dart_drake.evaluation.report import load_summaries
+from dart_drake.evaluation.report import (
+    IDENTIFICATION_TOLERANCE,
+    final_friction,
+    load_summaries,
+)
 from dart_drake.files import write_json
 from dart_drake.parser import assets_dir
 from dart_drake.scenario import ConfigError
@@ -260,11 +264,6 @@ def main(argv=None) -> int:
 
 
 # ------------------------------------------------------------- the held-out evaluation card
-#: Where each method's parameter source keeps the friction it plans with (the episode
-#: log's ``parameters`` columns): RMPC's physics parameters, LMPC's psi (mu_x, mu_y).
-FRICTION_COLUMNS = {"rmpc": [0], "lmpc": [2, 3]}
-#: Identification bound of issue 17 (target 3): the adapted friction within 25 %.
-IDENTIFICATION_TOLERANCE = 0.25
 
 
 def _figures(summary: dict) -> tuple[float, float]:
@@ -275,18 +274,6 @@ def _figures(summary: dict) -> tuple[float, float]:
     t5 = summary.get("settling_time_5mm_s") if ok else None
     return (math.inf if ess is None else 1e3 * float(ess),
             math.inf if t5 is None else float(t5))
-
-
-def _final_friction(summary: dict, episodes_dir: Path) -> float | None:
-    columns = FRICTION_COLUMNS.get(summary.get("method"))
-    path = Path(episodes_dir) / f"{summary.get('episode_id')}.npz"
-    if columns is None or not path.exists():
-        return None
-    with np.load(path, allow_pickle=False) as log:
-        psi = np.asarray(log["parameters"], dtype=float) if "parameters" in log.files else None
-    if psi is None or psi.ndim != 2 or psi.shape[0] == 0 or psi.shape[1] <= max(columns):
-        return None
-    return float(np.mean(psi[-1, columns]))
 
 
 def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lmpc",
@@ -309,7 +296,7 @@ def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lm
             continue
         key = f"{s['object']} {float(s['mass']):g} kg mu {float(s['friction']):g}"
         ess, t5 = _figures(s)
-        goal = {"ess_mm": ess, "t5_s": t5, "friction_final": _final_friction(s, episodes_dir),
+        goal = {"ess_mm": ess, "t5_s": t5, "friction_final": final_friction(s, episodes_dir),
                 "true_friction": float(s["friction"]), "object": s["object"]}
         if s.get("identifier_mu_estimate") is not None:  # (logged since 9809302)
             goal["identifier_estimate"] = float(s["identifier_mu_estimate"])

@@ -54,6 +54,11 @@ METRICS = (
     # Not in the paper: chatter of the tilt command at rest (`metrics.command_rate_rms`).
     ("steady_command_rate_rms", "Tilt command rate RMS, last 20 % (rad/s)", "{:.3f}", None),
 )
+#: Where each method's parameter source keeps the friction it plans with (the episode
+#: log's ``parameters`` columns): RMPC's physics parameters, LMPC's psi (mu_x, mu_y).
+FRICTION_COLUMNS = {"rmpc": [0], "lmpc": [2, 3]}
+#: Identification bound of issue 17 (target 3): the adapted friction within 25 %.
+IDENTIFICATION_TOLERANCE = 0.25
 FIGURE_CONFIG = (1.0, 0.2)  # the paper's Fig. 4 configuration (mass kg, friction)
 FIG3_SHAPES = ("cube", "cylinder")
 NA = "n/a"
@@ -207,14 +212,16 @@ def write_table(out_dir, summaries) -> list[Path]:
     """Writes ``table.md`` and ``table.csv``; returns their paths."""
     out_dir = Path(out_dir)
     paths = [out_dir / "table.md", out_dir / "table.csv"]
-    for path, text in zip(paths, render_table(summaries, load_runs(out_dir)), strict=True):
+    for path, text in zip(paths, render_table(summaries, load_runs(out_dir),
+                                              out_dir / "episodes"), strict=True):
         path.write_text(text, newline="")
     return paths
 
 
-def render_table(summaries, runs=()) -> tuple[str, str]:
+def render_table(summaries, runs=(), episodes_dir=None) -> tuple[str, str]:
     """The text of ``table.md`` and of ``table.csv`` for `summaries` (and the sweep's
-    invocations `runs`, `load_runs`, for the time section)."""
+    invocations `runs`, `load_runs`, for the time section; with `episodes_dir`, the
+    friction section, `friction_section`, from the episode logs)."""
     cells = aggregate(summaries)
     keys = configurations(summaries)
     methods = _methods(cells)
@@ -248,6 +255,8 @@ def render_table(summaries, runs=()) -> tuple[str, str]:
               METHOD_TABLE_HEADER, "|" + "---|" * 9]
     lines += method_rows(summaries)
     lines += ranking_section(cells, keys)
+    if episodes_dir is not None:
+        lines += friction_section(summaries, episodes_dir)
     lines += ["", *time_section(summaries, runs)]
     md = "\n".join(lines) + "\n"
 
@@ -461,6 +470,73 @@ def method_summary(summaries) -> dict:
                   "settling_5mm_within_2s": int(np.sum(t5 <= 2.0)),
                   "steady_command_rate_max": float(max(rates)) if rates else math.nan}
     return out
+
+
+def final_friction(summary: dict, episodes_dir) -> float | None:
+    """The friction `summary`'s method planned with at the end of its episode (the last
+    logged ``parameters`` row, `FRICTION_COLUMNS`); None for another method or without a
+    log."""
+    columns = FRICTION_COLUMNS.get(summary.get("method"))
+    path = Path(episodes_dir) / f"{summary.get('episode_id')}.npz"
+    if columns is None or not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as log:
+        psi = np.asarray(log["parameters"], dtype=float) if "parameters" in log.files else None
+    if psi is None or psi.ndim != 2 or psi.shape[0] == 0 or psi.shape[1] <= max(columns):
+        return None
+    return float(np.mean(psi[-1, columns]))
+
+
+def friction_summary(summaries, episodes_dir) -> dict:
+    """Per adaptive method (`FRICTION_COLUMNS`) and shape (spheres left out: friction does
+    not enter their model), over the episodes that ran to the end: how many, how many
+    planned at the end with a friction within `IDENTIFICATION_TOLERANCE` of the object's
+    (`final_friction`), the median and largest |planned / mu - 1|, and the same count for
+    the friction identifier's own estimate (``identifier_mu_estimate``; summaries written
+    before it was logged have none)."""
+    out = {}
+    for m in [m for m in METHODS if m in FRICTION_COLUMNS]:
+        for shape in [s for s in SHAPES if s != "sphere"]:
+            rows = [s for s in summaries if s.get("method") == m and s.get("object") == shape
+                    and s.get("status") == "ok" and s.get("friction")]
+            finals = [(final_friction(s, episodes_dir), s["friction"]) for s in rows]
+            errors = [f / mu - 1.0 for f, mu in finals if f is not None]
+            estimates = [s["identifier_mu_estimate"] / s["friction"] - 1.0 for s in rows
+                         if s.get("identifier_mu_estimate") is not None]
+            if not errors:
+                continue
+            abs_errors = np.abs(errors)
+            out[(m, shape)] = {
+                "episodes": len(errors),
+                "planned_within": int(np.sum(abs_errors <= IDENTIFICATION_TOLERANCE)),
+                "planned_median_abs_error": float(np.median(abs_errors)),
+                "planned_max_abs_error": float(np.max(abs_errors)),
+                "estimates": len(estimates),
+                "estimate_within": int(np.sum(np.abs(estimates) <= IDENTIFICATION_TOLERANCE)),
+            }
+    return out
+
+
+def friction_section(summaries, episodes_dir) -> list[str]:
+    """The ``table.md`` section of `friction_summary` (none without an adaptive method)."""
+    rows = friction_summary(summaries, episodes_dir)
+    if not rows:
+        return []
+    tol = f"{IDENTIFICATION_TOLERANCE:.0%}"
+    lines = ["", "## Friction at the end", "",
+             (f"The friction the model plans with at the end of each episode that ran to the "
+              f"end (RMPC: its physics model's mu; LMPC: the mean of psi's mu_x and mu_y) and "
+              f"the friction identifier's estimate, against the object's friction mu; within: "
+              f"|value / mu - 1| <= {tol}."), "",
+             f"| Method | Object | Episodes | Planned within {tol} | Median abs error of the "
+             f"planned | Largest | Estimate within {tol} |",
+             "|" + "---|" * 7]
+    for (m, shape), r in rows.items():
+        estimate = f"{r['estimate_within']} of {r['estimates']}" if r["estimates"] else NA
+        lines.append(f"| {m.upper()} | {shape} | {r['episodes']} | {r['planned_within']} | "
+                     f"{r['planned_median_abs_error']:.1%} | {r['planned_max_abs_error']:.1%} "
+                     f"| {estimate} |")
+    return lines
 
 
 # ------------------------------------------------------------------------------ figures
@@ -701,7 +777,8 @@ def check_report(out_dir) -> list[str]:
     summaries = _sweep_summaries(out_dir)
     problems = []
     for name, text in zip(("table.md", "table.csv"),
-                          render_table(summaries, load_runs(out_dir)), strict=True):
+                          render_table(summaries, load_runs(out_dir), out_dir / "episodes"),
+                          strict=True):
         path = out_dir / name
         if not path.is_file():
             problems.append(f"{path}: missing (run `dart-drake report {out_dir}`)")
