@@ -352,9 +352,9 @@ def test_rest_caution_applies_after_sliding_and_rest_time_and_motion_restores_ca
     assert d["mu_planned"] == pytest.approx(d["mu_estimate"] - d["mu_std"], rel=1e-12)
 
 
-def test_rest_caution_defaults_to_caution():
+def test_by_default_the_plan_is_the_estimate_at_rest_and_one_std_below_it_in_motion():
     config = FrictionRlsConfig()
-    assert config.rest_caution == config.caution
+    assert (config.caution, config.rest_caution, config.rest_time) == (1.0, 0.0, 0.5)
 
 
 def test_a_cylinder_rolling_along_y_is_not_at_rest():

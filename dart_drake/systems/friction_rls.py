@@ -80,7 +80,8 @@ class FrictionRlsConfig:
             with the estimate).
         rest_caution: ...instead, once the object has slid and then been slower than
             ``hold_speed`` (on both axes, for every shape) for ``rest_time`` s (>= 0); any
-            motion restores ``caution``.
+            motion restores ``caution``. 0: at rest the plan is the estimate (docs/rmpc.md,
+            "Caution at rest").
         rest_time: s (> 0).
         tray_acceleration: Subtract the tray origin's translational acceleration (the
             ``tray_velocity`` input differenced over the period) from the drive;
@@ -104,7 +105,7 @@ class FrictionRlsConfig:
     mu_min: float = 0.01
     mu_max: float = 1.0
     caution: float = 1.0
-    rest_caution: float = 1.0
+    rest_caution: float = 0.0
     rest_time: float = 0.5
     tray_acceleration: bool = False
 
