@@ -240,3 +240,25 @@ def test_heldout_card_command_ships_policy_recipe_and_records_the_sweep(tmp_path
                                   "eval_dir": sweep.as_posix()}
     card = (out / "MODEL_CARD.md").read_text()
     assert "goal seed 9091" in card and "Chosen on the development set." in card
+
+
+def test_the_card_counts_the_configurations_where_adaptation_cannot_matter(tmp_path):
+    """Against PMPC_NOMINAL the card says in how many configurations both plan with the same
+    friction (spheres; the nominal friction) and how many of the others LMPC wins."""
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    rows = []
+    for shape, mu, lmpc_ess, nominal_ess in (("cube", 0.1, 1.0, 0.5),    # nominal = true
+                                             ("cube", 0.2, 1.0, 9.0),    # LMPC lower
+                                             ("cylinder", 0.2, 3.0, 2.0),  # LMPC higher
+                                             ("sphere", 0.2, 1.0, 1.0)):
+        for method, ess in (("lmpc", lmpc_ess), ("pmpc_nominal", nominal_ess)):
+            for goal in range(2):
+                rows.append(dict(_heldout(method, goal, 1e-3 * (ess + 0.1 * goal), 1.0),
+                                 object=shape, friction=mu, model_friction=0.1))
+    ev = heldout_evaluation(rows, tmp_path)
+    text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
+    assert ("In 2 of these 4 the two plan with the same friction (the spheres, and the "
+            "configurations whose friction is the nominal model's), so at most 2 can show "
+            "what adaptation buys. Of those 2, LMPC has the lower mean e_ss in 1") in text
+    # Against RMPC (which adapts too) the card does not count this.
+    assert text.count("Issue 17's target 2") == 1

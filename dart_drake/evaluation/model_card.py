@@ -298,6 +298,8 @@ def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lm
         ess, t5 = _figures(s)
         goal = {"ess_mm": ess, "t5_s": t5, "friction_final": final_friction(s, episodes_dir),
                 "true_friction": float(s["friction"]), "object": s["object"]}
+        if s.get("model_friction") is not None:  # (recorded since the paper's protocol)
+            goal["model_friction"] = float(s["model_friction"])
         if s.get("identifier_mu_estimate") is not None:  # (logged since 9809302)
             goal["identifier_estimate"] = float(s["identifier_mu_estimate"])
         cells.setdefault(key, {}).setdefault(s["method"], {})[int(s.get("goal_index", 0))] = goal
@@ -385,6 +387,32 @@ def _small_sample_text(compared) -> str:
     return (f" With {goals} goals per configuration, an interval only spans the paired "
             "differences seen: it shows their spread, not a confidence a larger sample would "
             "keep.")
+
+
+def _alike_text(ref: str, other: str, configs: dict, compared) -> str:
+    """Against the unadapted nominal model: issue 17's target 2 (lower in >= 14 of 18
+    configurations) counts configurations where both methods plan with the same friction,
+    the spheres (friction does not enter the model) and those whose friction is the nominal
+    one. The card says how many that leaves and how many of them `ref` wins."""
+    def nominal(key):
+        goals = configs[key]["methods"].get(other, {})
+        frictions = {g.get("model_friction") for g in goals.values()}
+        return frictions.pop() if len(frictions) == 1 else None
+    alike = [k for k, _ in compared if k.startswith("sphere")
+             or (nominal(k) is not None
+                 and math.isclose(nominal(k), next(iter(
+                     configs[k]["methods"][other].values()))["true_friction"]))]
+    if not any(not k.startswith("sphere") for k in alike):
+        return ""
+    rest = [(k, v) for k, v in compared if k not in alike]
+    return (f" Issue 17's target 2 asks {ref.upper()} to beat {other.upper()} on both metrics "
+            f"in at least 14 of 18 configurations. In {len(alike)} of these {len(compared)} "
+            f"the two plan with "
+            f"the same friction (the spheres, and the configurations whose friction is the "
+            f"nominal model's), so at most {len(rest)} can show what adaptation buys. Of "
+            f"those {len(rest)}, {ref.upper()} has the lower mean e_ss in "
+            f"{sum(v['ess_mm']['lower'] for _, v in rest)} and reaches 5 mm sooner in "
+            f"{sum(v['t5_s']['lower'] for _, v in rest)}.")
 
 
 def _placebo_text(placebo: list[dict]) -> str:
@@ -482,6 +510,7 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             f"e_ss in {lower_e} and reaches 5 mm sooner on average in {lower_t} of "
             f"{len(compared)} configurations. {_significance_text(ref, other, rough)}"
             f"{_placebo_text(placebo)}"
+            + (_alike_text(ref, other, configs, compared) if other == "pmpc_nominal" else "")
             + _small_sample_text(compared),
             "",
             "| Configuration | e_ss difference | Time into 5 mm difference |",
