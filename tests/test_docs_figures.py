@@ -36,6 +36,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/precision_lagged_rest", "docs/rmpc/given_6161",
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
+            "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             *SERVO_SWEEPS} <= names
 
 
@@ -113,7 +114,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",
-                      "docs/rmpc/tray_accel_9411"], 0),
+                      "docs/rmpc/tray_accel_9411", "docs/rmpc/rest_before_9411",
+                      "docs/rmpc/rest_caution_9411"], 0),
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value
@@ -131,3 +133,22 @@ def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
         value = json.loads((ROOT / name).read_text())[key]
         mantissa = text.lstrip("-+").split("e")[0].replace(".", "").lstrip("0")
         assert float(f"{value:.{max(len(mantissa), 1)}g}") == pytest.approx(float(text)), key
+
+
+def _friction_rows(table_md: Path) -> list[str]:
+    text = table_md.read_text()
+    if "## Friction at the end" not in text:
+        return []
+    section = text[text.index("## Friction at the end"):].split("\n## ")[0]
+    return [line for line in section.splitlines() if line.startswith(("| RMPC", "| LMPC"))]
+
+
+@pytest.mark.parametrize(("doc", "sweeps"), [
+    ("docs/rmpc.md", ["docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411"]),
+])
+def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
+    """The friction rows (`report.friction_section`) a doc quotes are the sweep's."""
+    text = (ROOT / doc).read_text()
+    for sweep in sweeps:
+        rows = _friction_rows(ROOT / sweep / "table.md")
+        assert rows and all(row in text for row in rows), sweep
