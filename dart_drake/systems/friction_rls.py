@@ -171,6 +171,19 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     if model.shape == "sphere":
         return []
     c = config if config is not None else model.config
+    v0, v1 = np.asarray(X_prev[2:4]), np.asarray(X[2:4])
+    # The sliding gates first: most periods of an episode are not sliding samples, and the
+    # drive below is most of a sample's cost.
+    if c.shape == "cylinder":
+        axes = (0,) if min(abs(v0[0]), abs(v1[0])) >= min_speed and v0[0] * v1[0] > 0.0 else ()
+    elif c.friction_direction == "per_axis":
+        axes = tuple(j for j in (0, 1)
+                     if min(abs(v0[j]), abs(v1[j])) >= min_speed and v0[j] * v1[j] > 0.0)
+    else:
+        s0, s1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
+        axes = (0, 1) if min(s0, s1) >= min_speed and float(v0 @ v1) > 0.0 else ()
+    if not axes:
+        return []
     params = model.nominal_parameters()
     ratio = params[model.parameter_index("stiction_ratio")]
     v_s = params[model.parameter_index("stribeck_velocity")]
@@ -180,7 +193,6 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
     if n <= 0.0:
         return []
     accel = (np.asarray(X[2:4]) - np.asarray(X_prev[2:4])) / period
-    v0, v1 = np.asarray(X_prev[2:4]), np.asarray(X[2:4])
     friction = np.array([g_eff[0] - a_T[0], g_eff[1] - a_T[1]]) - B * v0 - accel
 
     def stribeck(s):
@@ -190,22 +202,12 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
         # Slipping along its axis while rolling across, the contact's friction points along
         # the slip and has the magnitude mu n; its y part is what the roll needs. The x part
         # alone would read low whenever the roll accelerates.
-        if min(abs(v0[0]), abs(v1[0])) < min_speed or v0[0] * v1[0] <= 0.0:
-            return []
         magnitude = float(np.linalg.norm(friction))
         sign = math.copysign(1.0, friction[0] * (v0[0] + v1[0]))
         return [(n * stribeck(0.5 * abs(v0[0] + v1[0])), sign * magnitude)]
     if c.friction_direction == "per_axis":
-        samples = []
-        for j in (0, 1):
-            if min(abs(v0[j]), abs(v1[j])) < min_speed or v0[j] * v1[j] <= 0.0:
-                continue
-            sign = math.copysign(1.0, v0[j] + v1[j])
-            samples.append((n * stribeck(0.5 * abs(v0[j] + v1[j])), sign * friction[j]))
-        return samples
-    s0, s1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
-    if min(s0, s1) < min_speed or float(v0 @ v1) <= 0.0:
-        return []
+        return [(n * stribeck(0.5 * abs(v0[j] + v1[j])),
+                 math.copysign(1.0, v0[j] + v1[j]) * friction[j]) for j in axes]
     v_mid = 0.5 * (v0 + v1)
     s = float(np.linalg.norm(v_mid))
     return [(n * stribeck(s), float(friction @ v_mid) / s)]
