@@ -262,3 +262,24 @@ def test_the_card_counts_the_configurations_where_adaptation_cannot_matter(tmp_p
             "what adaptation buys. Of those 2, LMPC has the lower mean e_ss in 1") in text
     # Against RMPC (which adapts too) the card does not count this.
     assert text.count("Issue 17's target 2") == 1
+
+
+def test_the_card_names_the_caution_at_rest_when_the_sweep_had_it(tmp_path):
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    import numpy as np
+    episodes = tmp_path / "episodes"
+    episodes.mkdir()
+    psi = np.zeros((3, 10))
+    psi[-1, 2:4] = 0.15
+    np.savez(episodes / "lmpc-cube-0.15-g0.npz", parameters=psi)
+    rows = [dict(_heldout("lmpc", 0, 0.001, 1.0), identifier_mu_estimate=0.15)]
+    old = render_heldout({"config": {}}, heldout_evaluation(rows, episodes), command="c",
+                         eval_command="e", seed=7)
+    assert "standard deviations below its estimate, which is what" in old
+    (tmp_path / "base_scenario.yaml").write_text(
+        "friction_rls:\n  caution: 1.0\n  rest_caution: 0.0\n")
+    ev = heldout_evaluation(rows, episodes)
+    assert ev["rest_caution"] == 0.0
+    text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
+    assert ("below its estimate while the object moves, and `friction_rls.rest_caution` "
+            "(here 0) below it once the object has rested after sliding, which is what") in text

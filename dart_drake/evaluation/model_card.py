@@ -332,8 +332,31 @@ def heldout_evaluation(summaries: list[dict], episodes_dir, reference: str = "lm
                     "equal": bool(np.array_equal(a, b))}
             row["versus"][other] = versus
         table[key] = row
-    return {"reference": reference, "others": list(others), "configurations": table,
-            "method_rows": method_rows(summaries)}
+    result = {"reference": reference, "others": list(others), "configurations": table,
+              "method_rows": method_rows(summaries)}
+    rest = _sweep_rest_caution(Path(episodes_dir).parent / "base_scenario.yaml")
+    if rest is not None:  # (sweeps since 0a90d7c: the identifier's caution at rest)
+        result["rest_caution"] = rest
+    return result
+
+
+def _sweep_rest_caution(base_scenario: Path) -> float | None:
+    """``friction_rls.rest_caution`` as a sweep's base_scenario.yaml states it; None for a
+    sweep written before the setting existed (the caution then held at rest too)."""
+    if not base_scenario.is_file():
+        return None
+    from pydrake.common.yaml import yaml_load
+    raw = yaml_load(data=base_scenario.read_text()) or {}
+    value = (raw.get("friction_rls") or {}).get("rest_caution")
+    return None if value is None else float(value)
+
+
+def _rest_caution_text(evaluation: dict) -> str:
+    rest = evaluation.get("rest_caution")
+    if rest is None:
+        return ""
+    return (f" while the object moves, and `friction_rls.rest_caution` (here {rest:g}) "
+            f"below it once the object has rested after sliding")
 
 
 def _interval_text(v: dict, unit: str, digits: int) -> str:
@@ -554,7 +577,8 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
         lines += ["", "### The friction identifier's estimate at the end", "",
                   f"The friction identifier that {ref.upper()}'s policy observes reports a "
                   f"planned mu `friction_rls.caution` standard deviations below its "
-                  f"estimate, which is what the policy was cloned to follow. On cubes "
+                  f"estimate{_rest_caution_text(evaluation)}, which is what the policy was "
+                  f"cloned to follow. On cubes "
                   f"the estimate ends within {IDENTIFICATION_TOLERANCE:.0%} of the true "
                   f"friction in {estimate_within} of {estimated} episodes.", "",
                   "| Configuration | Final estimate per goal | Largest relative error |",
