@@ -37,7 +37,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
-            *SERVO_SWEEPS} <= names
+            "docs/results/table2_rest", *SERVO_SWEEPS} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
