@@ -265,8 +265,9 @@ def test_the_card_counts_the_configurations_where_adaptation_cannot_matter(tmp_p
 
 
 def test_the_card_names_the_caution_at_rest_when_the_sweep_had_it(tmp_path):
-    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
     import numpy as np
+
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
     episodes = tmp_path / "episodes"
     episodes.mkdir()
     psi = np.zeros((3, 10))
