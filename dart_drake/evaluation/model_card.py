@@ -345,10 +345,11 @@ def _sweep_rest_caution(base_scenario: Path) -> float | None:
     sweep written before the setting existed (the caution then held at rest too)."""
     if not base_scenario.is_file():
         return None
-    from pydrake.common.yaml import yaml_load
-    raw = yaml_load(data=base_scenario.read_text()) or {}
-    value = (raw.get("friction_rls") or {}).get("rest_caution")
-    return None if value is None else float(value)
+    from dart_drake.scenario import LayerSets, LoadScenario
+    text = base_scenario.read_text()
+    if not LayerSets(text, "friction_rls.rest_caution"):
+        return None
+    return float(LoadScenario(data=text).friction_rls.rest_caution)
 
 
 def _rest_caution_text(evaluation: dict) -> str:
