@@ -110,7 +110,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
                       "docs/results/table2", "docs/results/table2_lagged"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
-    ("assets/policies/MODEL_CARD.md", ["docs/results/table2_lagged"], 0),
+    ("assets/policies/MODEL_CARD.md", ["docs/results/table2_rest"], 0),
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",

@@ -147,6 +147,9 @@ def test_heldout_evaluation_pairs_the_goals_and_counts_a_lost_object_against_its
             "1 favour LMPC and 0 favour RMPC; time into 5 mm: 0 favour LMPC and 0 favour "
             "RMPC)") in text
     assert "the frictions 0.15 are none of the training grid's." in text
+    assert ("Issue 17's target 2 asks LMPC at least to match RMPC. No interval excludes zero "
+            "in RMPC's favour: within this sample's resolution it matches; 1 of the "
+            "intervals favour LMPC.") in text
     grid = [dict(r, friction=0.1) for r in rows] + [dict(r, friction=0.2) for r in rows[:2]]
     mixed = render_heldout({"config": {}}, heldout_evaluation(grid + rows, tmp_path),
                            command="c", eval_command="e", seed=7)
@@ -261,7 +264,7 @@ def test_the_card_counts_the_configurations_where_adaptation_cannot_matter(tmp_p
             "configurations whose friction is the nominal model's), so at most 2 can show "
             "what adaptation buys. Of those 2, LMPC has the lower mean e_ss in 1") in text
     # Against RMPC (which adapts too) the card does not count this.
-    assert text.count("Issue 17's target 2") == 1
+    assert text.count("can show what adaptation buys") == 1
 
 
 def test_the_card_names_the_caution_at_rest_when_the_sweep_had_it(tmp_path):
@@ -284,3 +287,24 @@ def test_the_card_names_the_caution_at_rest_when_the_sweep_had_it(tmp_path):
     text = render_heldout({"config": {}}, ev, command="c", eval_command="e", seed=7)
     assert ("below its estimate while the object moves, and `friction_rls.rest_caution` "
             "(here 0) below it once the object has rested after sliding, which is what") in text
+
+
+def test_the_card_names_where_lmpc_does_not_match_rmpc(tmp_path):
+    """Each interval that excludes zero in RMPC's favour is named with its configuration,
+    metric and mean difference; spheres (the placebo) are not counted."""
+    from dart_drake.evaluation.model_card import heldout_evaluation, render_heldout
+    rows = []
+    for goal in range(4):
+        # cylinder: LMPC 0.3-0.4 s later into 5 mm on every goal, e_ss alike.
+        rows += [_heldout("lmpc", goal, 0.001 + 1e-4 * (goal % 2), 1.3 + 0.05 * goal,
+                          shape="cylinder"),
+                 _heldout("rmpc", goal, 0.001 + 1e-4 * ((goal + 1) % 2), 1.0,
+                          shape="cylinder"),
+                 # sphere: LMPC later by 0.1 s on every goal: the placebo, not counted.
+                 _heldout("lmpc", goal, 0.001, 1.1, shape="sphere"),
+                 _heldout("rmpc", goal, 0.001, 1.0 + 0.001 * goal, shape="sphere")]
+    text = render_heldout({"config": {}}, heldout_evaluation(rows, tmp_path), command="c",
+                          eval_command="e", seed=7)
+    assert ("Issue 17's target 2 asks LMPC at least to match RMPC. It does not everywhere: 1 "
+            "intervals exclude zero in RMPC's favour, cylinder 1 kg mu 0.15 (time into 5 mm "
+            "+0.38 s); 0 favour LMPC.") in text

@@ -439,6 +439,26 @@ def _alike_text(ref: str, other: str, configs: dict, compared) -> str:
             f"{sum(v['t5_s']['lower'] for _, v in rest)}.")
 
 
+def _matches_text(ref: str, other: str, compared) -> str:
+    """Against the other adaptive method: issue 17's target 2 asks `ref` at least to match
+    it. The card names each configuration where an interval excludes zero in the other's
+    favour (where `ref` does not match it), and says how many favour `ref`."""
+    names = {"ess_mm": ("e_ss", "mm"), "t5_s": ("time into 5 mm", "s")}
+    worse = [f"{key} ({names[m][0]} {v[m]['mean_difference']:+.2f} {names[m][1]})"
+             for key, v in compared for m in names
+             if v[m]["interval"] is not None and v[m]["interval"][0] > 0]
+    better = sum(v[m]["interval"] is not None and v[m]["interval"][1] < 0
+                 for _, v in compared for m in names)
+    head = f" Issue 17's target 2 asks {ref.upper()} at least to match {other.upper()}."
+    if not worse:
+        return (f"{head} No interval excludes zero in {other.upper()}'s favour: within this "
+                f"sample's resolution it matches; {better} of the intervals favour "
+                f"{ref.upper()}.")
+    return (f"{head} It does not everywhere: {len(worse)} intervals exclude zero in "
+            f"{other.upper()}'s favour, " + ", ".join(worse) + f"; {better} favour "
+            f"{ref.upper()}.")
+
+
 def _placebo_text(placebo: list[dict]) -> str:
     """The card's sentence on the sphere configurations, where friction does not enter the
     model: the largest difference there is what the comparison cannot resolve."""
@@ -535,6 +555,7 @@ def render_heldout(train: dict, evaluation: dict, *, command: str, eval_command:
             f"{len(compared)} configurations. {_significance_text(ref, other, rough)}"
             f"{_placebo_text(placebo)}"
             + (_alike_text(ref, other, configs, compared) if other == "pmpc_nominal" else "")
+            + (_matches_text(ref, other, rough) if other == "rmpc" else "")
             + _small_sample_text(compared),
             "",
             "| Configuration | e_ss difference | Time into 5 mm difference |",
