@@ -105,10 +105,11 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                    "docs/mpc/precision_numba", "docs/mpc/adaptive_numba"], 4),
     ("README.md", ["docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978"], 0),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
-                                "docs/results/table2_lagged"], 4),
+                                "docs/results/table2_lagged", "docs/results/table2_rest"], 4),
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
-                      "docs/results/table2", "docs/results/table2_lagged"], 3),
+                      "docs/results/table2", "docs/results/table2_lagged",
+                      "docs/results/table2_rest"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_rest"], 0),
     ("docs/simulation.md", [], 20),
@@ -145,6 +146,7 @@ def _friction_rows(table_md: Path) -> list[str]:
 
 @pytest.mark.parametrize(("doc", "sweeps"), [
     ("docs/rmpc.md", ["docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411"]),
+    ("docs/results/README.md", ["docs/results/table2_rest"]),
 ])
 def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
     """The friction rows (`report.friction_section`) a doc quotes are the sweep's."""
@@ -152,3 +154,25 @@ def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
     for sweep in sweeps:
         rows = _friction_rows(ROOT / sweep / "table.md")
         assert rows and all(row in text for row in rows), sweep
+
+
+def _section_rows(table_md: Path, heading: str) -> list[str]:
+    text = table_md.read_text()
+    section = text[text.index(f"## {heading}"):].split("\n## ")[0]
+    return [line for line in section.splitlines()
+            if line.startswith("| ") and not line.startswith("| Metric |")
+            and not line.startswith("| Method |")]
+
+
+@pytest.mark.parametrize("heading", ["Ranking beside the paper's", "Time"])
+def test_the_results_page_quotes_table_ii_ranking_and_time_as_the_report_prints_them(heading):
+    """docs/results/README.md's Table II with today's defaults: its ranking and time rows
+    are the report's, as is the sentence on the sweep's wall time."""
+    doc = (ROOT / "docs" / "results" / "README.md").read_text()
+    table = ROOT / "docs" / "results" / "table2_rest" / "table.md"
+    rows = _section_rows(table, heading)
+    assert rows and all(row in doc for row in rows), heading
+    if heading == "Time":
+        line = next(line for line in table.read_text().splitlines()
+                    if line.startswith("The sweep ran"))
+        assert line in doc
