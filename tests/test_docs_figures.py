@@ -37,7 +37,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
-            "docs/results/table2_rest", *SERVO_SWEEPS} <= names
+            "docs/results/table2_rest", "docs/lmpc/heldout_1686", *SERVO_SWEEPS} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -109,7 +109,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
                       "docs/results/table2", "docs/results/table2_lagged",
-                      "docs/results/table2_rest"], 3),
+                      "docs/results/table2_rest", "docs/lmpc/heldout_1686"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_rest"], 0),
     ("docs/simulation.md", [], 20),
@@ -147,6 +147,7 @@ def _friction_rows(table_md: Path) -> list[str]:
 @pytest.mark.parametrize(("doc", "sweeps"), [
     ("docs/rmpc.md", ["docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411"]),
     ("docs/results/README.md", ["docs/results/table2_rest"]),
+    ("docs/lmpc.md", ["docs/lmpc/heldout_1686"]),
 ])
 def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
     """The friction rows (`report.friction_section`) a doc quotes are the sweep's."""
