@@ -450,7 +450,8 @@ def cmd_bench_train(args) -> int:
             from dart_drake.scenario import DumpScenario
             scenario_file = str(Path(tmp) / "scenario.yaml")
             Path(scenario_file).write_text(DumpScenario(scenario))
-        result = bench_train(scenario_file, seconds=args.seconds)
+        result = bench_train(scenario_file, seconds=args.seconds,
+                             worker_counts=_list_arg("--workers", args.workers, int))
     _print_figures(result)
     _write_json(args.json, result)
     return 0
@@ -695,11 +696,13 @@ def _add_bench(sub) -> None:
     p.set_defaults(func=cmd_bench_robustness)
 
     p = which.add_parser("train", formatter_class=_Formatter,
-                         help="the training env's steps per second with 1 and 2 workers "
+                         help="the training env's steps per second per worker count "
                               "and the LMPC loop's real-time factor")
     _add_scenario_file_args(p.add_argument_group("scenario"))
     p.add_argument("--seconds", type=float, default=5.0, metavar="S",
                    help="simulated seconds of the LMPC episode (default: 5)")
+    p.add_argument("--workers", default="1,2", metavar="N,N",
+                   help="worker counts to time, increasing from 1 (default: 1,2)")
     p.add_argument("--policy", metavar="FILE", help=POLICY_HELP)
     _json_arg(p)
     p.set_defaults(func=cmd_bench_train)

@@ -271,3 +271,9 @@ def test_plot_of_a_missing_or_foreign_file(capsys, tmp_path):
     np.savez(foreign, x=np.zeros(3))
     line = _error_line(capsys, ["plot", str(foreign)])
     assert "is not an episode log" in line
+
+
+@pytest.mark.parametrize("workers", ["2,4", "1,4,2", "1,x"])
+def test_bench_train_names_bad_worker_counts_before_running(workers, capsys):
+    line = _error_line(capsys, ["bench", "train", "--workers", workers])
+    assert "--workers" in line and (workers in line or "'x'" in line)

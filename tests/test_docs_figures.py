@@ -72,6 +72,8 @@ def _method_rows(table_md: Path) -> list[str]:
 #: `run:key` = value quotes a figure of these files; other runs name
 #: docs/mpc/bench_mpc_dual_arm_<run>.json.
 BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
+               "train2": "docs/lmpc/bench_train_run2.json",
+               "train3": "docs/lmpc/bench_train_run3.json",
                "sweep_local": "docs/results/bench_sweep_local.json",
                "sweep_ray": "docs/results/bench_sweep_ray.json",
                "contact": "docs/simulation/bench_contact.json",

@@ -279,3 +279,14 @@ def test_bench_train_reports_both_worker_counts_and_names_the_policy_as_the_scen
     # Where the policy is on this machine is not a figure: the scenario's name is.
     assert result["lmpc_policy"] == base.ppo_adapter.policy
     assert result["lmpc_policy"].startswith("package://dart_drake/")
+
+
+def test_bench_train_times_each_worker_count_it_is_given():
+    """`--workers 1,3`: a figure and a speed-up per count, named for the count."""
+    from dart_drake.rl.train import bench_train
+    result = bench_train("default", steps=2, seconds=0.1, worker_counts=(1, 3))
+    assert {"env_steps_per_s_1_worker", "env_steps_per_s_3_workers",
+            "speedup_3_workers"} <= set(result)
+    assert "env_steps_per_s_2_workers" not in result
+    assert result["speedup_3_workers"] == (result["env_steps_per_s_3_workers"]
+                                           / result["env_steps_per_s_1_worker"])

@@ -493,19 +493,28 @@ def train(config: TrainConfig, out_dir: Path, scenario_file="default",
     return summary
 
 
-def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0) -> dict:
+def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0,
+                worker_counts=(1, 2)) -> dict:
     """`dart-drake bench train`: training throughput and the LMPC loop's speed.
 
-    Prints env steps per second through SB3's vector envs with 1 worker (in process,
-    ``DummyVecEnv``) and 2 workers (``SubprocVecEnv``, one process each, as `train` runs),
-    stepping random actions for ``steps`` steps per worker after one warm-up episode reset,
-    and the real-time factor of an LMPC episode of ``seconds`` on the gimbal station with the
-    policy the scenario names (``ppo_adapter.policy``; when there is no such file, the
-    adapter held at zero action through the training loop's external action port).
+    Prints env steps per second through SB3's vector envs for each of ``worker_counts``
+    (1: in process, ``DummyVecEnv``; more: ``SubprocVecEnv``, one process each, as `train`
+    runs them), stepping random actions for ``steps`` steps per worker after one warm-up
+    episode reset, and the real-time factor of an LMPC episode of ``seconds`` on the gimbal
+    station with the policy the scenario names (``ppo_adapter.policy``; when there is no
+    such file, the adapter held at zero action through the training loop's external action
+    port). ``speedup_N_workers`` is over 1 worker. Worker ``rank`` gets the same env (object,
+    goal) in every count, so a larger count adds envs. SB3 steps its envs in lockstep, so a
+    step of N workers takes as long as its slowest env's; more workers than cores let the
+    operating system fill one env's wait with another's work.
 
     Returns:
-        {"env_steps_per_s_1_worker", "env_steps_per_s_2_workers", "speedup_2_workers",
-         "env_step_sim_s", "lmpc_loop_realtime_factor", "lmpc_policy"}.
+        {"env_steps_per_s_N_worker(s)" and, for N > 1, "speedup_N_workers" per count,
+         "env_step_sim_s", "lmpc_loop_realtime_factor", "lmpc_policy"}; the default counts
+        give "env_steps_per_s_1_worker", "env_steps_per_s_2_workers", "speedup_2_workers".
+
+    Raises:
+        ConfigError: ``worker_counts`` does not start at 1 or is not increasing.
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -528,7 +537,12 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0) 
         finally:
             vec.close()
 
-    one, two = rate(1), rate(2)
+    counts = tuple(worker_counts)
+    if (not counts or counts[0] != 1 or any(int(n) != n for n in counts)
+            or list(counts) != sorted(set(counts))):
+        raise ConfigError("--workers must be increasing whole numbers starting at 1, got "
+                          f"{','.join(str(n) for n in counts) or 'none'}")
+    rates = {n: rate(int(n)) for n in counts}
     base = LoadScenario(scenario_file)
     scenario = dc.replace(base, station="gimbal", duration=float(seconds))
     try:
@@ -552,7 +566,12 @@ def bench_train(scenario_file="default", steps: int = 60, seconds: float = 3.0) 
                 break
         dt = base.ppo_adapter.update_every * base.plant_config.time_step
         rtf, used = n * dt / (time.perf_counter() - start), "none (zero action)"
-    return {"env_steps_per_s_1_worker": one, "env_steps_per_s_2_workers": two,
-            "speedup_2_workers": two / one if one else float("nan"),
+    one = rates[1]
+    figures = {}
+    for n, r in rates.items():
+        figures[f"env_steps_per_s_{n}_worker{'s' if n > 1 else ''}"] = r
+        if n > 1:
+            figures[f"speedup_{n}_workers"] = r / one if one else float("nan")
+    return {**figures,
             "env_step_sim_s": base.ppo_adapter.update_every * base.plant_config.time_step,
             "lmpc_loop_realtime_factor": rtf, "lmpc_policy": used}
