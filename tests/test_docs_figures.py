@@ -175,3 +175,22 @@ def test_the_results_page_quotes_table_ii_ranking_and_time_as_the_report_prints_
         line = next(line for line in table.read_text().splitlines()
                     if line.startswith("The sweep ran"))
         assert line in doc
+
+
+def _misses_rows(table_md: Path) -> list[str]:
+    text = table_md.read_text()
+    section = text[text.index("## Episodes outside the marks"):].split("\n## ")[0]
+    return [line for line in section.splitlines()
+            if line.startswith(("| PMPC |", "| RMPC |", "| LMPC |"))]
+
+
+@pytest.mark.parametrize(("doc", "sweep"), [
+    ("docs/results/README.md", "docs/results/table2_rest"),
+    ("docs/lmpc.md", "docs/lmpc/heldout_1686"),
+])
+def test_docs_quote_where_the_misses_are_as_the_report_prints_them(doc, sweep):
+    """The "Episodes outside the marks" rows of PMPC, RMPC and LMPC a doc quotes are the
+    sweep's (`report.misses_section`)."""
+    rows = _misses_rows(ROOT / sweep / "table.md")
+    text = (ROOT / doc).read_text()
+    assert rows and all(row in text for row in rows), sweep

@@ -278,6 +278,39 @@ def test_method_summary_counts_lost_episodes_as_infinite_error():
     assert math.isnan(out["rmpc"]["steady_command_rate_max"])
 
 
+def test_misses_section_lists_each_configuration_outside_the_marks_with_exact_counts():
+    """Lost, outside 2 mm and later than 2 s are counted apart (the last two over the kept
+    episodes); a configuration meeting both marks everywhere is not listed; the counts add
+    up to the per-method row's."""
+    from dart_drake.evaluation.report import method_summary, misses_section, misses_summary
+
+    def row(method, shape, ess, t5, status="ok", mu=0.2):
+        return {"method": method, "object": shape, "mass": 1.0, "friction": mu,
+                "status": status, "steady_state_error_m": ess, "final_error_m": ess,
+                "settling_time_5mm_s": t5}
+    rows = [row("pmpc", "cube", 0.001, 0.8), row("pmpc", "cube", 0.0019, 1.9),  # both met
+            row("pmpc", "cylinder", 0.003, 0.9), row("pmpc", "cylinder", 0.001, 2.5),
+            row("pmpc", "cylinder", 0.0005, None),  # never inside 5 mm
+            row("rmpc", "cube", 0.0001, 0.5, status="dropped"),
+            row("rmpc", "cube", 0.001, 1.0)]
+    out = misses_summary(rows)
+    assert set(out) == {("pmpc", ("cylinder", 1.0, 0.2)), ("rmpc", ("cube", 1.0, 0.2))}
+    cyl = out[("pmpc", ("cylinder", 1.0, 0.2))]
+    assert (cyl["episodes"], cyl["lost"], cyl["outside_2mm"], cyl["later_2s"]) == (3, 0, 1, 2)
+    assert cyl["worst_ess_mm"] == pytest.approx(3.0) and cyl["latest_t5_s"] == math.inf
+    cube = out[("rmpc", ("cube", 1.0, 0.2))]
+    assert (cube["lost"], cube["outside_2mm"], cube["later_2s"]) == (1, 0, 0)
+    assert cube["worst_ess_mm"] == pytest.approx(1.0)  # over the kept one only
+    per_method = method_summary(rows)["pmpc"]
+    assert per_method["episodes"] - per_method["ess_within_2mm"] == sum(
+        r["lost"] + r["outside_2mm"] for (m, _), r in out.items() if m == "pmpc")
+    lines = misses_section(rows)
+    assert "| PMPC | cylinder | 1 | 0.2 | 3 | 0 | 1 | 2 | 3.00 | inf |" in lines
+    assert "| RMPC | cube | 1 | 0.2 | 2 | 1 | 0 | 0 | 1.00 | 1.00 |" in lines
+    assert not any(line.startswith("| PMPC | cube") for line in lines)
+    assert misses_section(rows[:2])[-1] == "None."
+
+
 def test_bootstrap_interval_is_reproducible_and_covers_the_mean():
     from dart_drake.evaluation.stats import bootstrap_interval
     values = np.random.default_rng(5).normal(2.0, 1.0, size=20)

@@ -9,7 +9,9 @@
   rate is over every finished episode (a dropped or failed episode is a failure); episodes
   that raised (status "error") are no result and are only counted. Missing methods and
   metrics (e.g. the control effort on the gimbal station, which has no arms, or the
-  steady command rate in summaries written before it existed) are "n/a".
+  steady command rate in summaries written before it existed) are "n/a". Then the per-method
+  rows, where their misses are (`misses_section`), the ranking beside the paper's, the
+  friction at the end (adaptive methods) and where the sweep's time went.
 * ``DIR/figures/fig3_error_tilt.png``: the Fig. 3 analogue, mean +- std over the goals of the
   position error and of the tilt command's magnitude vs time, cube and cylinder, per method.
 * ``DIR/figures/fig4_paths.png``: the Fig. 4 analogue, the object's path on the tray for each
@@ -254,6 +256,7 @@ def render_table(summaries, runs=(), episodes_dir=None) -> tuple[str, str]:
                "the steady command rate is the largest over the episodes."), "",
               METHOD_TABLE_HEADER, "|" + "---|" * 9]
     lines += method_rows(summaries)
+    lines += misses_section(summaries)
     lines += ranking_section(cells, keys)
     if episodes_dir is not None:
         lines += friction_section(summaries, episodes_dir)
@@ -470,6 +473,57 @@ def method_summary(summaries) -> dict:
                   "settling_5mm_within_2s": int(np.sum(t5 <= 2.0)),
                   "steady_command_rate_max": float(max(rates)) if rates else math.nan}
     return out
+
+
+def misses_summary(summaries) -> dict:
+    """Per (method, configuration key) with an episode outside the per-method marks
+    (`method_summary`'s): episodes, lost (status not ok: dropped, failed or an error), kept
+    but ending outside 2 mm, kept but not inside 5 mm within 2 s (later, or never), the
+    largest e_ss of the kept (mm) and the latest time into 5 mm of the kept (s; inf: one
+    never got inside 5 mm). Configurations where every episode meets both marks are left
+    out."""
+    groups: dict = {}
+    for s in summaries:
+        groups.setdefault((s.get("method", ""), config_key(s)), []).append(s)
+    order = {m: i for i, m in enumerate(METHODS)}
+    out = {}
+    for (m, key), rows in sorted(groups.items(), key=lambda item: (
+            order.get(item[0][0], len(order)), item[0][0], _config_order(item[0][1]))):
+        kept = [s for s in rows if s.get("status") == "ok"]
+        ess = [1e3 * s["steady_state_error_m"] if s.get("steady_state_error_m") is not None
+               else math.inf for s in kept]
+        t5 = [s["settling_time_5mm_s"] if s.get("settling_time_5mm_s") is not None
+              else math.inf for s in kept]
+        lost = len(rows) - len(kept)
+        outside = sum(e > 2.0 for e in ess)
+        later = sum(t > 2.0 for t in t5)
+        if lost or outside or later:
+            out[(m, key)] = {"episodes": len(rows), "lost": lost, "outside_2mm": outside,
+                             "later_2s": later,
+                             "worst_ess_mm": max(ess) if ess else math.nan,
+                             "latest_t5_s": max(t5) if t5 else math.nan}
+    return out
+
+
+def misses_section(summaries) -> list[str]:
+    """The ``table.md`` section of `misses_summary`: where the per-method rows' misses are."""
+    rows = misses_summary(summaries)
+    lines = ["", "## Episodes outside the marks, per configuration", "",
+             ("Per method and configuration with an episode lost, or kept and ending outside "
+              "2 mm (e_ss), or kept and not inside 5 mm within 2 s; the largest e_ss and the "
+              "latest time into 5 mm are over the kept episodes (inf: one never got inside "
+              "5 mm). The configurations not listed meet both marks in every episode."), ""]
+    if not rows:
+        return lines + ["None."]
+    lines += ["| Method | Object | Mass (kg) | Friction | Episodes | Lost | e_ss > 2 mm | "
+              "Into 5 mm later than 2 s | Largest e_ss (mm) | Latest into 5 mm (s) |",
+              "|" + "---|" * 10]
+    for (m, key), r in rows.items():
+        lines.append("| " + " | ".join(
+            [m.upper(), *_row_label(key), str(r["episodes"]), str(r["lost"]),
+             str(r["outside_2mm"]), str(r["later_2s"]), f"{r['worst_ess_mm']:.2f}",
+             f"{r['latest_t5_s']:.2f}"]) + " |")
+    return lines
 
 
 def final_friction(summary: dict, episodes_dir) -> float | None:
