@@ -973,3 +973,86 @@ class TestServoLimitedBreakaway:
             ends[steps] = float(np.hypot(*(sol.X[-1, :2] - goal)))
         assert mpc_config(scenario).breakaway_steps == 5
         assert ends[5] < 1e-3 < 4e-3 < ends[3]
+
+
+class TestHeldIsNotAPulse:
+    """With ``breakaway_require_motion``, a break-away solve that ends cheaper than the
+    warm plan but leaves the object where it is (in the model) is a better solve, not a
+    pulse (outcome "held"): it does not close the gate. The state is a closed-loop
+    episode's (docs/mpc.md, "A pulse that is not one"): a 1 kg cube at mu 0.25 at rest
+    6.6 mm short along +y, the tray still at +0.18 rad roll and coming back, so no pulse
+    towards the goal reaches the friction angle in time."""
+
+    GOAL = np.array([0.0486, 0.0682])
+
+    @staticmethod
+    def _mpc(require_motion=True):
+        from dart_drake.controllers import MakeMpcModel, MakeMpcPlanModel, mpc_config
+        from dart_drake.scenario import LoadScenario
+        scenario = LoadScenario("default")
+        scenario.object.shape, scenario.object.mass, scenario.object.friction = (
+            "cube", 1.0, 0.25)
+        model = MakeMpcPlanModel(scenario, MakeMpcModel(scenario, "pmpc"))
+        assert mpc_config(scenario).breakaway_require_motion is False  # the default
+        return TrayTiltMpc(model, dataclasses.replace(
+            mpc_config(scenario), ipopt_max_cpu_time=3.0,
+            breakaway_require_motion=require_motion))
+
+    @staticmethod
+    def _state(roll, roll_rate):
+        return np.array([0.0495, 0.0616, 0.0, 0.0, roll, 0.006, roll_rate, 0.0])
+
+    def test_a_cheaper_plan_that_leaves_the_object_is_held_and_from_level_a_pulse_wins(self):
+        mpc = self._mpc()
+        for roll, rate, outcome in ((0.18, -0.235, "held"), (0.0, 0.0, "won")):
+            X0, u_prev = self._state(roll, rate), np.array([0.8 * roll, 0.006])
+            guess = mpc.feasible_commands(np.tile(u_prev, mpc.horizon), u_prev)
+            sol = mpc.solve(X0, self.GOAL, u_prev=u_prev, initial_guess=guess, breakaway=True)
+            moved = float(np.hypot(*(sol.X[-1, :2] - X0[:2])))
+            assert sol.success and sol.breakaway == outcome, (roll, sol.breakaway)
+            if outcome == "held":
+                assert moved < 0.5 * mpc.config.breakaway_min_error
+                assert sol.cost < mpc.objective(guess)  # cheaper than the warm plan
+            else:
+                assert np.hypot(*(sol.X[-1, :2] - self.GOAL)) < 2e-3
+        # Off (the default), the same cheaper plan that leaves the object counts as a pulse.
+        off = self._mpc(require_motion=False)
+        X0, u_prev = self._state(0.18, -0.235), np.array([0.144, 0.006])
+        guess = off.feasible_commands(np.tile(u_prev, off.horizon), u_prev)
+        sol = off.solve(X0, self.GOAL, u_prev=u_prev, initial_guess=guess, breakaway=True)
+        assert sol.breakaway == "won"
+        assert np.hypot(*(sol.X[-1, :2] - X0[:2])) < 0.5 * off.config.breakaway_min_error
+
+    def test_a_held_outcome_leaves_the_gate_open(self):
+        """The LeafSystem, the object held 6 mm short (input fixed), each break-away solve's
+        outcome relabelled by a spy: while it is "held" nothing is recorded and every update
+        tries again; the first "lost" is recorded and shuts the gate (the object does not
+        move)."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2), config_for_tests())
+        period = mpc.config.resolved_period()
+        context = mpc.CreateDefaultContext()
+        mpc.GetInputPort("object_state").FixValue(
+            context, np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        calls, label = [], ["held"]
+        solve = mpc.solve
+
+        def spy(*a, breakaway=False, **k):
+            calls.append(breakaway)
+            solution = solve(*a, breakaway=breakaway, **k)
+            if solution.breakaway:
+                solution = dataclasses.replace(solution, breakaway=label[0],
+                                               breakaway_iterate=None)
+            return solution
+
+        mpc.solve = spy
+        record = lambda: context.get_discrete_state(  # noqa: E731
+            context.num_discrete_state_groups() - 1).get_value()[0]
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(3.5 * period)  # cold, then three warm updates, all "held"
+        assert calls[1:] == [True, True, True] and record() == 0.0
+        label[0] = "lost"
+        simulator.AdvanceTo(4.5 * period)
+        assert calls[4] is True and record() == 1.0
+        simulator.AdvanceTo(4.5 * period + mpc.config.breakaway_cooldown + 2 * period)
+        assert not any(calls[5:])  # recorded, held: shut

@@ -162,6 +162,13 @@ class TrayTiltMpcConfig:
             it off. (Measured: a 1 kg cylinder at mu 0.2 whose pulse lost at 1.4 mm/s as
             its roll reversed came to rest 0.17 mm away, held 11.2 mm short: docs/mpc.md.)
             The default 1 mm/s, with the servo limits and five-knot pulses: docs/mpc.md.
+        breakaway_require_motion: A break-away solve that ends cheaper than the warm plan
+            is a pulse only if its plan moves the object (in the model) by more than
+            ``breakaway_min_error`` / 2; a cheaper plan that leaves it where it is (outcome
+            "held") is kept as the update's plan and does not shut the gate, so a pulse is
+            tried again at the next update. Off (the default), every cheaper break-away
+            plan counts as a pulse tried. (Measured: a mu 0.25 cube held 6.6 mm short while
+            the tray came back from +0.18 rad: docs/mpc.md, "A pulse that is not one".)
         breakaway_hold_radius: m: the longer future applies to pulses tried within this
             distance of the goal: the end game. Farther out, a pulse is judged over the
             horizon (a start from rest played out under the heavier final weight overshot
@@ -234,6 +241,7 @@ class TrayTiltMpcConfig:
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
     breakaway_rest_speed: float = 1e-3
+    breakaway_require_motion: bool = False
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -347,8 +355,10 @@ class MpcSolution:
         evaluations: Objective evaluations (each a rollout with sensitivities).
         model_ms: Wall time inside those evaluations (the rest is Ipopt and Drake).
         rounds: Ipopt runs of the solve (> 1 only for a restarted cold start).
-        breakaway: "" (not tried), "won" (the break-away plan was cheaper and is U) or
-            "lost".
+        breakaway: "" (not tried), "won" (the break-away plan was cheaper and is U),
+            "held" (with ``breakaway_require_motion``: it was cheaper, and is U, but leaves
+            the object within ``breakaway_min_error`` / 2 of where it is in the model: no
+            pulse) or "lost".
         breakaway_iterate: When the break-away solve lost at its iteration limit, its last
             iterate (flat U, clipped to the bounds: where it would continue), else None.
     """
@@ -781,7 +791,13 @@ class TrayTiltMpc(LeafSystem):
             if success2 or limited2:
                 U2 = self.feasible_commands(U2, u_prev)
                 if self._evaluate(U2, False, False)[0] < cost:
-                    U, success, status_text, outcome = U2, True, text2, "won"
+                    # A cheaper plan that leaves the object where it is (in the model) is a
+                    # better solve, not a pulse: it does not close the gate.
+                    moved = np.hypot(*(self._cache_X[-1, 0:2] - X0[0:2]))
+                    pulse = (not c.breakaway_require_motion
+                             or moved > 0.5 * c.breakaway_min_error)
+                    U, success, status_text = U2, True, text2
+                    outcome = "won" if pulse else "held"
                     limited = limited or limited2
                 elif limited2:
                     pending = U2
@@ -951,7 +967,7 @@ class TrayTiltMpc(LeafSystem):
                                   breakaway=try_breakaway,
                                   breakaway_start=lost[8:] if continuing else None,
                                   end_game=end_game)
-            if solution.breakaway:
+            if solution.breakaway in ("won", "lost"):
                 # Won or lost, a pulse is not repeated until the object has moved or the
                 # goal has changed: one that won in the model but did not move the object
                 # would otherwise be replayed at every update (measured: 2.7 rad/s of
