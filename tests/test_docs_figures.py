@@ -23,6 +23,12 @@ SERVO_SWEEPS = [f"docs/mpc/servo_{name}" for name in (
     "precision_5775_before", "adaptive_5775", "adaptive_5775_before")]
 
 
+PULSE_SWEEPS = [f"docs/mpc/pulse_{name}" for name in (
+    "precision_base", "precision_motion", "precision_s6", "precision_motion_s6",
+    "precision_motion_s7", "adaptive_base", "adaptive_motion", "adaptive_s6",
+    "adaptive_motion_s6")]
+
+
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
     assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_6060",
@@ -37,7 +43,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/mpc/adaptive_lagged", "docs/mpc/adaptive_lagged_rest",
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
-            "docs/results/table2_rest", "docs/lmpc/heldout_1686", *SERVO_SWEEPS} <= names
+            "docs/results/table2_rest", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
+            *PULSE_SWEEPS} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -99,7 +106,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
-                     "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS, 8),
+                     "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS, 8),
     ("README.md", ["docs/results/table2_rest", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",

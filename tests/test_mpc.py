@@ -935,11 +935,12 @@ class TestServoLimitedBreakaway:
 
     def test_the_default_pulse_guess_reaches_the_friction_angle_of_mu_0_2(self):
         """The guess's modelled tilt: 0.23 rad in 5 knots, past atan(0.2) = 0.197 rad; in
-        the 3 knots tuned for the linear servo only 0.16."""
+        the 3 knots tuned for the linear servo only 0.16. Short of atan(0.25) = 0.245 rad,
+        which 6 knots pass (0.27 rad): docs/mpc.md, "A pulse that is not one"."""
         X0, goal = np.r_[0.1, np.zeros(7)], np.array([0.11, 0.0])
         tilts = {}
-        for steps in (5, 3):
-            mpc = self._mpc(0.25) if steps == 5 else self._mpc(0.25, breakaway_steps=3)
+        for steps in (5, 3, 6):
+            mpc = self._mpc(0.25) if steps == 5 else self._mpc(0.25, breakaway_steps=steps)
             guess = mpc.feasible_commands(mpc.breakaway_guess(X0, goal, None, (True, False)),
                                           np.zeros(2))
             X, params = X0, mpc.effective_parameters(None)
@@ -949,6 +950,9 @@ class TestServoLimitedBreakaway:
                 pitch.append(X[5])
             tilts[steps] = max(pitch)
         assert tilts[5] > math.atan(0.2) > tilts[3]
+        assert tilts[6] > math.atan(0.25) > tilts[5]
+        assert tilts[5] == pytest.approx(0.229, abs=1e-3)
+        assert tilts[6] == pytest.approx(0.2685, abs=1e-3)
 
     def test_the_default_pulse_slides_a_stuck_cylinder_to_its_goal(self):
         """The closed loop's MPC (`MakeMpcPlanModel`, `mpc_config` of the default scenario)
