@@ -169,6 +169,12 @@ class TrayTiltMpcConfig:
             tried again at the next update. Off (the default), every cheaper break-away
             plan counts as a pulse tried. (Measured: a mu 0.25 cube held 6.6 mm short while
             the tray came back from +0.18 rad: docs/mpc.md, "A pulse that is not one".)
+        breakaway_size_by_friction: The pulse lasts the fewest knots (at least
+            ``breakaway_steps``) whose modelled tilt passes the model's friction angle by
+            ``breakaway_friction_margin``, from the tray's tilt now: five knots pass atan(0.2)
+            from level, six atan(0.25) (docs/mpc.md, "A pulse that is not one"). Off (the
+            default), every pulse is ``breakaway_steps`` knots.
+        breakaway_friction_margin: rad, with ``breakaway_size_by_friction``.
         breakaway_hold_radius: m: the longer future applies to pulses tried within this
             distance of the goal: the end game. Farther out, a pulse is judged over the
             horizon (a start from rest played out under the heavier final weight overshot
@@ -242,6 +248,8 @@ class TrayTiltMpcConfig:
     breakaway_hold_radius: float = 0.01
     breakaway_rest_speed: float = 1e-3
     breakaway_require_motion: bool = False
+    breakaway_size_by_friction: bool = False
+    breakaway_friction_margin: float = 0.02
     ipopt_max_iter: int = 6
     ipopt_tol: float = 1e-4
     ipopt_acceptable_tol: float = 1e-2
@@ -301,7 +309,7 @@ class TrayTiltMpcConfig:
                        "breakaway_min_error", "breakaway_max_speed", "breakaway_cooldown",
                        "breakaway_hold_horizons", "breakaway_hold_radius", "breakaway_min_progress",
                        "breakaway_retry_change", "breakaway_rest_speed",
-                       "constraint_screening")
+                       "breakaway_friction_margin", "constraint_screening")
         for name in positive + nonnegative:
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -897,8 +905,36 @@ class TrayTiltMpc(LeafSystem):
         U = (np.zeros((self._N, NUM_INPUTS)) if base is None
              else np.array(base, float).reshape(self._N, NUM_INPUTS))
         if norm > 0:
-            U[:c.breakaway_steps] += c.breakaway_tilt * np.array([-e[1], e[0]]) / norm
+            direction = np.array([-e[1], e[0]]) / norm
+            steps = self._pulse_knots(X0, U, direction)
+            U[:steps] += c.breakaway_tilt * direction
         return U.reshape(-1)
+
+    def _pulse_knots(self, X0, base, direction) -> int:
+        """The break-away pulse's knots: ``breakaway_steps``, or with
+        ``breakaway_size_by_friction`` the fewest (at least ``breakaway_steps``, at most the
+        horizon) whose pulse, held, takes the modelled tilt along ``direction`` past the
+        friction angle atan(mu stiction_ratio) + ``breakaway_friction_margin`` of the last
+        solve's parameters (the largest of the model's mu entries)."""
+        c = self._config
+        if not c.breakaway_size_by_friction or getattr(self, "_data", None) is None:
+            return c.breakaway_steps
+        params = self._data[2]
+        names = self._model.parameter_names()
+        mus = [float(params[names.index(n)]) for n in ("mu", "mu_x", "mu_y") if n in names]
+        if not mus:
+            return c.breakaway_steps
+        ratio = float(params[names.index("stiction_ratio")]) if "stiction_ratio" in names \
+            else 1.0
+        target = math.atan(max(mus) * ratio) + c.breakaway_friction_margin
+        X = np.asarray(X0, float).copy()
+        held = np.asarray(base, float) + c.breakaway_tilt * direction
+        for k, u in enumerate(held, start=1):
+            X = np.asarray(self._model.discrete_step(X, u, params, c.time_step,
+                                                     c.integrator), float)
+            if float(X[4:6] @ direction) >= target:
+                return max(c.breakaway_steps, k)
+        return self._N
 
     def effective_parameters(self, params=None) -> np.ndarray:
         """The parameters a solve uses for ``params`` (``None``: nominal): clipped to the
