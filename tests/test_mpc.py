@@ -1060,3 +1060,31 @@ class TestHeldIsNotAPulse:
         assert calls[4] is True and record() == 1.0
         simulator.AdvanceTo(4.5 * period + mpc.config.breakaway_cooldown + 2 * period)
         assert not any(calls[5:])  # recorded, held: shut
+
+
+@pytest.mark.parametrize("mu, level, tilted", [(0.1, 5, 7), (0.2, 5, 9), (0.25, 6, 10)])
+def test_a_pulse_sized_by_friction_passes_the_friction_angle(mu, level, tilted):
+    """``breakaway_size_by_friction``: the closed loop's model (servo limits) of a 1 kg
+    cube; the pulse towards +x lasts the fewest knots (at least ``breakaway_steps``, 5)
+    whose modelled pitch passes atan(mu) + 0.02 rad: from a level tray 5 knots up to mu
+    0.2, 6 at mu 0.25 (0.2685 rad > 0.265); from a tray at -0.18 rad pitch more. Off, 5.
+    The guess holds the pulse for exactly those knots."""
+    from dart_drake.controllers import MakeMpcModel, MakeMpcPlanModel, mpc_config
+    from dart_drake.scenario import LoadScenario
+    scenario = LoadScenario("default")
+    scenario.object.shape, scenario.object.mass, scenario.object.friction = ("cube", 1.0, mu)
+    model = MakeMpcPlanModel(scenario, MakeMpcModel(scenario, "pmpc"))
+    config = dataclasses.replace(mpc_config(scenario), ipopt_max_cpu_time=3.0)
+    assert config.breakaway_size_by_friction is False and config.breakaway_steps == 5
+    sized = TrayTiltMpc(model, dataclasses.replace(config, breakaway_size_by_friction=True))
+    fixed = TrayTiltMpc(model, config)
+    X0, goal = np.r_[0.1, np.zeros(7)], np.array([0.11, 0.0])
+    tilted_X0 = X0 + np.r_[np.zeros(5), -0.18, 0.0, 0.0]
+    level_U = np.zeros((sized.horizon, 2))
+    for mpc in (sized, fixed):
+        mpc._set_data(X0, goal, mpc.effective_parameters(None), np.zeros(2))
+    assert sized._pulse_knots(X0, level_U, np.array([0.0, 1.0])) == level
+    assert sized._pulse_knots(tilted_X0, level_U, np.array([0.0, 1.0])) == tilted
+    assert fixed._pulse_knots(tilted_X0, level_U, np.array([0.0, 1.0])) == 5
+    pulse = sized.breakaway_guess(X0, goal).reshape(-1, 2)[:, 1]
+    assert np.count_nonzero(pulse) == level and pulse[0] == pytest.approx(0.3)

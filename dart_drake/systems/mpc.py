@@ -905,9 +905,8 @@ class TrayTiltMpc(LeafSystem):
         U = (np.zeros((self._N, NUM_INPUTS)) if base is None
              else np.array(base, float).reshape(self._N, NUM_INPUTS))
         if norm > 0:
-            direction = np.array([-e[1], e[0]]) / norm
-            steps = self._pulse_knots(X0, U, direction)
-            U[:steps] += c.breakaway_tilt * direction
+            steps = self._pulse_knots(X0, U, np.array([-e[1], e[0]]) / norm)
+            U[:steps] += c.breakaway_tilt * np.array([-e[1], e[0]]) / norm
         return U.reshape(-1)
 
     def _pulse_knots(self, X0, base, direction) -> int:
