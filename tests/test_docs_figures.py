@@ -26,7 +26,8 @@ SERVO_SWEEPS = [f"docs/mpc/servo_{name}" for name in (
 PULSE_SWEEPS = [f"docs/mpc/pulse_{name}" for name in (
     "precision_base", "precision_motion", "precision_s6", "precision_motion_s6",
     "precision_motion_s7", "adaptive_base", "adaptive_motion", "adaptive_s6",
-    "adaptive_motion_s6")]
+    "adaptive_motion_s6", "precision_motion_sized", "adaptive_motion_sized",
+    "precision_motion_sized_2523abf")]
 
 
 def test_docs_hold_the_committed_sweeps():
