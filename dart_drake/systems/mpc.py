@@ -914,9 +914,10 @@ class TrayTiltMpc(LeafSystem):
         ``breakaway_size_by_friction`` the fewest (at least ``breakaway_steps``, at most the
         horizon) whose pulse, held, takes the modelled tilt along ``direction`` past the
         friction angle atan(mu stiction_ratio) + ``breakaway_friction_margin`` of the last
-        solve's parameters (the largest of the model's mu entries)."""
+        solve's parameters (the largest of the model's mu entries). The held pulse is
+        rolled out as given, before `feasible_commands` clips it to ``du_max``."""
         c = self._config
-        if not c.breakaway_size_by_friction or getattr(self, "_data", None) is None:
+        if not c.breakaway_size_by_friction or self._data is None:
             return c.breakaway_steps
         params = self._data[2]
         names = self._model.parameter_names()
