@@ -219,12 +219,16 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
         builder.Connect(station.GetOutputPort("body_poses"), weld_gap.GetInputPort("body_poses"))
         loggers["weld_gap"] = LogVectorOutput(weld_gap.GetOutputPort("weld_gap"), builder, dt)
     if scenario.object.shape == "cylinder":
-        # The model has the cylinder's axis along the tray's x: log how far it turns.
+        # Logged: how far the cylinder turns (a model without the heading has its axis
+        # along the tray's x); and the MPC's model takes it, when it has the parameter.
         heading = builder.AddNamedSystem("object_heading", ObjectHeadingSensor())
         for name in ("tray_pose", "object_pose"):
             builder.Connect(station.GetOutputPort(name), heading.GetInputPort(name))
         loggers["object_heading"] = LogVectorOutput(heading.GetOutputPort("object_heading"),
                                                     builder, dt)
+        if mpc.HasInputPort("object_heading"):
+            builder.Connect(heading.GetOutputPort("object_heading"),
+                            mpc.GetInputPort("object_heading"))
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     if prebuild_callback is not None:

@@ -143,6 +143,10 @@ class NominalModelConfig:
             estimators and the adapter keep the linear servo (they invert it).
         stiction_ratio, stribeck_velocity, viscous_damping, tanh_eps, friction_direction,
             friction_law: Stribeck friction parameters and law of the model.
+        cylinder_heading: a cylinder's physics model (pmpc, pmpc_nominal, rmpc) takes its
+            axis' measured heading on the tray from the object heading sensor
+            (``PhysicsModelConfig.cylinder_heading``); False: the axis along the tray's x.
+            LMPC's learned model keeps the axis along x.
     """
 
     friction_scale: float = 1.0
@@ -159,6 +163,7 @@ class NominalModelConfig:
     tanh_eps: float = PhysicsModelConfig.tanh_eps
     friction_direction: str = PhysicsModelConfig.friction_direction
     friction_law: str = PhysicsModelConfig.friction_law
+    cylinder_heading: bool = PhysicsModelConfig.cylinder_heading
 
 
 @dc.dataclass

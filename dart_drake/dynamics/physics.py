@@ -49,13 +49,15 @@ shape-agnostic; an entry a shape does not use has zero sensitivity and is docume
     viscous_damping B, 1/s                                  (all)
     tanh_eps        eps, m/s                                (cube, cylinder x)
     rolling_inertia k, I = k m rho^2                        (sphere, cylinder y)
+    heading         psi, rad: the cylinder's axis along (cos psi, sin psi) in T; only with
+                    ``PhysicsModelConfig.cylinder_heading`` (cylinder)
 """
 
 import dataclasses
 import math
 
 import numpy as np
-from pydrake.math import exp, sqrt, tanh
+from pydrake.math import cos, exp, sin, sqrt, tanh
 
 from dart_drake.dynamics.base import (
     ObjectTrayModel,
@@ -106,6 +108,14 @@ class PhysicsModelConfig:
             `sliding_friction`.
         speed_smoothing: delta in s = sqrt(v^2 + delta^2), m/s.
         tray_half_thickness: Height of the tray's top face above the T origin, m.
+        cylinder_heading: The model gets a seventh parameter, ``heading`` (psi, rad from
+            Tx, nominal 0): a cylinder's axis lies along (cos psi, sin psi) in T, so it
+            slides along that axis and rolls across it (the equations below in the
+            axis' frame). The MPC sets it from its ``object_heading`` input: the plant's
+            cylinder turns about the tray normal in its first transit, and a turned
+            cylinder rolls where the axis-along-Tx model says it slides (docs/mpc.md).
+            Zero sensitivity for cubes and spheres. False (the default): six parameters,
+            the axis along Tx.
     """
 
     shape: str = "cube"
@@ -126,6 +136,7 @@ class PhysicsModelConfig:
     friction_law: str = "stiction"
     speed_smoothing: float = 1e-3
     tray_half_thickness: float = TRAY_HALF_THICKNESS
+    cylinder_heading: bool = False
 
     def __post_init__(self):
         self.validate()
@@ -260,7 +271,7 @@ def effective_gravity(model: ObjectTrayModel, config: "PhysicsModelConfig", X, u
 
 def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig", X, u, *,
                              mu, stiction_ratio, stribeck_velocity, damping, tanh_eps,
-                             rolling_inertia, drive_scale=None) -> tuple:
+                             rolling_inertia, drive_scale=None, heading=None) -> tuple:
     """(a_x, a_y) of the object on the tray, in T: the equations of the module docstring,
     shared by the physics model and the learned one (which scales the drive and has a
     friction and a damping coefficient per axis).
@@ -273,6 +284,11 @@ def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig
         stiction_ratio, stribeck_velocity, tanh_eps, rolling_inertia: r_s, v_s (m/s), eps
             (m/s) and k.
         drive_scale: (s_x, s_y) on the tangential drive, or None for none.
+        heading: a cylinder's axis heading psi in T (rad), or None for the axis along Tx.
+            The cylinder's equations then hold in its axis' frame C (Cx = (cos psi, sin
+            psi)): the drive, v and alpha are turned into C, the sliding friction
+            (``mu[0]``, ``damping[0]``) acts along Cx, the roll (``damping[1]``) along Cy,
+            and the acceleration is turned back into T.
     """
     c = config
     vx, vy = X[2], X[3]
@@ -289,6 +305,17 @@ def tray_object_acceleration(model: ObjectTrayModel, config: "PhysicsModelConfig
         ax = (drive_x - k * rho * alpha[1] + k * w[2] * vy) / (1.0 + k) - B_x * vx
         ay = (drive_y + k * rho * alpha[0] - k * w[2] * vx) / (1.0 + k) - B_y * vy
         return ax, ay
+    if c.shape == "cylinder" and heading is not None:
+        ch, sh = cos(heading), sin(heading)
+        drive_s, drive_r = ch * drive_x + sh * drive_y, ch * drive_y - sh * drive_x
+        v_s, v_r = ch * vx + sh * vy, ch * vy - sh * vx
+        alpha_s = ch * alpha[0] + sh * alpha[1]
+        (f_s,) = sliding_friction(c.friction_law, c.friction_direction, (drive_s,), (v_s,),
+                                  (mu[0],), n, stiction_ratio, stribeck_velocity, tanh_eps,
+                                  c.speed_smoothing)
+        a_s = drive_s - f_s - B_x * v_s
+        a_r = (drive_r + k * rho * alpha_s) / (1.0 + k) - B_y * v_r
+        return ch * a_s - sh * a_r, sh * a_s + ch * a_r
     if c.shape == "cylinder":
         (f_x,) = sliding_friction(c.friction_law, c.friction_direction, (drive_x,), (vx,),
                                   (mu[0],), n, stiction_ratio, stribeck_velocity, tanh_eps,
@@ -340,7 +367,9 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
                           "tanh smoothing velocity eps, m/s (cube; cylinder axis)"),
             ParameterSpec("rolling_inertia", k, 0.0, 1.0,
                           "rolling inertia factor k, I = k m rho^2 (sphere; cylinder across)"),
-        )
+        ) + ((ParameterSpec("heading", 0.0, -0.5 * math.pi, 0.5 * math.pi,
+                            "a cylinder's axis heading psi in T, rad (cylinder only)"),)
+             if c.cylinder_heading else ())
 
     #: tanh smoothing velocity used by :meth:`smoothed_parameters`, m/s.
     SMOOTHED_TANH_EPS = 0.1
@@ -374,7 +403,8 @@ class PhysicsObjectTrayModel(ObjectTrayModel):
 
     def object_acceleration(self, X, u, params):
         X = as_scalars(X, 8, "X")
-        mu, ratio, v_s, B, eps, k = self._params(params)
+        mu, ratio, v_s, B, eps, k, *heading = self._params(params)
         return tray_object_acceleration(
             self, self._config, X, u, mu=(mu, mu), stiction_ratio=ratio,
-            stribeck_velocity=v_s, damping=(B, B), tanh_eps=eps, rolling_inertia=k)
+            stribeck_velocity=v_s, damping=(B, B), tanh_eps=eps, rolling_inertia=k,
+            heading=heading[0] if heading else None)

@@ -396,6 +396,9 @@ class TrayTiltMpc(LeafSystem):
         parameters (num_parameters of the model): model parameters; optional: if left
             unconnected the model's nominal parameters are used. Values are clipped to the
             model's bounds; a non-finite entry makes the update fail.
+        object_heading (1), only for a model with a ``heading`` parameter (a cylinder's
+            axis, `PhysicsModelConfig.cylinder_heading`): rad; optional: when connected
+            and finite it replaces the ``parameters`` input's heading entry.
 
     State (discrete, updated every ``config.period`` s from t = 0):
         tilt command (2), planned trajectory ((N+1)*8), status (7), [flag, U] of the last
@@ -459,6 +462,10 @@ class TrayTiltMpc(LeafSystem):
         self._object_state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
         self._goal_port = self.DeclareVectorInputPort("goal", 2)
         self._parameters_port = self.DeclareVectorInputPort("parameters", n_params)
+        names = model.parameter_names()
+        self._heading_index = names.index("heading") if "heading" in names else None
+        self._heading_port = (self.DeclareVectorInputPort("object_heading", 1)
+                              if self._heading_index is not None else None)
 
         n_u = NUM_INPUTS * self._N
         self._u_index = self.DeclareDiscreteState(NUM_INPUTS)
@@ -999,7 +1006,15 @@ class TrayTiltMpc(LeafSystem):
             # A won pulse plays out under the objective it won by, for one horizon.
             end_game = bool(same_goal and lost[7] >= 0 and context.get_time() - lost[7]
                             < self._N * c.time_step - 1e-9)
-            solution = self.solve(X0, goal, params, u_prev, initial_guess=guess,
+            plan_params = params
+            if self._heading_port is not None and self._heading_port.HasValue(context):
+                # A measurement, not a learned parameter: it does not enter the
+                # relearned test above.
+                heading = float(self._heading_port.Eval(context)[0])
+                if math.isfinite(heading):
+                    plan_params = params.copy()
+                    plan_params[self._heading_index] = heading
+            solution = self.solve(X0, goal, plan_params, u_prev, initial_guess=guess,
                                   breakaway=try_breakaway,
                                   breakaway_start=lost[8:] if continuing else None,
                                   end_game=end_game)
