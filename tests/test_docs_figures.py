@@ -29,6 +29,9 @@ PULSE_SWEEPS = [f"docs/mpc/pulse_{name}" for name in (
     "adaptive_motion_s6", "precision_motion_sized", "adaptive_motion_sized",
     "precision_motion_sized_2523abf")]
 
+HEADING_SWEEPS = [f"docs/mpc/heading_{name}" for name in (
+    "cylinders_base", "cylinders_on", "precision_on", "adaptive_on")]
+
 
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
@@ -45,7 +48,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             "docs/results/table2_rest", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
-            *PULSE_SWEEPS} <= names
+            *PULSE_SWEEPS, *HEADING_SWEEPS} <= names
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -107,7 +110,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_before", "docs/mpc/precision_numba",
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
-                     "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS, 8),
+                     "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS
+     + HEADING_SWEEPS, 8),
     ("README.md", ["docs/results/table2_rest", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
@@ -195,6 +199,9 @@ def _misses_rows(table_md: Path) -> list[str]:
 @pytest.mark.parametrize(("doc", "sweep"), [
     ("docs/results/README.md", "docs/results/table2_rest"),
     ("docs/lmpc.md", "docs/lmpc/heldout_1686"),
+    ("docs/mpc.md", "docs/mpc/heading_cylinders_base"),
+    ("docs/mpc.md", "docs/mpc/heading_cylinders_on"),
+    ("docs/mpc.md", "docs/mpc/heading_precision_on"),
 ])
 def test_docs_quote_where_the_misses_are_as_the_report_prints_them(doc, sweep):
     """The "Episodes outside the marks" rows of PMPC, RMPC and LMPC a doc quotes are the

@@ -519,3 +519,95 @@ class TestConfigAndParameters:
         assert model.nominal_parameters()[0] == 0.1
         assert dataclasses.asdict(model.config)["friction"] == 0.1
         assert STATE_NAMES[4:6] == ("roll", "pitch")
+
+
+class TestCylinderHeading:
+    """``cylinder_heading``: the cylinder's axis along (cos psi, sin psi) in T."""
+
+    @staticmethod
+    def _params(model, psi):
+        p = model.nominal_parameters()
+        p[model.parameter_index("heading")] = psi
+        return p
+
+    @pytest.mark.parametrize("shape", SHAPES)
+    def test_heading_is_a_seventh_parameter_only_when_asked_for(self, shape):
+        assert "heading" not in make_model(shape=shape).parameter_names()
+        model = make_model(shape=shape, cylinder_heading=True)
+        assert model.parameter_names()[-1] == "heading" and model.num_parameters() == 7
+        i = model.parameter_index("heading")
+        assert (model.nominal_parameters()[i], model.parameter_lower_bounds()[i],
+                model.parameter_upper_bounds()[i]) == (0.0, -0.5 * math.pi, 0.5 * math.pi)
+
+    def test_heading_zero_is_the_axis_along_x(self):
+        plain = make_model(shape="cylinder", friction=0.2)
+        turned = make_model(shape="cylinder", friction=0.2, cylinder_heading=True)
+        rng = np.random.default_rng(7)
+        for _ in range(20):
+            X = rng.uniform(-0.3, 0.3, 8)
+            u = rng.uniform(-0.3, 0.3, 2)
+            np.testing.assert_allclose(accel(turned, X, u, self._params(turned, 0.0)),
+                                       accel(plain, X, u), rtol=1e-14, atol=1e-15)
+
+    @pytest.mark.parametrize("psi", [0.3, -0.7, 0.5 * math.pi])
+    def test_frictionless_axis_slides_and_the_roll_across_it_has_inertia(self, psi):
+        # A static tray pitched by theta: the drive g sin(theta) along Tx splits into
+        # cos(psi) of it along the axis (slides, mu = 0) and -sin(psi) across (rolls with
+        # 1 / (1 + k), k = 1/2), turned back into T.
+        theta = 0.2
+        model = make_model(shape="cylinder", friction=0.0, cylinder_heading=True)
+        c, s, d = math.cos(psi), math.sin(psi), G * math.sin(theta)
+        a_s, a_r = d * c, -2 / 3 * d * s
+        a = accel(model, state(pitch=theta), params=self._params(model, psi))
+        np.testing.assert_allclose(a, [c * a_s - s * a_r, s * a_s + c * a_r], atol=1e-12)
+
+    def test_a_drive_along_the_axis_below_friction_holds_a_turned_cylinder(self):
+        # Tilted so that gravity's drive lies along the turned axis, below mu n: no roll,
+        # no slide. The same tilt with the axis along x rolls it.
+        psi, theta, mu = 0.3, 0.1, 0.5
+        roll = -math.asin(math.tan(psi) * math.tan(theta))  # g_T's y = g_T's x tan(psi)
+        model = make_model(shape="cylinder", friction=mu, cylinder_heading=True)
+        X = state(roll=roll, pitch=theta)
+        assert np.hypot(*accel(model, X, params=self._params(model, psi))) < 1e-5
+        assert abs(accel(model, X, params=self._params(model, 0.0))[1]) > 0.15  # 0.20 m/s^2
+
+    def test_an_axis_has_no_sign(self):
+        model = make_model(shape="cylinder", friction=0.15, cylinder_heading=True)
+        rng = np.random.default_rng(11)
+        for _ in range(10):
+            X, u, psi = rng.uniform(-0.3, 0.3, 8), rng.uniform(-0.3, 0.3, 2), rng.uniform(-1, 1)
+            np.testing.assert_allclose(
+                accel(model, X, u, self._params(model, psi)),
+                accel(model, X, u, self._params(model, psi - math.pi)), rtol=1e-9, atol=1e-12)
+
+    @pytest.mark.parametrize("shape", ["cube", "sphere"])
+    def test_the_heading_does_not_move_a_cube_or_a_sphere(self, shape):
+        plain = make_model(shape=shape, friction=0.2)
+        turned = make_model(shape=shape, friction=0.2, cylinder_heading=True)
+        X, u = np.array([0.01, -0.02, 0.05, 0.02, 0.1, -0.2, 0.3, 0.4]), np.array([0.1, 0.2])
+        np.testing.assert_array_equal(accel(turned, X, u, self._params(turned, 0.8)),
+                                      accel(plain, X, u))
+
+    def test_symbolic_and_autodiff_carry_the_heading(self):
+        model = make_model(shape="cylinder", friction=0.1, cylinder_heading=True)
+        X = np.array([0.03, -0.02, 0.1, 0.05, -0.1, 0.2, 0.4, -0.3])
+        u, p = np.array([-0.2, 0.3]), self._params(model, 0.4)
+        Xs = MakeVectorContinuousVariable(8, "X")
+        us = MakeVectorContinuousVariable(2, "u")
+        ps = MakeVectorContinuousVariable(7, "p")
+        step = model.discrete_step(Xs, us, ps, 0.02, "rk4")
+        env = {**dict(zip(Xs, X)), **dict(zip(us, u)), **dict(zip(ps, p))}
+        np.testing.assert_allclose([e.Evaluate(env) for e in step],
+                                   model.discrete_step(X, u, p, 0.02, "rk4"), rtol=1e-12,
+                                   atol=1e-14)
+        z0 = np.concatenate([X, u, p])
+        J = ExtractGradient(model.continuous_dynamics(
+            *np.split(InitializeAutoDiff(z0).reshape(-1), [8, 10])))
+        h = 1e-6
+        zp, zm = z0.copy(), z0.copy()
+        zp[-1] += h
+        zm[-1] -= h
+        fd = (model.continuous_dynamics(zp[:8], zp[8:10], zp[10:])
+              - model.continuous_dynamics(zm[:8], zm[8:10], zm[10:])) / (2 * h)
+        np.testing.assert_allclose(J[:, -1], fd, rtol=1e-5, atol=1e-6)
+        assert np.abs(J[2:4, -1]).max() > 0.1  # the heading moves the cylinder

@@ -1088,3 +1088,48 @@ def test_a_pulse_sized_by_friction_passes_the_friction_angle(mu, level, tilted):
     assert fixed._pulse_knots(tilted_X0, level_U, np.array([0.0, 1.0])) == 5
     pulse = sized.breakaway_guess(X0, goal).reshape(-1, 2)[:, 1]
     assert np.count_nonzero(pulse) == level and pulse[0] == pytest.approx(0.3)
+
+
+class TestObjectHeadingInput:
+    """A model with a ``heading`` parameter (`PhysicsModelConfig.cylinder_heading`) gives the
+    MPC an ``object_heading`` input that replaces the parameters' heading entry."""
+
+    @pytest.fixture(scope="class")
+    def mpc(self):
+        model = make_model("cylinder", friction=0.2, cylinder_heading=True)
+        return TrayTiltMpc(model, config_for_tests())
+
+    def _first_command(self, mpc, heading=None, params=None):
+        context = mpc.CreateDefaultContext()
+        mpc.GetInputPort("object_state").FixValue(context, np.zeros(8))
+        mpc.GetInputPort("goal").FixValue(context, np.array([0.06, 0.08]))
+        if params is not None:
+            mpc.GetInputPort("parameters").FixValue(context, params)
+        if heading is not None:
+            mpc.GetInputPort("object_heading").FixValue(context, [heading])
+        Simulator(mpc, context).AdvanceTo(0.5 * mpc.config.resolved_period())
+        return mpc.GetOutputPort("tilt_command").Eval(context).copy()
+
+    def test_the_port_exists_only_with_the_parameter(self, mpc, cube_mpc):
+        names = [mpc.get_input_port(i).get_name() for i in range(mpc.num_input_ports())]
+        assert names == ["object_state", "goal", "parameters", "object_heading"]
+        assert mpc.GetInputPort("object_heading").size() == 1
+        assert not cube_mpc.HasInputPort("object_heading")
+
+    def test_the_measured_heading_is_the_one_planned_with(self, mpc):
+        params = mpc.model.nominal_parameters()
+        turned = params.copy()
+        turned[mpc.model.parameter_index("heading")] = 0.4
+        plan = mpc.solve(np.zeros(8), [0.06, 0.08], turned, np.zeros(2)).U
+        expected = plan[0]
+        # The port's heading wins over the parameters' (0 here), exactly.
+        np.testing.assert_array_equal(self._first_command(mpc, 0.4, params), expected)
+        np.testing.assert_array_equal(self._first_command(mpc, None, turned), expected)
+        # Unconnected, or not finite: the parameters' heading.
+        level_plan = mpc.solve(np.zeros(8), [0.06, 0.08], params, np.zeros(2)).U
+        level = level_plan[0]
+        np.testing.assert_array_equal(self._first_command(mpc, math.nan, params), level)
+        np.testing.assert_array_equal(self._first_command(mpc), level)
+        assert not np.array_equal(expected, level)
+        # Turned by 0.4 rad, the drive towards the goal needs another roll / pitch mix.
+        assert np.max(np.abs(plan - level_plan)) > 0.02

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from replicas import check_bound, ess, run_replicas
 
 from dart_drake.episode import episode_summary, run_episode
 from dart_drake.evaluation.console import summary_lines
@@ -66,3 +67,46 @@ def test_a_cylinder_episode_logs_its_heading_and_a_cube_episode_does_not():
     log = run_episode(cube, "pmpc")
     assert log.object_heading.shape == (len(log.t), 0)
     assert "object_heading_deg" not in episode_summary(log)
+
+
+def _settled_in(run):
+    t = run.summary["settling_time_5mm_s"]
+    return math.inf if t is None else t
+
+
+@pytest.mark.parametrize("yaw", [0.35, -0.3])
+def test_a_model_that_takes_the_heading_settles_a_turned_cylinder(yaw):
+    # A 2 kg cylinder at mu 0.2 turned by 20 / -17 deg on the tray. The axis-along-x model
+    # expects a pitch to slide it where it rolls: by hand, 14.9 and 13.8 mm off and still
+    # pulsing (1.1 and 1.4 rad/s) after 4 s. With the measured heading (docs/mpc.md):
+    scenario = LoadScenario("default", scenario_text=(
+        "{station: gimbal, duration: 4, goal: [0.06, -0.08], model: {cylinder_heading: true}, "
+        f"object: {{shape: cylinder, mass: 2.0, friction: 0.2, initial_yaw: {yaw}}}}}"))
+    runs = run_replicas(scenario, "pmpc")
+    check_bound(runs, ess, 2e-3, "e_ss, cylinder turned on the tray")
+    check_bound(runs, _settled_in, 2.0, "time into 5 mm", scale=1.0, unit="s")
+    check_bound(runs, lambda r: r.summary["steady_command_rate_rms"], 0.05,
+                "steady command rate", scale=1.0, unit="rad/s")
+    # It stayed turned: this is the case the heading is for.
+    check_bound(runs, lambda r: -abs(r.summary["object_heading_deg"]), -10.0,
+                "minus |final heading|", scale=1.0, unit="deg")
+
+
+def test_the_heading_reaches_the_mpc_only_when_the_model_has_it():
+    from dart_drake.closed_loop import MakeClosedLoop
+    base = ("{station: gimbal, object: {shape: cylinder, mass: 1.0, friction: 0.2}, "
+            "model: {cylinder_heading: %s}}")
+    on = MakeClosedLoop(LoadScenario("default", scenario_text=base % "true"), "pmpc")
+    assert on.mpc.HasInputPort("object_heading")
+    port = on.mpc.GetInputPort("object_heading")
+    context = on.diagram.CreateDefaultContext()
+    # Wired from the sensor: the MPC's input is the sensor's output.
+    sensor = on.diagram.GetSubsystemByName("object_heading")
+    assert port.Eval(on.mpc.GetMyContextFromRoot(context))[0] == pytest.approx(
+        sensor.GetOutputPort("object_heading").Eval(
+            sensor.GetMyContextFromRoot(context))[0], abs=0.0)
+    off = MakeClosedLoop(LoadScenario("default", scenario_text=base % "false"), "pmpc")
+    assert not off.mpc.HasInputPort("object_heading")
+    # LMPC's learned model keeps the axis along x: no heading input either.
+    lmpc = MakeClosedLoop(LoadScenario("default", scenario_text=base % "true"), "lmpc")
+    assert not lmpc.mpc.HasInputPort("object_heading")

@@ -1,0 +1,18 @@
+methods: [pmpc]
+objects: [cylinder]
+masses: [1.0, 2.0]
+frictions: [0.1, 0.2, 0.25]
+goals: 4
+radius: [0.08, 0.12]
+seed: 8938
+duration: 6.0
+station: dual_arm
+workers: 2
+out: /work/t8/cyl_base
+backend: local
+ray_address: ''
+quick: false
+scenario: default
+policy: ''
+max_episodes: 0
+log_rate_hz: 10.0
