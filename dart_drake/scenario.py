@@ -145,8 +145,9 @@ class NominalModelConfig:
             friction_law: Stribeck friction parameters and law of the model.
         cylinder_heading: a cylinder's physics model (pmpc, pmpc_nominal, rmpc) takes its
             axis' measured heading on the tray from the object heading sensor
-            (``PhysicsModelConfig.cylinder_heading``); False: the axis along the tray's x.
-            LMPC's learned model keeps the axis along x.
+            (``PhysicsModelConfig.cylinder_heading``; on by default since Table II with it,
+            docs/mpc.md "A cylinder turned on the tray"); False: the axis along the tray's
+            x, as the model was before. LMPC's learned model keeps the axis along x.
     """
 
     friction_scale: float = 1.0
@@ -163,7 +164,7 @@ class NominalModelConfig:
     tanh_eps: float = PhysicsModelConfig.tanh_eps
     friction_direction: str = PhysicsModelConfig.friction_direction
     friction_law: str = PhysicsModelConfig.friction_law
-    cylinder_heading: bool = PhysicsModelConfig.cylinder_heading
+    cylinder_heading: bool = True
 
 
 @dc.dataclass

@@ -1095,7 +1095,8 @@ class TestObjectHeadingInput:
     MPC an ``object_heading`` input that replaces the parameters' heading entry."""
 
     @pytest.fixture(scope="class")
-    def mpc(self):
+    @classmethod
+    def mpc(cls):
         model = make_model("cylinder", friction=0.2, cylinder_heading=True)
         return TrayTiltMpc(model, config_for_tests())
 
