@@ -177,7 +177,7 @@ def _section_rows(table_md: Path, heading: str) -> list[str]:
 
 @pytest.mark.parametrize("heading", ["Ranking beside the paper's", "Time"])
 def test_the_results_page_quotes_table_ii_ranking_and_time_as_the_report_prints_them(heading):
-    """docs/results/README.md's Table II with today's defaults: its ranking and time rows
+    """docs/results/README.md's Table II with the defaults up to 71a7e82: its ranking and time rows
     are the report's, as is the sentence on the sweep's wall time."""
     doc = (ROOT / "docs" / "results" / "README.md").read_text()
     table = ROOT / "docs" / "results" / "table2_rest" / "table.md"
