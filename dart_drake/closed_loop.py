@@ -68,7 +68,7 @@ class ClosedLoop:
 
 def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
                    policy=None, *, external_action: bool = False,
-                   prebuild_callback=None) -> ClosedLoop:
+                   prebuild_callback=None, log: bool = True) -> ClosedLoop:
     """Builds the closed-loop Diagram for `method` on ``scenario.station``.
 
     Args:
@@ -87,6 +87,9 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
             parameter source ``nominal_parameters``, ``rls`` or ``ppo_adapter``) and export
             their ports, as `MakeHardwareStation`'s does in manipulation; the training env
             adds its reward this way.
+        log: whether to add the 500 Hz loggers (and the sensors only they read: the weld
+            gap, the object heading); without them ``loggers`` is empty. The training env
+            reads none of them.
     """
     if method not in METHODS:
         raise ConfigError(f"method must be one of {METHODS}, got {method!r}")
@@ -192,41 +195,47 @@ def MakeClosedLoop(scenario: Scenario, method: str = "pmpc", meshcat=None,
     builder.ExportOutput(estimator.GetOutputPort("object_state"), "object_state")
     builder.ExportOutput(mpc.GetOutputPort("tilt_command"), "tilt_command")
 
-    dt = scenario.plant_config.time_step
-    loggers = {
-        "object_state": LogVectorOutput(estimator.GetOutputPort("object_state"), builder, dt),
-        "tilt_command": LogVectorOutput(mpc.GetOutputPort("tilt_command"), builder, dt),
-        "mpc_status": LogVectorOutput(mpc.GetOutputPort("status"), builder, dt),
-        "tilt_reference": LogVectorOutput(station.GetOutputPort("tilt_reference"), builder,
-                                          dt),
-        "parameters": LogVectorOutput(source.get_output_port(0), builder, dt),
-        "goal": LogVectorOutput(goal.get_output_port(0), builder, dt),
-    }
-    if identifier is not None:
-        loggers["identifier"] = LogVectorOutput(identifier.GetOutputPort("diagnostics"),
-                                                builder, dt)
-    if len(sensors) > 1:
-        loggers["true_object_state"] = LogVectorOutput(
-            sensors[1].GetOutputPort("object_state"), builder, dt)
-    if scenario.station == "dual_arm":
-        loggers["joint_torques"] = LogVectorOutput(station.GetOutputPort("joint_torques"),
-                                                   builder, dt)
-        loggers["qp_status"] = LogVectorOutput(station.GetOutputPort("qp_status"), builder, dt)
-        plant = info.plant
-        weld_gap = builder.AddNamedSystem("weld_gap", WeldGapSensor(
-            plant, plant.GetFrameByName("grasp", info.arm_instances[1]), info.tray_body,
-            X_TG(scenario, "right")))
-        builder.Connect(station.GetOutputPort("body_poses"), weld_gap.GetInputPort("body_poses"))
-        loggers["weld_gap"] = LogVectorOutput(weld_gap.GetOutputPort("weld_gap"), builder, dt)
-    if scenario.object.shape == "cylinder":
-        # The model has the cylinder's axis along the tray's x: log how far it turns.
-        heading = builder.AddNamedSystem("object_heading", ObjectHeadingSensor())
-        for name in ("tray_pose", "object_pose"):
-            builder.Connect(station.GetOutputPort(name), heading.GetInputPort(name))
-        loggers["object_heading"] = LogVectorOutput(heading.GetOutputPort("object_heading"),
+    loggers = {}
+    if log:
+        dt = scenario.plant_config.time_step
+        loggers = {
+            "object_state": LogVectorOutput(estimator.GetOutputPort("object_state"), builder,
+                                            dt),
+            "tilt_command": LogVectorOutput(mpc.GetOutputPort("tilt_command"), builder, dt),
+            "mpc_status": LogVectorOutput(mpc.GetOutputPort("status"), builder, dt),
+            "tilt_reference": LogVectorOutput(station.GetOutputPort("tilt_reference"), builder,
+                                              dt),
+            "parameters": LogVectorOutput(source.get_output_port(0), builder, dt),
+            "goal": LogVectorOutput(goal.get_output_port(0), builder, dt),
+        }
+        if identifier is not None:
+            loggers["identifier"] = LogVectorOutput(identifier.GetOutputPort("diagnostics"),
                                                     builder, dt)
-    for name, logger in loggers.items():
-        logger.set_name(f"log_{name}")
+        if len(sensors) > 1:
+            loggers["true_object_state"] = LogVectorOutput(
+                sensors[1].GetOutputPort("object_state"), builder, dt)
+        if scenario.station == "dual_arm":
+            loggers["joint_torques"] = LogVectorOutput(station.GetOutputPort("joint_torques"),
+                                                       builder, dt)
+            loggers["qp_status"] = LogVectorOutput(station.GetOutputPort("qp_status"), builder,
+                                                   dt)
+            plant = info.plant
+            weld_gap = builder.AddNamedSystem("weld_gap", WeldGapSensor(
+                plant, plant.GetFrameByName("grasp", info.arm_instances[1]), info.tray_body,
+                X_TG(scenario, "right")))
+            builder.Connect(station.GetOutputPort("body_poses"),
+                            weld_gap.GetInputPort("body_poses"))
+            loggers["weld_gap"] = LogVectorOutput(weld_gap.GetOutputPort("weld_gap"), builder,
+                                                  dt)
+        if scenario.object.shape == "cylinder":
+            # The model has the cylinder's axis along the tray's x: log how far it turns.
+            heading = builder.AddNamedSystem("object_heading", ObjectHeadingSensor())
+            for name in ("tray_pose", "object_pose"):
+                builder.Connect(station.GetOutputPort(name), heading.GetInputPort(name))
+            loggers["object_heading"] = LogVectorOutput(
+                heading.GetOutputPort("object_heading"), builder, dt)
+        for name, logger in loggers.items():
+            logger.set_name(f"log_{name}")
     if prebuild_callback is not None:
         prebuild_callback(builder)
     diagram = builder.Build()

@@ -113,7 +113,8 @@ def make_training_env(base: Scenario | None = None,
         rng = np.random.default_rng(int(generator()))
         scenario = randomized_scenario(base, config, rng)
         loop = MakeClosedLoop(scenario, "lmpc", external_action=True,
-                              prebuild_callback=reward_wiring(config.reward, env_dt, scenario))
+                              prebuild_callback=reward_wiring(config.reward, env_dt, scenario),
+                              log=False)  # Nothing reads the loop's 500 Hz logs here.
         simulator = Simulator(loop.diagram)
         simulator.set_monitor(EpisodeMonitor(loop, simulator.get_mutable_context()))
         simulator.Initialize()
