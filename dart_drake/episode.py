@@ -247,6 +247,7 @@ class EpisodeMonitor:
         self.object_pose = loop.station.GetOutputPort("object_pose")
         s = loop.scenario
         self.limits = s.tray.half_extents()
+        self._limit_x, self._limit_y = float(self.limits[0]), float(self.limits[1])
         self.rest_height = resting_height(s)
         self.lift_off_height = s.monitor.lift_off_height
         self.status, self.reason = "ok", ""
@@ -256,22 +257,24 @@ class EpisodeMonitor:
         return EventStatus.ReachedTermination(self.loop.estimator, reason)
 
     def __call__(self, root_context):
+        # Runs after every plant step: scalar checks (math.isfinite) over small arrays.
         x = self.port.Eval(self.context)
-        if not np.all(np.isfinite(x)):
+        if not all(map(math.isfinite, x)):
             return self._end("failed", f"non-finite object state {x.tolist()}")
         X_WT = self.tray_pose.Eval(self.station_context)
         p_WO = self.object_pose.Eval(self.station_context).translation()
         p_TO = X_WT.rotation().inverse() @ (p_WO - X_WT.translation())
-        if not np.all(np.isfinite(p_TO)):
+        px, py, pz = p_TO.tolist()
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             return self._end("failed", f"non-finite plant state: p_TO = {p_TO.tolist()}")
-        if abs(p_TO[0]) > self.limits[0] or abs(p_TO[1]) > self.limits[1]:
-            return self._end("dropped", f"object left the tray at p_TO = ({p_TO[0]:.3f}, "
-                                        f"{p_TO[1]:.3f}) m")
-        lift = p_TO[2] - self.rest_height
+        if abs(px) > self._limit_x or abs(py) > self._limit_y:
+            return self._end("dropped", f"object left the tray at p_TO = ({px:.3f}, "
+                                        f"{py:.3f}) m")
+        lift = pz - self.rest_height
         if abs(lift) > self.lift_off_height:
             return self._end("dropped", f"object lost contact with the tray: its centre of "
                                         f"mass is {1e3 * lift:+.1f} mm off its resting height "
-                                        f"at p_TO = ({p_TO[0]:.3f}, {p_TO[1]:.3f}) m")
+                                        f"at p_TO = ({px:.3f}, {py:.3f}) m")
         return EventStatus.Succeeded()
 
 

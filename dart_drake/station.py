@@ -25,6 +25,7 @@ Exported ports (both kinds unless noted):
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.common.value import Value
@@ -311,12 +312,13 @@ class TiltServoReference(LeafSystem):
         self.DeclareVectorOutputPort("desired_state", 4, self._desired)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state_vector().value()
-        u = np.asarray(self._u.Eval(context))
-        if not np.all(np.isfinite(u)):
-            u = x[:2]  # Hold the current reference on a non-finite command.
-        (th0, r0), (th1, r1) = (shaper.step_axis(float(x[i]), float(x[2 + i]), float(u[i]))
-                                for i, shaper in enumerate(self._shapers))
+        x0, x1, r0, r1 = context.get_discrete_state_vector().value().tolist()
+        u0, u1 = self._u.Eval(context).tolist()
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            u0, u1 = x0, x1  # Hold the current reference on a non-finite command.
+        roll, pitch = self._shapers
+        th0, r0 = roll.step_axis(x0, r0, u0)
+        th1, r1 = pitch.step_axis(x1, r1, u1)
         discrete_state.set_value([th0, th1, r0, r1])
 
     def _desired(self, context, output):

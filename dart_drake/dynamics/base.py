@@ -116,6 +116,11 @@ def as_scalars(values, size: int, what: str) -> list:
     Raises:
         ValueError: if ``values`` does not hold exactly ``size`` entries.
     """
+    if type(values) is np.ndarray and values.dtype == np.float64:
+        # The common case (floats at the plant rate): float() of each entry, as below.
+        if values.size != size:
+            raise ValueError(f"{what} must have {size} entries, got {values.size}")
+        return values.reshape(-1).tolist()
     flat = np.asarray(values, dtype=object).reshape(-1)
     if flat.size != size:
         raise ValueError(f"{what} must have {size} entries, got {flat.size}")

@@ -45,9 +45,13 @@ from dart_drake.systems.rls import servo_command_for_measured_acceleration
 #: Entries of the ``diagnostics`` output, in order.
 DIAGNOSTIC_NAMES = ("mu_estimate", "mu_std", "mu_floor", "mu_planned", "num_updates",
                     "num_hold_bounds", "innovation")
+#: v_WT of a tray whose origin is fixed (read only).
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 #: Entries of the ``estimate`` state, in order.
 (_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N, _VX, _VY,
  _REST) = range(13)
+_WINDOW_ZEROS = (0.0,) * (_REST - _GX)
 
 
 @dataclasses.dataclass
@@ -180,7 +184,9 @@ def friction_samples(model: PhysicsObjectTrayModel, X_prev, X, u_used, period: f
         axes = tuple(j for j in (0, 1)
                      if min(abs(v0[j]), abs(v1[j])) >= min_speed and v0[j] * v1[j] > 0.0)
     else:
-        s0, s1 = float(np.linalg.norm(v0)), float(np.linalg.norm(v1))
+        # np.linalg.norm of a float vector is sqrt(v . v): the same numbers, at 500 Hz
+        # without its overhead.
+        s0, s1 = math.sqrt(v0.dot(v0)), math.sqrt(v1.dot(v1))
         axes = (0, 1) if min(s0, s1) >= min_speed and float(v0 @ v1) > 0.0 else ()
     if not axes:
         return []
@@ -350,14 +356,17 @@ class FrictionRlsEstimator(LeafSystem):
 
     def _update(self, context, discrete_state):
         c = self._config
-        X = np.array(self._state_port.Eval(context), dtype=float)
-        u = np.array(self._command_port.Eval(context), dtype=float)
+        # Eval gives a fresh float array (a copy of the port's value).
+        X = np.asarray(self._state_port.Eval(context), dtype=float)
+        u = np.asarray(self._command_port.Eval(context), dtype=float)
         shaken = c.tray_acceleration and self._tray_velocity_port.HasValue(context)
-        v_WT = (np.array(self._tray_velocity_port.Eval(context), dtype=float) if shaken
-                else np.zeros(3))
+        v_WT = (np.asarray(self._tray_velocity_port.Eval(context), dtype=float) if shaken
+                else _ZERO3)
         samples = context.get_discrete_state(self._samples_index).get_value()
         samples_out = discrete_state.get_mutable_vector(self._samples_index)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(u)) and np.all(np.isfinite(v_WT))):
+        isfinite = math.isfinite
+        if not (all(map(isfinite, X)) and all(map(isfinite, u))
+                and (not shaken or all(map(isfinite, v_WT)))):
             samples_out.SetAtIndex(samples.size - 1, 0.0)
             return
         history = samples[NUM_STATES:-4]
@@ -374,7 +383,9 @@ class FrictionRlsEstimator(LeafSystem):
         else:
             lag = c.command_lag
             u_used = u if lag == 0 else history[NUM_INPUTS * (lag - 1):NUM_INPUTS * lag]
-        e = np.array(context.get_discrete_state(self._estimate_index).get_value())
+        # A list of floats: the same arithmetic as on the array's entries, without numpy's
+        # scalar overhead (this runs at 500 Hz).
+        e = context.get_discrete_state(self._estimate_index).get_value().tolist()
         for phi, target in friction_samples(self._model, X_prev, X, u_used, c.period,
                                             c.min_speed, self._model_config, a_T):
             if not (math.isfinite(phi) and math.isfinite(target)):
@@ -407,10 +418,10 @@ class FrictionRlsEstimator(LeafSystem):
                     e[_FLOOR] = min(bound, c.mu_max)
                     e[_BOUNDS] += 1.0
                 e[_HELD] = 0.0
-                e[_GX:_REST] = 0.0  # the next window
+                e[_GX:_REST] = _WINDOW_ZEROS  # the next window
         else:
             e[_HELD] = 0.0
-            e[_GX:_REST] = 0.0
+            e[_GX:_REST] = _WINDOW_ZEROS
         # At rest on both axes (a cylinder rolling along y is not at rest).
         still = max(math.hypot(X_prev[2], X_prev[3]), math.hypot(X[2], X[3])) < c.hold_speed
         e[_REST] = e[_REST] + c.period if still and e[_UPDATES] > 0 else 0.0

@@ -40,6 +40,11 @@ def object_state_in_tray(X_WT: RigidTransform, V_WT: SpatialVelocity,
     of O relative to the rotating tray, expressed in T); roll, pitch and their rates are the
     tray's RollPitchYaw angles and rates (yaw is ~0 on both stations).
     """
+    return np.array(_sample_in_tray(X_WT, V_WT, X_WO, V_WO))
+
+
+def _sample_in_tray(X_WT, V_WT, X_WO, V_WO) -> list:
+    """`object_state_in_tray`'s 8 entries, as a list of floats."""
     R_WT = X_WT.rotation()
     p_TO_W = X_WO.translation() - X_WT.translation()
     w_WT = V_WT.rotational()
@@ -49,8 +54,8 @@ def object_state_in_tray(X_WT: RigidTransform, V_WT: SpatialVelocity,
     v_TO = R_TW @ v_rel_W
     rpy = RollPitchYaw(R_WT)
     rpy_dot = rpy.CalcRpyDtFromAngularVelocityInParent(w_WT)
-    return np.array([p_TO[0], p_TO[1], v_TO[0], v_TO[1], rpy.roll_angle(),
-                     rpy.pitch_angle(), rpy_dot[0], rpy_dot[1]])
+    return [p_TO[0], p_TO[1], v_TO[0], v_TO[1], rpy.roll_angle(), rpy.pitch_angle(),
+            rpy_dot[0], rpy_dot[1]]
 
 
 class ObjectStateEstimator(LeafSystem):
@@ -77,6 +82,7 @@ class ObjectStateEstimator(LeafSystem):
             raise ValueError("noise standard deviations must be >= 0, got "
                              f"{config.position_noise!r}, {config.velocity_noise!r}")
         self._config = config
+        self._exact = not (config.position_noise > 0 or config.velocity_noise > 0)
         self._tray_pose = self.DeclareAbstractInputPort("tray_pose", Value(RigidTransform()))
         self._tray_velocity = self.DeclareAbstractInputPort(
             "tray_spatial_velocity", Value(SpatialVelocity()))
@@ -114,6 +120,16 @@ class ObjectStateEstimator(LeafSystem):
 
     def _update(self, context, discrete_state):
         state = context.get_discrete_state_vector().value()
+        if self._exact and self._n == 1:
+            # The common case at 500 Hz, in one array: the numbers of the general branch.
+            V_WT = self._tray_velocity.Eval(context)
+            sample = _sample_in_tray(self._tray_pose.Eval(context), V_WT,
+                                     self._object_pose.Eval(context),
+                                     self._object_velocity.Eval(context))
+            v = V_WT.translational()
+            sample += (v[0], v[1], v[2], state[-1] + 1.0)
+            discrete_state.set_value(sample)
+            return
         k = int(state[-1])
         # The buffer shifts by one sample: drop the oldest, append the new one.
         discrete_state.set_value(
