@@ -282,6 +282,7 @@ class PpoParameterAdapter(LeafSystem):
         self._psi_max = model.psi_max
         self._eta_nominal = model.to_logit(model.nominal_parameters())
         self._frame_size = c.frame_size
+        self._last_prediction_error = None  # (inputs, error): `prediction_error`'s last
         self._obs_dim = (self._frame_size * c.history + self._n
                          + (len(IDENTIFIER_NAMES) if c.identifier else 0))
         self._mu_max = float(self._psi_max[list(names).index("mu_x")])
@@ -454,11 +455,21 @@ class PpoParameterAdapter(LeafSystem):
             u: The command held since the previous update.
             psi: The parameters in force since then.
         """
+        X_prev, X = np.asarray(X_prev, float), np.asarray(X, float)
+        u, psi = np.asarray(u, float), np.asarray(psi, float)
+        # The observation port and the update ask the same question at each update time (the
+        # env reads the port, then the next step's update recomputes it): the last answer is
+        # kept, keyed by the exact inputs (a pure function of them).
+        key = (X_prev.tobytes(), X.tobytes(), u.tobytes(), psi.tobytes())
+        cached = self._last_prediction_error
+        if cached is not None and cached[0] == key:
+            return cached[1].copy()
         c = self._config
-        params = self._model.parameters_for_step(np.asarray(psi, float), c.update_period, "rk4")
-        predicted = self._model.discrete_step(np.asarray(X_prev, float), np.asarray(u, float),
-                                              params, c.update_period, "rk4")
-        return np.asarray(X[2:4], float) - np.array([float(predicted[2]), float(predicted[3])])
+        params = self._model.parameters_for_step(psi, c.update_period, "rk4")
+        predicted = self._model.discrete_step(X_prev, u, params, c.update_period, "rk4")
+        error = X[2:4] - np.array([float(predicted[2]), float(predicted[3])])
+        self._last_prediction_error = (key, error.copy())
+        return error
 
     def excited(self, X, error) -> bool:
         """Whether an update may move psi under ``excitation_speed``: the object moves on
@@ -485,13 +496,14 @@ class PpoParameterAdapter(LeafSystem):
         X, goal, u = self._inputs(context)
         counters = context.get_discrete_state(self._counters_index).get_value()
         psi = context.get_discrete_state(self._psi_index).get_value()
-        finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(goal)) and
-                      np.all(np.isfinite(u)))
+        isfinite = math.isfinite
+        finite = (all(map(isfinite, X)) and all(map(isfinite, goal))
+                  and all(map(isfinite, u)))
         error = None
         X_prev = context.get_discrete_state(self._previous_index).get_value()
         c = self._config
         if ((c.prediction_error or c.excitation_speed > 0) and counters[0] > 0 and finite
-                and np.all(np.isfinite(X_prev))):
+                and all(map(isfinite, X_prev))):
             error = self.prediction_error(X_prev, X, u, psi)
         observed_error = error if c.prediction_error else None
         frame = self._frame(X, goal, u, observed_error)
