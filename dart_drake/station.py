@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import Value
@@ -120,7 +121,11 @@ def AddTray(plant: MultibodyPlant, scenario: Scenario, parser: Parser | None = N
     """Adds the tray model (with collision geometry using the scenario's friction)."""
     parser = parser or Parser(plant)
     ConfigureParser(parser)
-    instance = parser.AddModels(url=TRAY_URL)[0]
+    # The same file, parsed from its text: sdformat takes ~30 ms to load a file and ~3 ms
+    # to parse the string (the training env rebuilds the station at every reset). The file
+    # names no other file, so nothing resolves relative to it.
+    path = parser.package_map().ResolveUrl(TRAY_URL)
+    instance = parser.AddModelsFromString(Path(path).read_text(), "sdf")[0]
     body = plant.GetBodyByName("tray", instance)
     _register_tray_collision(plant, body, scenario)
     return instance, body
