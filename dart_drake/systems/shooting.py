@@ -19,6 +19,7 @@ time) are compiled instead (`dart_drake.systems.jit`); numpy's evaluation stays 
 reference they are tested against.
 """
 
+import collections
 import math
 
 import numpy as np
@@ -102,6 +103,32 @@ def _generate_step(dynamics: NumpyFunction, num_parameters: int, dt: float, meth
     namespace = {"np": ScalarMath, "inf": math.inf, "nan": math.nan}
     exec(compile(source, "<ShootingRollout step>", "exec"), namespace)  # noqa: S102
     return namespace["_step"], len(stages)
+
+
+#: `_generated`'s results, by its arguments (the NumpyFunctions by identity: `cached`
+#: gives the same instance for the same expressions), most recent last.
+_GENERATED: "collections.OrderedDict[tuple, tuple]" = collections.OrderedDict()
+_GENERATED_SIZE = 16
+
+
+def _generated(dynamics: NumpyFunction, jacobian: NumpyFunction, num_parameters: int,
+               dt: float, method: str, backend: str) -> tuple:
+    """(step, number of stages, numba module or None): `_generate_step` and, for the numba
+    backend, `_compile`, or what they returned for the same arguments earlier in this
+    process. Both are pure functions of their arguments and what they return is stateless
+    code, so sharing it is safe; the training env rebuilds its MPC at every reset."""
+    key = (dynamics, jacobian, num_parameters, dt, method, backend)
+    found = _GENERATED.get(key)
+    if found is None:
+        step, num_stages = _generate_step(dynamics, num_parameters, dt, method)
+        compiled = (_compile(dynamics, jacobian, num_parameters, dt, method)
+                    if backend == "numba" else None)
+        found = _GENERATED[key] = (step, num_stages, compiled)
+        while len(_GENERATED) > _GENERATED_SIZE:
+            _GENERATED.popitem(last=False)
+    else:
+        _GENERATED.move_to_end(key)
+    return found
 
 
 def _compile(dynamics: NumpyFunction, jacobian: NumpyFunction, num_parameters: int,
@@ -200,13 +227,12 @@ class ShootingRollout:
         self._jacobian = NumpyFunction.cached(
             list(Jacobian(xdot, list(x) + list(u)).reshape(-1)), inputs)
         dynamics = NumpyFunction.cached(list(xdot), inputs)
-        self._step, self._num_stages = _generate_step(dynamics, n_p, self._dt, method)
+        self._step, self._num_stages, self._compiled = _generated(
+            dynamics, self._jacobian, n_p, self._dt, method, backend)
         self._num_parameters = n_p
         self._stage_inputs = None
         self._backend = backend
-        self._compiled = None
         if backend == "numba":
-            self._compiled = _compile(dynamics, self._jacobian, n_p, self._dt, method)
             # numba loads (or compiles) the machine code at the first call: here, while the
             # system is built, not in its first update.
             self.rollout(np.zeros(nx), np.zeros((self._N, nu)), np.zeros(n_p))
