@@ -25,6 +25,8 @@ Exported ports (both kinds unless noted):
 from __future__ import annotations
 
 import dataclasses as dc
+import math
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import Value
@@ -119,7 +121,11 @@ def AddTray(plant: MultibodyPlant, scenario: Scenario, parser: Parser | None = N
     """Adds the tray model (with collision geometry using the scenario's friction)."""
     parser = parser or Parser(plant)
     ConfigureParser(parser)
-    instance = parser.AddModels(url=TRAY_URL)[0]
+    # The same file, parsed from its text: sdformat takes ~30 ms to load a file and ~3 ms
+    # to parse the string (the training env rebuilds the station at every reset). The file
+    # names no other file, so nothing resolves relative to it.
+    path = parser.package_map().ResolveUrl(TRAY_URL)
+    instance = parser.AddModelsFromString(Path(path).read_text(), "sdf")[0]
     body = plant.GetBodyByName("tray", instance)
     _register_tray_collision(plant, body, scenario)
     return instance, body
@@ -311,12 +317,13 @@ class TiltServoReference(LeafSystem):
         self.DeclareVectorOutputPort("desired_state", 4, self._desired)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state_vector().value()
-        u = np.asarray(self._u.Eval(context))
-        if not np.all(np.isfinite(u)):
-            u = x[:2]  # Hold the current reference on a non-finite command.
-        (th0, r0), (th1, r1) = (shaper.step_axis(float(x[i]), float(x[2 + i]), float(u[i]))
-                                for i, shaper in enumerate(self._shapers))
+        x0, x1, r0, r1 = context.get_discrete_state_vector().value().tolist()
+        u0, u1 = self._u.Eval(context).tolist()
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            u0, u1 = x0, x1  # Hold the current reference on a non-finite command.
+        roll, pitch = self._shapers
+        th0, r0 = roll.step_axis(x0, r0, u0)
+        th1, r1 = pitch.step_axis(x1, r1, u1)
         discrete_state.set_value([th0, th1, r0, r1])
 
     def _desired(self, context, output):
