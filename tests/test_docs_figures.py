@@ -85,6 +85,8 @@ def _method_rows(table_md: Path) -> list[str]:
 BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "train2": "docs/lmpc/bench_train_run2.json",
                "train3": "docs/lmpc/bench_train_run3.json",
+               **{f"train_{run}": f"docs/lmpc/bench_train_speed_{run}.json"
+                  for run in ("after1", "before1", "after2", "before2")},
                "sweep_local": "docs/results/bench_sweep_local.json",
                "sweep_ray": "docs/results/bench_sweep_ray.json",
                "contact": "docs/simulation/bench_contact.json",
