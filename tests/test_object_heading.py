@@ -110,3 +110,34 @@ def test_the_heading_reaches_the_mpc_only_when_the_model_has_it():
     # LMPC's learned model keeps the axis along x: no heading input either.
     lmpc = MakeClosedLoop(LoadScenario("default", scenario_text=base % "true"), "lmpc")
     assert not lmpc.mpc.HasInputPort("object_heading")
+
+
+@pytest.mark.parametrize("shape", ["cylinder", "cube"])
+def test_a_loop_without_loggers_keeps_the_heading_and_the_numbers(shape):
+    # The training env builds its loops without loggers (`MakeClosedLoop(log=False)`); a
+    # cylinder's MPC must still get its heading, and the loop must run as the logged one.
+    from pydrake.systems.analysis import Simulator
+
+    from dart_drake.closed_loop import MakeClosedLoop
+    scenario = LoadScenario("default", scenario_text=(
+        "{station: gimbal, goal: [0.08, 0.06], "
+        f"object: {{shape: {shape}, mass: 1.0, friction: 0.2, initial_yaw: 0.3}}}}"))
+    states = []
+    for log in (True, False):
+        loop = MakeClosedLoop(dc.replace(scenario), "pmpc", log=log)
+        assert bool(loop.loggers) == log
+        # Every shape's model has the entry (zero sensitivity but for cylinders); only a
+        # cylinder's loop has the sensor to wire to it.
+        assert loop.mpc.HasInputPort("object_heading")
+        assert loop.mpc.GetInputPort("object_heading").HasValue(
+            loop.mpc.GetMyContextFromRoot(loop.diagram.CreateDefaultContext())) == (
+                shape == "cylinder")
+        simulator = Simulator(loop.diagram)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.3)
+        context = simulator.get_context()
+        states.append((loop.diagram.GetOutputPort("object_state").Eval(context).copy(),
+                       loop.diagram.GetOutputPort("tilt_command").Eval(context).copy()))
+    for a, b in zip(states[0], states[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.hypot(*states[0][0][2:4]) > 0.01  # it moved
