@@ -643,6 +643,51 @@ class TestLeafSystem:
         simulator.AdvanceTo(context.get_time() + period)
         assert [b for b, _ in calls[n:]] == [True]
 
+    @pytest.mark.parametrize("retry_lost", [True, False])
+    def test_a_lost_pulse_is_tried_again_once_the_object_has_moved(self, retry_lost):
+        """``breakaway_retry_lost``: the mu 0.2 cube held 6 mm short, its pulse lost at the
+        iteration limit (outcome 0 recorded); held, the gate stays shut either way; moved
+        4 mm away from the goal (no closer) it opens after the cooldown only with the
+        option. A pulse that won (the mu 0.25 cube 2 mm short, outcome 1) and left the
+        object no closer keeps the gate shut with the option too."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2), config_for_tests(
+            breakaway_max_iter=1, breakaway_updates=1, breakaway_retry_lost=retry_lost))
+        period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
+        groups = mpc.CreateDefaultContext().num_discrete_state_groups()
+
+        def start(mpc, x):
+            context = mpc.CreateDefaultContext()
+            mpc.GetInputPort("object_state").FixValue(context, np.r_[x, np.zeros(7)])
+            mpc.GetInputPort("goal").FixValue(context, GOAL)
+            calls = []  # breakaway flag of every update's solve
+            solve = mpc.solve
+            mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
+                calls.append(breakaway) or solve(*a, breakaway=breakaway, **k))
+            return context, Simulator(mpc, context), calls
+
+        outcome = lambda context: context.get_discrete_state(  # noqa: E731
+            groups - 3).get_value()[0]
+        context, simulator, calls = start(mpc, 0.094)
+        simulator.AdvanceTo(1.5 * period)  # cold, then the first warm update's pulse
+        assert len(calls) == 2 and calls[1] and outcome(context) == 0.0
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        assert not any(calls[2:])  # held: shut
+        mpc.GetInputPort("object_state").FixValue(context, np.r_[0.090, np.zeros(7)])
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert calls[n:] == ([True, False] if retry_lost else [False, False])
+
+        won = TrayTiltMpc(make_model("cube", friction=0.25),
+                          config_for_tests(breakaway_retry_lost=retry_lost))
+        context, simulator, calls = start(won, GOAL[0] - 0.002)
+        simulator.AdvanceTo(1.5 * period)
+        assert len(calls) == 2 and calls[1] and outcome(context) == 1.0
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        won.GetInputPort("object_state").FixValue(context, np.r_[GOAL[0] - 0.004, np.zeros(7)])
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert calls[n:] == [False, False]
+
     @pytest.mark.parametrize("retry_change", [0.05, 0.0])
     def test_a_pulse_is_tried_again_once_the_parameters_change(self, retry_change):
         """The mu 0.2 cube held 6 mm short, the parameters input fixed: after the first

@@ -162,6 +162,13 @@ class TrayTiltMpcConfig:
             it off. (Measured: a 1 kg cylinder at mu 0.2 whose pulse lost at 1.4 mm/s as
             its roll reversed came to rest 0.17 mm away, held 11.2 mm short: docs/mpc.md.)
             The default 1 mm/s, with the servo limits and five-knot pulses: docs/mpc.md.
+        breakaway_retry_lost: A pulse that lost was solved, not played: once the object has
+            moved (by more than ``breakaway_min_error`` / 2) and the cooldown has passed,
+            the next pulse is tried whether or not the object is closer; the
+            ``breakaway_min_progress`` rule then applies only to pulses that won. Off (the
+            default), it applies to both. (Measured: a 1 kg cylinder at mu 0.1 whose pulse
+            lost at a turning point, at 0.9 mm/s, drifted 0.9 mm and stayed 2.37 mm off for
+            the rest of 20 s: docs/mpc.md, "A pulse that lost".)
         breakaway_require_motion: A break-away solve that ends cheaper than the warm plan
             is a pulse only if its plan moves the object (in the model) by more than
             ``breakaway_min_error`` / 2; a cheaper plan that leaves it where it is (outcome
@@ -247,6 +254,7 @@ class TrayTiltMpcConfig:
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
     breakaway_rest_speed: float = 1e-3
+    breakaway_retry_lost: bool = False
     breakaway_require_motion: bool = False
     breakaway_size_by_friction: bool = False
     breakaway_friction_margin: float = 0.02
@@ -476,6 +484,8 @@ class TrayTiltMpc(LeafSystem):
         # [judged as an end game (0/1), the parameters input, the object's speed] of the
         # last pulse tried: a pulse is tried again once either of the first two differs
         # (breakaway_retry_change), or the object has come to rest (breakaway_rest_speed).
+        # [won (1) or lost (0)]: the outcome of the last pulse tried (breakaway_retry_lost).
+        self._breakaway_outcome_index = self.DeclareDiscreteState(1)
         self._breakaway_parameters_index = self.DeclareDiscreteState(2 + n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
@@ -1000,6 +1010,9 @@ class TrayTiltMpc(LeafSystem):
             speed = float(np.hypot(*X0[2:4]))
             settled = bool(c.breakaway_rest_speed > 0 and tried_speed > c.breakaway_rest_speed
                            and speed <= c.breakaway_rest_speed)
+            if c.breakaway_retry_lost and context.get_discrete_state(
+                    self._breakaway_outcome_index).get_value()[0] < 0.5:
+                no_closer = False  # the last pulse was not played
             blocked = lost[0] > 0.5 and same_goal and (held or no_closer or not cooled)
             try_breakaway = bool(c.breakaway) and bool(
                 continuing or not blocked or (cooled and (relearned or settled)))
@@ -1037,6 +1050,8 @@ class TrayTiltMpc(LeafSystem):
                                          np.r_[1.0, origin, goal, updates, won, iterate])
                 discrete_state.set_value(self._breakaway_parameters_index,
                                          np.r_[float(near), params, speed])
+                discrete_state.set_value(self._breakaway_outcome_index,
+                                         [float(solution.breakaway == "won")])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
