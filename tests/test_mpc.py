@@ -688,6 +688,52 @@ class TestLeafSystem:
         simulator.AdvanceTo(context.get_time() + 2 * period)
         assert calls[n:] == [False, False]
 
+    @pytest.mark.parametrize("retry_overshoot", [True, False])
+    def test_a_pulse_that_overshot_is_followed_once_per_goal(self, retry_overshoot):
+        """``breakaway_retry_overshoot``: the mu 0.25 cube held 2 mm short, its pulse won;
+        moved to 3 mm past the goal (no closer), the gate opens after the cooldown only with
+        the option, and that pulse (it wins too) is counted; moved past again, to 4 mm
+        short, the gate stays shut; a new goal resets the count."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.25),
+                          config_for_tests(breakaway_retry_overshoot=retry_overshoot))
+        period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
+        context = mpc.CreateDefaultContext()
+        groups = context.num_discrete_state_groups()
+        outcome = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 3).get_value().copy()
+        at = lambda x: mpc.GetInputPort("object_state").FixValue(  # noqa: E731
+            context, np.r_[x, np.zeros(7)])
+        at(GOAL[0] - 0.002)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        calls = []  # breakaway flag of every update's solve
+        solve = mpc.solve
+        mpc.solve = lambda *a, breakaway=False, **k: (  # noqa: E731
+            calls.append(breakaway) or solve(*a, breakaway=breakaway, **k))
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(1.5 * period)
+        assert len(calls) == 2 and calls[1]
+        np.testing.assert_array_equal(outcome(), [1.0, 0.0])
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        at(GOAL[0] + 0.003)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        if not retry_overshoot:
+            assert calls[n:] == [False, False]
+            np.testing.assert_array_equal(outcome(), [1.0, 0.0])
+            return
+        assert calls[n:] == [True, False]
+        np.testing.assert_array_equal(outcome(), [1.0, 1.0])  # won, counted
+        simulator.AdvanceTo(context.get_time() + cooldown)
+        at(GOAL[0] - 0.004)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + 2 * period)
+        assert calls[n:] == [False, False]
+        mpc.GetInputPort("goal").FixValue(context, GOAL + [0.0, 0.02])
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + period)
+        assert calls[n:] == [True]
+        assert outcome()[1] == 0.0
+
     @pytest.mark.parametrize("retry_change", [0.05, 0.0])
     def test_a_pulse_is_tried_again_once_the_parameters_change(self, retry_change):
         """The mu 0.2 cube held 6 mm short, the parameters input fixed: after the first

@@ -169,6 +169,12 @@ class TrayTiltMpcConfig:
             default), it applies to both. (Measured: a 1 kg cylinder at mu 0.1 whose pulse
             lost at a turning point, at 0.9 mm/s, drifted 0.9 mm and stayed 2.37 mm off for
             the rest of 20 s: docs/mpc.md, "A pulse that lost".)
+        breakaway_retry_overshoot: A pulse that won and carried the object past the goal
+            (seen from where it was tried) opens the gate once more per goal, whether or
+            not the object is closer: the pulse back is not the same pulse. Off (the
+            default), ``breakaway_min_progress`` keeps it shut. (Measured: a pulse from
+            2.0 mm short slid a 2 kg cylinder at mu 0.1 to 4.1 mm past the goal, where it
+            stayed: docs/mpc.md, "A pulse that lost".)
         breakaway_require_motion: A break-away solve that ends cheaper than the warm plan
             is a pulse only if its plan moves the object (in the model) by more than
             ``breakaway_min_error`` / 2; a cheaper plan that leaves it where it is (outcome
@@ -255,6 +261,7 @@ class TrayTiltMpcConfig:
     breakaway_hold_radius: float = 0.01
     breakaway_rest_speed: float = 1e-3
     breakaway_retry_lost: bool = False
+    breakaway_retry_overshoot: bool = False
     breakaway_require_motion: bool = False
     breakaway_size_by_friction: bool = False
     breakaway_friction_margin: float = 0.02
@@ -484,8 +491,10 @@ class TrayTiltMpc(LeafSystem):
         # [judged as an end game (0/1), the parameters input, the object's speed] of the
         # last pulse tried: a pulse is tried again once either of the first two differs
         # (breakaway_retry_change), or the object has come to rest (breakaway_rest_speed).
-        # [won (1) or lost (0)]: the outcome of the last pulse tried (breakaway_retry_lost).
-        self._breakaway_outcome_index = self.DeclareDiscreteState(1)
+        # [won (1) or lost (0), overshoot retries]: the outcome of the last pulse tried
+        # (breakaway_retry_lost) and how many were tried past the goal since the goal was
+        # set (breakaway_retry_overshoot).
+        self._breakaway_outcome_index = self.DeclareDiscreteState(2)
         self._breakaway_parameters_index = self.DeclareDiscreteState(2 + n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
@@ -1010,9 +1019,15 @@ class TrayTiltMpc(LeafSystem):
             speed = float(np.hypot(*X0[2:4]))
             settled = bool(c.breakaway_rest_speed > 0 and tried_speed > c.breakaway_rest_speed
                            and speed <= c.breakaway_rest_speed)
-            if c.breakaway_retry_lost and context.get_discrete_state(
-                    self._breakaway_outcome_index).get_value()[0] < 0.5:
-                no_closer = False  # the last pulse was not played
+            outcome = np.array(
+                context.get_discrete_state(self._breakaway_outcome_index).get_value())
+            retries = outcome[1] if same_goal else 0.0
+            # The object past the goal, seen from where the last pulse was tried.
+            overshot = bool(c.breakaway_retry_overshoot and lost[0] > 0.5 and same_goal
+                            and outcome[0] > 0.5 and retries < 0.5
+                            and np.dot(goal - X0[0:2], goal - lost[1:3]) < 0.0)
+            if (c.breakaway_retry_lost and outcome[0] < 0.5) or overshot:
+                no_closer = False  # the last pulse was not played, or overshot
             blocked = lost[0] > 0.5 and same_goal and (held or no_closer or not cooled)
             try_breakaway = bool(c.breakaway) and bool(
                 continuing or not blocked or (cooled and (relearned or settled)))
@@ -1050,8 +1065,8 @@ class TrayTiltMpc(LeafSystem):
                                          np.r_[1.0, origin, goal, updates, won, iterate])
                 discrete_state.set_value(self._breakaway_parameters_index,
                                          np.r_[float(near), params, speed])
-                discrete_state.set_value(self._breakaway_outcome_index,
-                                         [float(solution.breakaway == "won")])
+                discrete_state.set_value(self._breakaway_outcome_index, [
+                    float(solution.breakaway == "won"), retries + float(overshot)])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
             limit_stops += int(solution.stopped_by_limit)
             if solution.success or solution.stopped_by_limit:
