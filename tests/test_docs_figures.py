@@ -32,6 +32,17 @@ PULSE_SWEEPS = [f"docs/mpc/pulse_{name}" for name in (
 HEADING_SWEEPS = [f"docs/mpc/heading_{name}" for name in (
     "cylinders_base", "cylinders_on", "precision_on", "adaptive_on")]
 
+#: The pulse gate's options on the heading's development sets (docs/mpc.md, "A pulse that
+#: lost"): each against the sweep of the same goals without them, and the episodes that differ.
+GATE_SWEEPS = {
+    "docs/mpc/gate_lost_cylinders": ("docs/mpc/heading_cylinders_on", set()),
+    "docs/mpc/gate_lost_precision": ("docs/mpc/heading_precision_on", set()),
+    "docs/mpc/gate_both_cylinders": ("docs/mpc/heading_cylinders_on",
+                                     {"pmpc-cylinder-m2-mu0.1-g03"}),
+    "docs/mpc/gate_both_precision": ("docs/mpc/heading_precision_on",
+                                     {"pmpc-cylinder-m2-mu0.25-g00"}),
+}
+
 
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
@@ -48,7 +59,25 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             "docs/results/table2_rest", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
-            *PULSE_SWEEPS, *HEADING_SWEEPS} <= names
+            *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS} <= names
+
+
+_SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
+                   "settling_time_2pct_s", "control_effort", "steady_command_rate_rms")
+
+
+@pytest.mark.parametrize("sweep", sorted(GATE_SWEEPS))
+def test_the_gate_options_change_only_the_episodes_docs_name(sweep):
+    """The same goals with and without the options: the summaries are equal, field for
+    field, except in the episodes docs/mpc.md names, which differ."""
+    base, changed = GATE_SWEEPS[sweep]
+    ours = {p.stem: json.loads(p.read_text()) for p in (ROOT / sweep / "episodes").glob("*.json")}
+    theirs = {p.stem: json.loads(p.read_text())
+              for p in (ROOT / base / "episodes").glob("*.json")}
+    assert ours.keys() == theirs.keys() and len(ours) == 24
+    differ = {k for k in ours
+              if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
+    assert differ == changed
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -113,7 +142,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
                      "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS
-     + HEADING_SWEEPS, 8),
+     + HEADING_SWEEPS + sorted(GATE_SWEEPS), 8),
     ("README.md", ["docs/results/table2_rest", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
@@ -204,6 +233,9 @@ def _misses_rows(table_md: Path) -> list[str]:
     ("docs/mpc.md", "docs/mpc/heading_cylinders_base"),
     ("docs/mpc.md", "docs/mpc/heading_cylinders_on"),
     ("docs/mpc.md", "docs/mpc/heading_precision_on"),
+    ("docs/mpc.md", "docs/mpc/gate_lost_cylinders"),
+    ("docs/mpc.md", "docs/mpc/gate_lost_precision"),
+    ("docs/mpc.md", "docs/mpc/gate_both_precision"),
 ])
 def test_docs_quote_where_the_misses_are_as_the_report_prints_them(doc, sweep):
     """The "Episodes outside the marks" rows of PMPC, RMPC and LMPC a doc quotes are the
