@@ -8,11 +8,11 @@ seed: 6663
 duration: 20.0
 station: dual_arm
 workers: 2
-out: /work/t8/table2_heading
+out: /work/t9/table2_heading
 backend: local
 ray_address: ''
 quick: false
-scenario: /work/t8/table2_heading/base_scenario.yaml
+scenario: /work/t9/table2_heading/base_scenario.yaml
 policy: ''
 max_episodes: 0
 log_rate_hz: 10.0
