@@ -488,13 +488,13 @@ class TrayTiltMpc(LeafSystem):
         self._status_index = self.DeclareDiscreteState(len(STATUS_FIELDS))
         self._solution_index = self.DeclareDiscreteState(1 + n_u)
         self._warm_index = self.DeclareDiscreteState(1 + n_u)
-        # [judged as an end game (0/1), the parameters input, the object's speed] of the
-        # last pulse tried: a pulse is tried again once either of the first two differs
-        # (breakaway_retry_change), or the object has come to rest (breakaway_rest_speed).
         # [won (1) or lost (0), overshoot retries]: the outcome of the last pulse tried
         # (breakaway_retry_lost) and how many were tried past the goal since the goal was
         # set (breakaway_retry_overshoot).
         self._breakaway_outcome_index = self.DeclareDiscreteState(2)
+        # [judged as an end game (0/1), the parameters input, the object's speed] of the
+        # last pulse tried: a pulse is tried again once either of the first two differs
+        # (breakaway_retry_change), or the object has come to rest (breakaway_rest_speed).
         self._breakaway_parameters_index = self.DeclareDiscreteState(2 + n_params)
         # [flag, x, y, t, goal x, goal y, updates, t won, U]: where, when and towards which
         # goal a break-away pulse was last tried; the updates its solve has run, when a
