@@ -78,7 +78,7 @@ def test_config_round_trips_and_bad_fields_are_named():
     for field, value in [("forgetting", 0.0), ("p0", -1.0), ("hold_margin", 1.5),
                          ("caution", -1.0), ("rest_caution", -0.5), ("rest_time", 0.0),
                          ("mu_min", 2.0), ("enabled", 1),
-                         ("tray_acceleration", "yes"),
+                         ("tray_acceleration", "yes"), ("floor_release_time", -0.1),
                          ("tilt_acceleration", "x"), ("command_lag", -1)]:
         with pytest.raises(ValueError, match=f"FrictionRlsConfig.{field}"):
             FrictionRlsConfig(**{field: value})
@@ -378,3 +378,56 @@ def test_a_cylinder_rolling_along_y_is_not_at_rest():
         _step(estimator, context, still, np.zeros(2))
     d = _diagnostics(estimator, context)
     assert d["mu_planned"] == pytest.approx(d["mu_estimate"], rel=1e-12)
+
+
+def _sliding_run(model, v0, mu, steps, roll=0.15, pitch=0.0):
+    """States one period apart of a cube sliding from velocity v0 on a tray held at
+    (roll, pitch), decelerated exactly by isotropic Coulomb friction mu."""
+    X = np.array([0.03, 0.02, v0[0], v0[1], roll, pitch, 0.0, 0.0])
+    u = np.array([roll, pitch])
+    states = [X]
+    for _ in range(steps):
+        g_eff, _, _ = effective_gravity(model, model.config, X, u)
+        v = X[2:4]
+        a = np.array(g_eff[:2]) - mu * (-g_eff[2]) * v / np.linalg.norm(v)
+        X = X.copy()
+        X[0:2] += v * DT
+        X[2:4] = v + a * DT
+        states.append(X)
+    return states, u
+
+
+@pytest.mark.parametrize("release", [True, False])
+def test_a_sliding_stretch_that_reads_below_the_floor_lowers_it(release):
+    model = _model(mu=0.1)
+    config = FrictionRlsConfig(tilt_acceleration="command", hold_time=0.02, caution=0.0,
+                               floor_release_time=0.02 if release else 0.0)
+    estimator = FrictionRlsEstimator(model, config)
+    context = estimator.CreateDefaultContext()
+    held = np.array([0.03, 0.02, 0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
+    for _ in range(11):  # a 20 ms hold window at roll 0.15: the floor 0.98 tan(0.15)
+        _step(estimator, context, held, held[4:6])
+    floor = _diagnostics(estimator, context)["mu_floor"]
+    assert floor == pytest.approx(0.98 * math.tan(0.15), rel=1e-9)
+    # Then it slides at mu 0.05 (a contact the hold window over-read): 10 periods of
+    # sliding samples are 20 ms. Sliding starts fast, so every period is a sample.
+    states, u = _sliding_run(model, (0.0, 0.2), 0.05, 10)
+    samples = [friction_samples(model, a, b, u, DT, config.min_speed)[0]
+               for a, b in zip(states[:-1], states[1:], strict=True)]
+    reading = sum(t for _, t in samples) / sum(p for p, _ in samples)
+    assert reading == pytest.approx(0.05, abs=2e-3)
+    for X in states[:-1]:  # the first is stored; 9 sliding periods: 18 ms, not yet
+        _step(estimator, context, X, u)
+    assert _diagnostics(estimator, context)["mu_floor"] == floor
+    _step(estimator, context, states[-1], u)  # the 10th: 20 ms
+    d = _diagnostics(estimator, context)
+    if release:
+        assert d["mu_floor"] == pytest.approx(reading, rel=1e-12)
+        assert d["mu_estimate"] < floor  # no longer held up by the floor
+    else:
+        assert d["mu_floor"] == floor
+        assert d["mu_estimate"] == floor  # the RLS reads lower; the floor holds it
+    # A hold window raises the floor again either way.
+    for _ in range(11):
+        _step(estimator, context, held, held[4:6])
+    assert _diagnostics(estimator, context)["mu_floor"] == pytest.approx(floor, rel=1e-9)

@@ -50,7 +50,7 @@ _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
 #: Entries of the ``estimate`` state, in order.
 (_MU, _P, _FLOOR, _HELD, _UPDATES, _BOUNDS, _INNOVATION, _GX, _GY, _N, _VX, _VY,
- _REST) = range(13)
+ _REST, _SLID, _SLID_TARGET, _SLID_PHI) = range(16)
 _WINDOW_ZEROS = (0.0,) * (_REST - _GX)
 
 
@@ -87,6 +87,12 @@ class FrictionRlsConfig:
             motion restores ``caution``. 0: at rest the plan is the estimate (docs/rmpc.md,
             "Caution at rest").
         rest_time: s (> 0).
+        floor_release_time: s (>= 0; 0 = off). When the object has slid this long without
+            a break (a sliding sample in every period) and those samples read a friction
+            sum(target) / sum(phi) below the floor, the floor falls to that reading; a
+            hold window raises it again. A floor is otherwise permanent, and the simulated
+            contact can hold an object at 1.3 mu for a window while the tray swings at
+            1 rad/s (docs/rmpc.md, "A floor the sliding contradicts").
         tray_acceleration: Subtract the tray origin's translational acceleration (the
             ``tray_velocity`` input differenced over the period) from the drive;
             without the input connected, or false, the origin is taken as fixed. Off by
@@ -111,6 +117,7 @@ class FrictionRlsConfig:
     caution: float = 1.0
     rest_caution: float = 0.0
     rest_time: float = 0.5
+    floor_release_time: float = 0.0
     tray_acceleration: bool = False
 
     def __post_init__(self):
@@ -144,7 +151,7 @@ class FrictionRlsConfig:
                 raise ValueError(f"FrictionRlsConfig.{name} must be > 0, "
                                  f"got {getattr(self, name)!r}")
         for name in ("min_speed", "max_innovation", "hold_speed", "hold_time", "mu_min",
-                     "caution", "rest_caution"):
+                     "caution", "rest_caution", "floor_release_time"):
             if getattr(self, name) < 0:
                 raise ValueError(f"FrictionRlsConfig.{name} must be >= 0, "
                                  f"got {getattr(self, name)!r}")
@@ -280,8 +287,9 @@ class FrictionRlsEstimator(LeafSystem):
         0 ``estimate`` (13): mu_hat, P, floor, time held in the current window (s),
           updates, floors raised, last innovation (m/s^2), the window's sums of the
           drive (x, y) and of the normal force (m/s^2), the velocity at its start (m/s;
-          x only for the cylinder), and the time at rest since the last motion (s; counted
-          once something has slid).
+          x only for the cylinder), the time at rest since the last motion (s; counted
+          once something has slid), and the current sliding stretch: its duration (s) and
+          the sums of its samples' targets and regressors (``floor_release_time``).
         1 ``samples`` (8 + 2 H + 3 + 1): X_{k-1}, u_{k-1}, ..., u_{k-H}, v_WT_{k-1} (the
           tray origin's velocity, m/s), samples stored (0..H).
 
@@ -307,7 +315,7 @@ class FrictionRlsEstimator(LeafSystem):
         mu0 = float(np.clip(self._nominal[self._mu_index], c.mu_min, c.mu_max))
         self._history = max(1, c.command_lag)
         self._estimate_index = self.DeclareDiscreteState(
-            np.array([mu0, c.p0] + [0.0] * 11))
+            np.array([mu0, c.p0] + [0.0] * (_SLID_PHI - 1)))
         self._samples_index = self.DeclareDiscreteState(
             np.zeros(NUM_STATES + NUM_INPUTS * self._history + 3 + 1))
         self._state_port = self.DeclareVectorInputPort("object_state", NUM_STATES)
@@ -386,6 +394,7 @@ class FrictionRlsEstimator(LeafSystem):
         # A list of floats: the same arithmetic as on the array's entries, without numpy's
         # scalar overhead (this runs at 500 Hz).
         e = context.get_discrete_state(self._estimate_index).get_value().tolist()
+        slid = False
         for phi, target in friction_samples(self._model, X_prev, X, u_used, c.period,
                                             c.min_speed, self._model_config, a_T):
             if not (math.isfinite(phi) and math.isfinite(target)):
@@ -400,6 +409,18 @@ class FrictionRlsEstimator(LeafSystem):
             e[_P] = min(max((P - (P * phi) ** 2 / denom) / c.forgetting, c.p_min), c.p0)
             e[_UPDATES] += 1.0
             e[_INNOVATION] = innovation
+            e[_SLID_TARGET] += target
+            e[_SLID_PHI] += phi
+            slid = True
+        if not slid:
+            e[_SLID] = e[_SLID_TARGET] = e[_SLID_PHI] = 0.0
+        elif c.floor_release_time > 0.0:
+            e[_SLID] += c.period
+            if e[_SLID] >= c.floor_release_time - 1e-12 and e[_SLID_PHI] > 0.0:
+                reading = e[_SLID_TARGET] / e[_SLID_PHI]
+                if reading < e[_FLOOR]:
+                    e[_FLOOR] = max(reading, 0.0)
+                e[_SLID] = e[_SLID_TARGET] = e[_SLID_PHI] = 0.0
         cylinder = self._model.shape == "cylinder"
         speed = max(sliding_speed(self._model, X_prev), sliding_speed(self._model, X))
         if self._model.shape != "sphere" and speed < c.hold_speed:
