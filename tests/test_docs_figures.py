@@ -43,6 +43,17 @@ GATE_SWEEPS = {
                                      {"pmpc-cylinder-m2-mu0.25-g00"}),
 }
 
+#: Development sweeps of the floor's release and the gate (docs/rmpc.md, "A floor the
+#: sliding contradicts"): each against its base, and the episodes that differ.
+FLOOR_SWEEPS = {
+    "docs/rmpc/floor_release_8176": ("docs/rmpc/floor_base_8176", set()),
+    "docs/rmpc/floor_all_8176": ("docs/rmpc/floor_base_8176",
+                                 {"rmpc-cube-m1-mu0.2-g07", "rmpc-cylinder-m1-mu0.1-g05",
+                                  "rmpc-cylinder-m1-mu0.2-g04", "rmpc-cylinder-m2-mu0.2-g05"}),
+    "docs/rmpc/floor_lmpc_all_8176": ("docs/rmpc/floor_lmpc_base_8176",
+                                      {"lmpc-cylinder-m1-mu0.2-g08"}),
+}
+
 
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
@@ -60,7 +71,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             "docs/results/table2_rest", "docs/results/table2_heading",
             "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
-            *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS} <= names
+            *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS} <= names
 
 
 _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
@@ -76,6 +87,20 @@ def test_the_gate_options_change_only_the_episodes_docs_name(sweep):
     theirs = {p.stem: json.loads(p.read_text())
               for p in (ROOT / base / "episodes").glob("*.json")}
     assert ours.keys() == theirs.keys() and len(ours) == 24
+    differ = {k for k in ours
+              if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
+    assert differ == changed
+
+
+@pytest.mark.parametrize("sweep", sorted(FLOOR_SWEEPS))
+def test_the_floor_release_and_the_gate_change_only_the_episodes_docs_name(sweep):
+    """As the gate's test above, for docs/rmpc.md's claims: the same goals with and without
+    the options, summary for summary."""
+    base, changed = FLOOR_SWEEPS[sweep]
+    ours = {p.stem: json.loads(p.read_text()) for p in (ROOT / sweep / "episodes").glob("*.json")}
+    theirs = {p.stem: json.loads(p.read_text())
+              for p in (ROOT / base / "episodes").glob("*.json")}
+    assert ours.keys() == theirs.keys() and len(ours) in (40, 120)
     differ = {k for k in ours
               if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
     assert differ == changed
@@ -160,7 +185,9 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",
                       "docs/rmpc/tray_accel_9411", "docs/rmpc/rest_before_9411",
-                      "docs/rmpc/rest_caution_9411"], 0),
+                      "docs/rmpc/rest_caution_9411", "docs/rmpc/floor_base_8176",
+                      "docs/rmpc/floor_release_8176", "docs/rmpc/floor_all_8176",
+                      "docs/rmpc/floor_lmpc_base_8176", "docs/rmpc/floor_lmpc_all_8176"], 0),
 ])
 def test_docs_quote_the_committed_sweeps_and_benchmark(doc, sweeps, min_quoted):
     """Each per-method row of the named sweeps appears verbatim, and each `key` = value

@@ -587,9 +587,11 @@ class TestLeafSystem:
         solve that lost at its iteration limit continues from its iterate while updates <
         the configured number; then the gate stays shut while the object does not move,
         also once it moves but ends no closer or less than 10 % of the distance closer; it
-        opens when it ends closer by more, and for a new goal."""
+        opens when it ends closer by more, and for a new goal. (The rule for every pulse,
+        lost or won: ``breakaway_retry_lost`` off; on, its own test below.)"""
         mpc = TrayTiltMpc(make_model("cube", friction=0.2),
-                          config_for_tests(breakaway_max_iter=1, breakaway_updates=3))
+                          config_for_tests(breakaway_max_iter=1, breakaway_updates=3,
+                                           breakaway_retry_lost=False))
         period, N = mpc.config.resolved_period(), mpc.horizon
         context = mpc.CreateDefaultContext()
         X0 = np.array([0.094, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -847,10 +849,12 @@ class TestLeafSystem:
         horizon); the object then moves to 9.8 mm, inside the radius but less than
         ``breakaway_min_progress`` closer: a pulse is tried once more, now judged over the
         longer future, and the record says so; at 9.3 mm (still too little progress) the
-        gate is shut again. With ``breakaway_retry_change`` 0 it stays shut."""
+        gate is shut again. With ``breakaway_retry_change`` 0 it stays shut. (The pulse
+        loses at its iteration limit: ``breakaway_retry_lost`` off, which would retry it.)"""
         model = make_model("cube", friction=0.2)
         mpc = TrayTiltMpc(model, config_for_tests(breakaway_max_iter=1, breakaway_updates=1,
-                                                  breakaway_retry_change=retry_change))
+                                                  breakaway_retry_change=retry_change,
+                                                  breakaway_retry_lost=False))
         period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
         assert mpc.config.breakaway_hold_radius == 0.01
         context = mpc.CreateDefaultContext()

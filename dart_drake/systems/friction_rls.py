@@ -87,7 +87,8 @@ class FrictionRlsConfig:
             motion restores ``caution``. 0: at rest the plan is the estimate (docs/rmpc.md,
             "Caution at rest").
         rest_time: s (> 0).
-        floor_release_time: s (>= 0; 0 = off). When the object has slid this long without
+        floor_release_time: s (>= 0; 0 = off; the default 0.1 s is ``hold_time``'s, chosen
+            before any run). When the object has slid this long without
             a break (a sliding sample in every period) and those samples read a friction
             sum(target) / sum(phi) below the floor, the floor falls to that reading; a
             hold window raises it again. A floor is otherwise permanent, and the simulated
@@ -117,7 +118,7 @@ class FrictionRlsConfig:
     caution: float = 1.0
     rest_caution: float = 0.0
     rest_time: float = 0.5
-    floor_release_time: float = 0.0
+    floor_release_time: float = 0.1
     tray_acceleration: bool = False
 
     def __post_init__(self):

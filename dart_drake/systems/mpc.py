@@ -165,16 +165,17 @@ class TrayTiltMpcConfig:
         breakaway_retry_lost: A pulse that lost was solved, not played: once the object has
             moved (by more than ``breakaway_min_error`` / 2) and the cooldown has passed,
             the next pulse is tried whether or not the object is closer; the
-            ``breakaway_min_progress`` rule then applies only to pulses that won. Off (the
-            default), it applies to both. (Measured: a 1 kg cylinder at mu 0.1 whose pulse
+            ``breakaway_min_progress`` rule then applies only to pulses that won (the
+            default since the development sweeps of docs/mpc.md and docs/rmpc.md); off, it
+            applies to both. (Measured: a 1 kg cylinder at mu 0.1 whose pulse
             lost at a turning point, at 0.9 mm/s, drifted 0.9 mm and stayed 2.37 mm off for
             the rest of 20 s: docs/mpc.md, "A pulse that lost".)
         breakaway_retry_overshoot: A pulse that won and carried the object past the goal
             (seen from where it was tried) opens the gate once more per goal, whether or
-            not the object is closer: the pulse back is not the same pulse. Off (the
-            default), ``breakaway_min_progress`` keeps it shut. (Measured: a pulse from
-            2.0 mm short slid a 2 kg cylinder at mu 0.1 to 4.1 mm past the goal, where it
-            stayed: docs/mpc.md, "A pulse that lost".)
+            not the object is closer: the pulse back is not the same pulse (the default, as
+            ``breakaway_retry_lost``); off, ``breakaway_min_progress`` keeps it shut.
+            (Measured: a pulse from 2.0 mm short slid a 2 kg cylinder at mu 0.1 to 4.1 mm
+            past the goal, where it stayed: docs/mpc.md, "A pulse that lost".)
         breakaway_require_motion: A break-away solve that ends cheaper than the warm plan
             is a pulse only if its plan moves the object (in the model) by more than
             ``breakaway_min_error`` / 2; a cheaper plan that leaves it where it is (outcome
@@ -260,8 +261,8 @@ class TrayTiltMpcConfig:
     breakaway_hold_horizons: float = 2.0
     breakaway_hold_radius: float = 0.01
     breakaway_rest_speed: float = 1e-3
-    breakaway_retry_lost: bool = False
-    breakaway_retry_overshoot: bool = False
+    breakaway_retry_lost: bool = True
+    breakaway_retry_overshoot: bool = True
     breakaway_require_motion: bool = False
     breakaway_size_by_friction: bool = False
     breakaway_friction_margin: float = 0.02
