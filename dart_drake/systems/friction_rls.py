@@ -14,8 +14,10 @@ friction. Two kinds of evidence, both exact consequences of that law:
 * **Holding** (slower than ``hold_speed`` for a window of ``hold_time``): stiction held the
   object against the drive, so mu >= (|sum g_t| - |dv| / T) / (r_s sum n) over the window
   (`hold_bound`; dv the velocity gained in it). The largest such bound (times
-  ``hold_margin``) is a floor under the estimate from then on: an object that a 0.15 rad
-  tilt does not move has mu > 0.15 whatever the sliding samples said.
+  ``hold_margin``) is a floor under the estimate: an object that a 0.15 rad tilt does not
+  move has mu > 0.15 whatever the sliding samples said. Until sliding contradicts it: a
+  sliding stretch of ``floor_release_time`` that reads lower lowers it (the simulated
+  contact can hold an object above mu for a window while the tray swings fast).
 
 Both read the drive of a tray whose origin is fixed (the model's assumption, which the gimbal
 meets). The dual-arm's tray is held by compliant grasps and shakes while the object slides;
@@ -91,7 +93,7 @@ class FrictionRlsConfig:
             before any run). When the object has slid this long without
             a break (a sliding sample in every period) and those samples read a friction
             sum(target) / sum(phi) below the floor, the floor falls to that reading; a
-            hold window raises it again. A floor is otherwise permanent, and the simulated
+            hold window raises it again. Without it a floor is permanent, and the simulated
             contact can hold an object at 1.3 mu for a window while the tray swings at
             1 rad/s (docs/rmpc.md, "A floor the sliding contradicts").
         tray_acceleration: Subtract the tray origin's translational acceleration (the
