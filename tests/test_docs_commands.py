@@ -1,0 +1,112 @@
+"""The `dart-drake run` commands the docs give to reproduce an episode print what the docs say.
+
+Each case: the doc, text that must appear in it verbatim (the command's distinctive part, so
+an edit of the command without this test fails), the command's arguments, and the figures
+the doc states (e_ss in mm to the doc's two decimals, the time into 5 mm in s to its three).
+A committed sweep's scenario file predates the fields added after it, so a command that
+reproduces an old episode pins the settings it ran with; this test is what notices when a
+new default changes such an episode (docs/mpc.md's 3.606 s cylinder went unnoticed that way).
+
+One episode is one trajectory, and numpy's BLAS kernel changes trajectories: the figures were
+measured with OpenBLAS's Haswell kernel (this machine's own), and with Sandybridge every one
+of these episodes ends elsewhere (RMPC's 90.97 mm cylinder at 0.06 mm). So the test runs
+where numpy's OpenBLAS uses the Haswell kernel and is skipped, saying why, where it does not.
+The claims that must hold on any CPU are the closed-loop tests' (replicas) and the sweeps'.
+"""
+
+import ctypes
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dart_drake import cli
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The OpenBLAS kernel the docs' single-episode figures were measured with.
+KERNEL = "Haswell"
+
+
+def openblas_core() -> str | None:
+    """The kernel numpy's bundled OpenBLAS runs (e.g. "Haswell"), or None if unknown."""
+    libs = Path(np.__file__).resolve().parent.parent / "numpy.libs"
+    for lib in sorted(libs.glob("*openblas*")):
+        handle = ctypes.CDLL(str(lib))
+        for name in ("scipy_openblas_get_corename64_", "openblas_get_corename64_",
+                     "openblas_get_corename"):
+            function = getattr(handle, name, None)
+            if function is not None:
+                function.restype = ctypes.c_char_p
+                return function().decode()
+    return None
+
+pytestmark = pytest.mark.slow
+
+_CUBE_025 = ["--method", "pmpc", "--scenario", "docs/lmpc/heldout_1686/base_scenario.yaml",
+             "--station", "dual_arm", "--object", "cube", "--mass", "1", "--friction", "0.25",
+             "--goal", "0.048620271279675394", "0.06818790086901275", "--duration", "10"]
+_GATE_OFF = "{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}}"
+_CYL_G06 = ["--method", "pmpc", "--scenario", "docs/results/table2_rest/base_scenario.yaml",
+            "--station", "dual_arm", "--object", "cylinder", "--mass", "2", "--friction",
+            "0.2", "--goal", "0.07464438692133536", "-0.0829176782442061", "--duration", "6"]
+_LOST_G03 = ["--method", "pmpc", "--scenario", "docs/results/table2_heading/base_scenario.yaml",
+             "--station", "dual_arm", "--object", "cylinder", "--mass", "1", "--friction",
+             "0.1", "--goal", "0.07984627068152382", "-0.08096683602352008", "--duration", "4"]
+_RMPC_G11 = ["--method", "rmpc", "--scenario", "docs/results/table2_heading/base_scenario.yaml",
+             "--protocol", "paper", "--station", "dual_arm", "--object", "cylinder", "--mass",
+             "1", "--friction", "0.2", "--goal", "-0.07837797853736446",
+             "-0.028405854607824372", "--duration", "20", "--seed", "1196138952"]
+_AT_71A7E82 = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}, "
+               "friction_rls: {floor_release_time: 0.0}}")
+_HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_retry_lost: "
+                           "false, breakaway_retry_overshoot: false}, friction_rls: "
+                           "{floor_release_time: 0.0}}")
+
+#: (id, doc, text in the doc, argv, e_ss mm, time into 5 mm s or None for never)
+CASES = [
+    ("cube_mu025_gate_off", "docs/mpc.md", "--scenario-text '" + _GATE_OFF + "'",
+     _CUBE_025 + ["--scenario-text", _GATE_OFF], 6.80, None),
+    ("cube_mu025", "docs/mpc.md", "it ends 0.85 mm off, inside 5 mm at\n2.028 s",
+     _CUBE_025, 0.85, 2.028),
+    ("cylinder_g06_heading_off", "docs/mpc.md",
+     "--goal 0.07464438692133536 -0.0829176782442061 --duration 6 --out results/cyl_g06 \\\n"
+     "    --scenario-text '{model: {cylinder_heading: false}}'",
+     _CYL_G06 + ["--scenario-text", "{model: {cylinder_heading: false}}"], 0.73, 3.606),
+    ("lost_g03", "docs/mpc.md", "# 0.18 mm; with --scenario-text "
+     "'{mpc: {breakaway_retry_lost: false}}': 2.37 mm", _LOST_G03, 0.18, 0.702),
+    ("lost_g03_retry_off", "docs/mpc.md", "'{mpc: {breakaway_retry_lost: false}}': 2.37 mm",
+     _LOST_G03 + ["--scenario-text", "{mpc: {breakaway_retry_lost: false}}"], 2.37, 0.702),
+    ("rmpc_g11_at_71a7e82", "docs/results/README.md", "90.97 mm again", _RMPC_G11
+     + ["--scenario-text", _AT_71A7E82], 90.97, None),
+    ("rmpc_g11_heading_off", "docs/results/README.md",
+     "it settles: 0.20 mm, inside 5 mm at 1.46 s",
+     _RMPC_G11 + ["--scenario-text", _HEADING_OFF_AT_71A7E82], 0.20, 1.458),
+    ("rmpc_g11", "docs/results/README.md", "ends 0.18 mm off (inside 5 mm at 10.47 s)",
+     _RMPC_G11, 0.18, 10.47),
+]
+
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeypatch):
+    _, doc, quoted, argv, e_ss_mm, t5_s = case
+    assert _flat(quoted) in _flat((ROOT / doc).read_text()), (doc, quoted)
+    core = openblas_core()
+    if core != KERNEL:
+        pytest.skip(f"numpy's OpenBLAS runs the {core} kernel; these single-episode figures "
+                    f"are the {KERNEL} kernel's (one trajectory each)")
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["run", *argv, "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["steady_state_error_m"] * 1e3 == pytest.approx(e_ss_mm, abs=0.005)
+    t5 = summary["settling_time_5mm_s"]
+    if t5_s is None:
+        assert t5 is None or math.isinf(t5)
+    else:
+        digits = len(str(t5_s).split(".")[1])
+        assert t5 == pytest.approx(t5_s, abs=0.5 * 10.0 ** -digits)
