@@ -230,6 +230,20 @@ def _flag_overlay(args, station_default: str | None = None) -> dict:
     return overlay
 
 
+def _note_dump_fields(filename) -> None:
+    """One line on stderr when `filename` is a scenario dump written before some of today's
+    fields existed: those take today's defaults (`DumpMissingFields`)."""
+    from dart_drake.scenario import DumpMissingFields
+    if filename is None:
+        return
+    missing = DumpMissingFields(filename)
+    if missing:
+        values = ", ".join(f"{name}={value!r}" for name, value in missing)
+        print(f"note: {filename} is a scenario dump without {len(missing)} field(s) added "
+              f"since it was written; they take today's defaults: {values} "
+              "(give --scenario-text to set them)", file=sys.stderr)
+
+
 def _load(args, *, station_default: str | None = None):
     """The effective scenario: file, then --scenario-text overlays, then the flags."""
     from dart_drake.scenario import LoadScenario, ScenarioOverlay
@@ -237,7 +251,9 @@ def _load(args, *, station_default: str | None = None):
     flags = _flag_overlay(args, station_default)
     if flags:
         texts.append(ScenarioOverlay(flags))
-    return LoadScenario(args.scenario, scenario_text=texts)
+    scenario = LoadScenario(args.scenario, scenario_text=texts)
+    _note_dump_fields(args.scenario)
+    return scenario
 
 
 def _scenario_file_for_workers(args, scenario, folder: Path) -> str:
@@ -514,6 +530,7 @@ def cmd_sweep(args) -> int:
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
     config.validate()
+    _note_dump_fields(args.scenario)
     if args.protocol:
         args.scenario_text = [*(args.scenario_text or []),
                               f"{{model: {{protocol: {args.protocol}}}}}"]

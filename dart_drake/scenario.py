@@ -564,6 +564,38 @@ def LayerSets(text: str, key: str) -> bool:
     return True
 
 
+def DumpMissingFields(filename: str | Path) -> list[tuple[str, object]]:
+    """The fields a complete scenario dump (a file with ``base: ""``, as a sweep's
+    ``base_scenario.yaml``) does not set, as (dotted name, the value it gets): fields added
+    after the dump was written, which take today's defaults, so the file no longer
+    reproduces what it recorded by itself. [] for any other file (a preset or a partial
+    file leaves fields to its base on purpose) or a preset name.
+
+    Raises:
+        ConfigError: the file is not a YAML mapping.
+    """
+    path = Path(filename)
+    if not path.is_file():
+        return []
+    raw = _parse_layer(path.read_text(), str(path))
+    if raw.get("base", None) != "":
+        return []
+    missing = []
+
+    def walk(node: dict, value, prefix: str) -> None:
+        for field in dc.fields(value):
+            name = prefix + field.name
+            if field.name not in node:
+                if getattr(value, field.name) is not None:  # a dump omits None
+                    missing.append((name, getattr(value, field.name)))
+            elif dc.is_dataclass(getattr(value, field.name)) and isinstance(
+                    node[field.name], dict):
+                walk(node[field.name], getattr(value, field.name), name + ".")
+
+    walk(raw, Scenario(), "")
+    return missing
+
+
 def _apply_layer(parent: Scenario, text: str, raw: dict | None, where: str, *,
                  overlay: bool = False, folder: Path | None = None) -> Scenario:
     """`parent` with the YAML layer `text` (parsed: `raw`) laid over it, not validated. A

@@ -30,3 +30,31 @@ def test_base_cycles_and_missing_bases_are_errors(tmp_path):
     (tmp_path / "c.yaml").write_text("base: nowhere.yaml\n")
     with pytest.raises(ConfigError, match="nowhere.yaml"):
         LoadScenario(tmp_path / "c.yaml")
+
+
+def test_a_dump_names_the_fields_added_since_it_was_written(tmp_path, capsys):
+    """A complete dump (``base: ""``) without a field takes today's default for it: the
+    fields are listed with their values; a partial file or a fresh dump lists none, and
+    `dart-drake run` says so in one line on stderr."""
+    from dart_drake import cli
+    from dart_drake.scenario import DumpMissingFields
+    dump = DumpScenario(LoadScenario("default"))
+    fresh = tmp_path / "fresh.yaml"
+    fresh.write_text(dump)
+    assert DumpMissingFields(fresh) == []
+    old = tmp_path / "old.yaml"
+    old.write_text(dump.replace("  floor_release_time: 0.1\n", "")
+                   .replace("  breakaway_retry_lost: true\n", ""))
+    assert old.read_text() != dump
+    assert DumpMissingFields(old) == [("mpc.breakaway_retry_lost", True),
+                                      ("friction_rls.floor_release_time", 0.1)]
+    partial = tmp_path / "partial.yaml"
+    partial.write_text("object: {mass: 2.0}\n")  # starts from the default preset
+    assert DumpMissingFields(partial) == [] and DumpMissingFields("default") == []
+    assert cli.main(["run", "--scenario", str(old), "--duration", "0.01",
+                     "--out", str(tmp_path / "run")]) == 0
+    notes = [line for line in capsys.readouterr().err.splitlines()
+             if line.startswith("note:")]
+    assert notes == [f"note: {old} is a scenario dump without 2 field(s) added since it was "
+                     "written; they take today's defaults: mpc.breakaway_retry_lost=True, "
+                     "friction_rls.floor_release_time=0.1 (give --scenario-text to set them)"]
