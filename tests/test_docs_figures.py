@@ -78,29 +78,16 @@ _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s
                    "settling_time_2pct_s", "control_effort", "steady_command_rate_rms")
 
 
-@pytest.mark.parametrize("sweep", sorted(GATE_SWEEPS))
-def test_the_gate_options_change_only_the_episodes_docs_name(sweep):
+@pytest.mark.parametrize("sweep", sorted(GATE_SWEEPS) + sorted(FLOOR_SWEEPS))
+def test_the_options_change_only_the_episodes_docs_name(sweep):
     """The same goals with and without the options: the summaries are equal, field for
-    field, except in the episodes docs/mpc.md names, which differ."""
-    base, changed = GATE_SWEEPS[sweep]
+    field, except in the episodes docs/mpc.md (the gate) and docs/rmpc.md (the floor's
+    release) name, which differ."""
+    base, changed = {**GATE_SWEEPS, **FLOOR_SWEEPS}[sweep]
     ours = {p.stem: json.loads(p.read_text()) for p in (ROOT / sweep / "episodes").glob("*.json")}
     theirs = {p.stem: json.loads(p.read_text())
               for p in (ROOT / base / "episodes").glob("*.json")}
-    assert ours.keys() == theirs.keys() and len(ours) == 24
-    differ = {k for k in ours
-              if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
-    assert differ == changed
-
-
-@pytest.mark.parametrize("sweep", sorted(FLOOR_SWEEPS))
-def test_the_floor_release_and_the_gate_change_only_the_episodes_docs_name(sweep):
-    """As the gate's test above, for docs/rmpc.md's claims: the same goals with and without
-    the options, summary for summary."""
-    base, changed = FLOOR_SWEEPS[sweep]
-    ours = {p.stem: json.loads(p.read_text()) for p in (ROOT / sweep / "episodes").glob("*.json")}
-    theirs = {p.stem: json.loads(p.read_text())
-              for p in (ROOT / base / "episodes").glob("*.json")}
-    assert ours.keys() == theirs.keys() and len(ours) in (40, 120)
+    assert ours.keys() == theirs.keys() and len(ours) in (24, 40, 120)
     differ = {k for k in ours
               if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
     assert differ == changed
