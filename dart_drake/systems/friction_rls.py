@@ -287,7 +287,7 @@ class FrictionRlsEstimator(LeafSystem):
             Unconnected: the origin is fixed.
 
     State (discrete groups; H = max(1, command_lag)):
-        0 ``estimate`` (13): mu_hat, P, floor, time held in the current window (s),
+        0 ``estimate`` (16): mu_hat, P, floor, time held in the current window (s),
           updates, floors raised, last innovation (m/s^2), the window's sums of the
           drive (x, y) and of the normal force (m/s^2), the velocity at its start (m/s;
           x only for the cylinder), the time at rest since the last motion (s; counted
