@@ -12,6 +12,7 @@ with status 2.
 import argparse
 import functools
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -306,9 +307,14 @@ def cmd_run(args) -> int:
         policy_file(scenario)
     check_writable(args.json, "--json file")
     check_writable(args.record, "--record file")
+    window = args.contact_window
+    if window is not None and not (math.isfinite(window[0]) and math.isfinite(window[1])
+                                   and 0.0 <= window[0] < window[1]):
+        raise ConfigError(f"--contact-window must be T0 T1 with 0 <= T0 < T1 (s), got "
+                          f"{window[0]:g} {window[1]:g}")
     summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
                              meshcat=args.meshcat, record=args.record,
-                             keep_serving=args.keep_serving)
+                             keep_serving=args.keep_serving, contact_window=window)
     _write_json(args.json, summary)
     return 0 if summary["status"] == "ok" else 1
 
@@ -766,6 +772,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--record", metavar="FILE.html",
                    help="write a self-contained Meshcat HTML replay (open it in a browser; "
                         "no server needed; checked before the episode runs)")
+    o.add_argument("--contact-window", nargs=2, type=float, metavar=("T0", "T1"),
+                   help="also measure the simulated contact while the object slides "
+                        "between T0 and T1 s: its tangential force over mu times its "
+                        "normal force (1 = Coulomb's law), in the summary as "
+                        "contact_friction_per_mu")
     run.set_defaults(func=cmd_run)
 
     sc = sub.add_parser("scenario", formatter_class=_Formatter,

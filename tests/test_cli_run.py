@@ -164,3 +164,28 @@ def test_sweep_takes_scenario_text_through_a_file_its_workers_load(tmp_path, cap
     assert LoadScenario(out / "scenario.yaml").monitor.lift_off_height == 0.02
     [episode] = (out / "episodes").glob("*.json")
     assert json.loads(episode.read_text())["status"] == "ok"
+
+
+def test_run_measures_the_contact_in_a_window_and_refuses_a_bad_one(tmp_path, capsys):
+    """--contact-window: the summary and the printed metrics hold the simulated contact's
+    friction while the object slid (the gimbal's contact obeys Coulomb's law: ~1); an
+    empty or reversed window is bad input, said in one line, before anything runs."""
+    out_dir = tmp_path / "out"
+    argv = ["run", "--station", "gimbal", "--object", "cube", "--friction", "0.2", "--goal",
+            "0.1", "0.0", "--duration", "0.6"]
+    assert main(argv + ["--contact-window", "0", "0.6", "--out", str(out_dir)]) == 0
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["contact_window_s"] == [0.0, 0.6]
+    assert summary["contact_sliding_samples"] > 50
+    assert summary["contact_friction_per_mu"] == pytest.approx(1.0, abs=0.05)
+    printed = capsys.readouterr().out
+    assert (f"contact_friction_per_mu: {summary['contact_friction_per_mu']:.3f} (the "
+            f"contact's tangential force over mu times its normal force, "
+            f"{summary['contact_sliding_samples']} sliding samples in 0-0.6 s") in printed
+    for window in (["0.5", "0.5"], ["0.6", "0.1"], ["-1", "1"], ["0", "nan"]):
+        bad = tmp_path / "bad"
+        assert main(argv + ["--contact-window", *window, "--out", str(bad)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"dart-drake: error: --contact-window must be T0 T1 with 0 <= T0 < "
+                       f"T1 (s), got {float(window[0]):g} {float(window[1]):g}"]
+        assert not bad.exists()

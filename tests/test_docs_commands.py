@@ -58,13 +58,23 @@ _RMPC_G11 = ["--method", "rmpc", "--scenario", "docs/results/table2_heading/base
              "--protocol", "paper", "--station", "dual_arm", "--object", "cylinder", "--mass",
              "1", "--friction", "0.2", "--goal", "-0.07837797853736446",
              "-0.028405854607824372", "--duration", "20", "--seed", "1196138952"]
+_CYL_G04 = ["--method", "pmpc", "--scenario", "docs/results/table2_heading/base_scenario.yaml",
+            "--protocol", "paper", "--station", "dual_arm", "--object", "cylinder", "--mass",
+            "1", "--friction", "0.2", "--goal", "-0.015221412595165818",
+            "-0.10324336559927037", "--duration", "4", "--seed", "777547899"]
+_CYL_M2_G09 = _CYL_G04[:11] + ["2", "--friction", "0.2", "--goal", "-0.032842359349295795",
+                               "-0.10342207153340159", "--duration", "4", "--seed",
+                               "1902987227"]
+_CYL_G00 = _CYL_G04[:15] + ["0.08845655188164207", "0.041557579324487184", "--duration", "4",
+                            "--seed", "1890328632"]
 _AT_71A7E82 = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}, "
                "friction_rls: {floor_release_time: 0.0}}")
 _HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_retry_lost: "
                            "false, breakaway_retry_overshoot: false}, friction_rls: "
                            "{floor_release_time: 0.0}}")
 
-#: (id, doc, text in the doc, argv, e_ss mm, time into 5 mm s or None for never)
+#: (id, doc, text in the doc, argv, e_ss mm, time into 5 mm s or None for never[,
+#: contact_friction_per_mu to the doc's three decimals, for a --contact-window command])
 CASES = [
     ("cube_mu025_gate_off", "docs/mpc.md", "--scenario-text '" + _GATE_OFF + "'",
      _CUBE_025 + ["--scenario-text", _GATE_OFF], 6.80, None),
@@ -85,6 +95,19 @@ CASES = [
      _RMPC_G11 + ["--scenario-text", _HEADING_OFF_AT_71A7E82], 0.20, 1.458),
     ("rmpc_g11", "docs/results/README.md", "ends 0.18 mm off (inside 5 mm at 10.47 s)",
      _RMPC_G11, 0.18, 10.47),
+    ("cylinder_g04_slide", "docs/mpc.md", "--contact-window 1.55 1.8 --out results/cyl_g04\n"
+     "# 0.84 mm, inside 5 mm at 2.356 s; contact_friction_per_mu 0.588",
+     _CYL_G04 + ["--contact-window", "1.55", "1.8"], 0.84, 2.356, 0.588),
+    ("cylinder_g04_transit", "docs/mpc.md", "--contact-window 0 1.2 (the transit): "
+     "contact_friction_per_mu 1.088", _CYL_G04 + ["--contact-window", "0", "1.2"], 0.84,
+     2.356, 1.088),
+    ("cylinder_m2_g09_slide", "docs/mpc.md", "0.745 over its slides after 1 s (`--mass 2 "
+     "--goal -0.032842359349295795 -0.10342207153340159 --seed 1902987227 --contact-window 1 "
+     "4`; 0.69 mm, inside 5 mm at 2.122 s)",
+     _CYL_M2_G09 + ["--contact-window", "1", "4"], 0.69, 2.122, 0.745),
+    ("cylinder_g00", "docs/mpc.md", "`--goal 0.08845655188164207 0.041557579324487184 --seed "
+     "1890328632 --contact-window 0 4`)\nreads 1.022",
+     _CYL_G00 + ["--contact-window", "0", "4"], 0.79, 0.784, 1.022),
 ]
 
 
@@ -94,7 +117,7 @@ def _flat(text: str) -> str:
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeypatch):
-    _, doc, quoted, argv, e_ss_mm, t5_s = case
+    _, doc, quoted, argv, e_ss_mm, t5_s, *contact = case
     assert _flat(quoted) in _flat((ROOT / doc).read_text()), (doc, quoted)
     core = openblas_core()
     if core != KERNEL:
@@ -110,3 +133,5 @@ def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeyp
     else:
         digits = len(str(t5_s).split(".")[1])
         assert t5 == pytest.approx(t5_s, abs=0.5 * 10.0 ** -digits)
+    if contact:
+        assert summary["contact_friction_per_mu"] == pytest.approx(contact[0], abs=5e-4)

@@ -48,3 +48,22 @@ def test_the_contact_observer_counts_only_sliding_steps():
     never = SlidingContactFriction(loop, min_speed=10.0)  # nothing slides at 10 m/s
     run_episode(scenario, "pmpc", loop=loop, observer=never)
     assert never.samples == 0 and np.isnan(never.per_mu(0.2))
+
+
+def test_the_contact_observer_counts_only_the_steps_in_its_window():
+    """A window over the whole episode sums what no window sums; one after it sums
+    nothing; one over part of it sums part of the sliding steps."""
+    scenario = _gimbal(duration=0.6, goal="[0.1, 0.0]", object="{shape: cube, friction: 0.2}")
+    loop = MakeClosedLoop(scenario, "pmpc")
+    observers = {"all": SlidingContactFriction(loop),
+                 "whole": SlidingContactFriction(loop, window=(0.0, 0.6)),
+                 "after": SlidingContactFriction(loop, window=(1.0, 2.0)),
+                 "part": SlidingContactFriction(loop, window=(0.3, 0.6))}
+    run_episode(scenario, "pmpc", loop=loop,
+                observer=lambda context: [o(context) for o in observers.values()])
+    every, whole = observers["all"], observers["whole"]
+    assert every.samples > 0
+    assert (whole.samples, whole.normal, whole.tangential) == (
+        every.samples, every.normal, every.tangential)
+    assert observers["after"].samples == 0
+    assert 0 < observers["part"].samples < every.samples

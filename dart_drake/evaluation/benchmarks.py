@@ -189,9 +189,10 @@ class SlidingContactFriction:
     since rolling across does not slip), the sums of the contact's normal force and of the
     magnitude of its tangential force, both in T from the plant's contact results (N).
     ``per_mu(mu)`` is their ratio over mu: 1 when the simulated contact obeys Coulomb's
-    law with the configured mu."""
+    law with the configured mu. ``window`` (t0, t1) in s: only the steps in it count."""
 
-    def __init__(self, loop, min_speed: float = 0.03):
+    def __init__(self, loop, min_speed: float = 0.03,
+                 window: tuple[float, float] | None = None):
         from dart_drake.systems.object_state import object_state_in_tray
         self._state = object_state_in_tray
         self._station = loop.station
@@ -201,10 +202,14 @@ class SlidingContactFriction:
         self._object = loop.station_info.object_body.index()
         self._cylinder = loop.scenario.object.shape == "cylinder"
         self._min_speed = min_speed
+        self._window = window
         self.normal = self.tangential = 0.0
         self.samples = 0
 
     def __call__(self, root_context) -> None:
+        if self._window is not None and not (
+                self._window[0] <= root_context.get_time() <= self._window[1]):
+            return
         context = self._station.GetMyContextFromRoot(root_context)
         X_WT, *others = (port.Eval(context) for port in self._ports)
         X = self._state(X_WT, *others)

@@ -95,6 +95,7 @@ SUMMARY_LINES = (
     ("mpc_solve_ms_p99", "ms", "no solves"),
     ("realtime_factor", "x real time", ""),
     ("object_heading_deg", "deg", ""),
+    ("contact_friction_per_mu", "", "the object did not slide in --contact-window"),
 )
 
 
@@ -114,6 +115,11 @@ def summary_lines(summary: dict) -> list[str]:
         elif key == "control_effort":
             text = (f"{value:.4g} (w_E sum |tau|^2 dt + w_R sum |dtau/dt|^2 over both arms, "
                     f"weights in dart_drake/metrics.py)")
+        elif key == "contact_friction_per_mu":
+            t0, t1 = summary["contact_window_s"]
+            text = (f"{value:.3f} (the contact's tangential force over mu times its normal "
+                    f"force, {summary['contact_sliding_samples']} sliding samples in "
+                    f"{t0:g}-{t1:g} s; 1 = Coulomb's law)")
         elif key == "object_heading_deg":
             text = f"{value:.1f} deg (the cylinder's axis from the tray's x, as the model has it)"
         else:

@@ -17,7 +17,8 @@ from dart_drake.systems.sim_progress import SimulationProgress
 
 def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool = False,
                    record: str | None = None, *, keep_serving: bool = False,
-                   progress: bool = True, out=print) -> dict:
+                   progress: bool = True, contact_window: tuple[float, float] | None = None,
+                   out=print) -> dict:
     """`dart-drake run`: one episode, told as it goes, and everything it produced on disk.
 
     Prints (through `out`) a start line (method, station, object, goal, duration) and the
@@ -29,6 +30,10 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
     camera on the station and a goal marker on the tray; `keep_serving` (implies
     `meshcat`) keeps the server, and the episode's replay, up after it until Ctrl-C.
     The controller sees none of this: the log is the same as `run_episode`'s.
+    `contact_window` (t0, t1), s: the summary adds what the simulated contact did while the
+    object slid in that window (`SlidingContactFriction`): ``contact_sliding_samples`` and
+    ``contact_friction_per_mu``, its tangential force over the object's mu times its normal
+    force (1 = Coulomb's law; the model's friction law assumes it).
 
     Raises:
         ConfigError: `out_dir` or `record` is not writable (checked first), or the
@@ -73,14 +78,23 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
     builder.AddNamedSystem("progress", SimulationProgress(period, on_progress))
     outer = builder.Build()
     outer.set_name(f"{loop.diagram.get_name()}_with_progress")
+    contact = None
+    if contact_window is not None:
+        from dart_drake.evaluation.benchmarks import SlidingContactFriction
+        contact = SlidingContactFriction(loop, window=tuple(contact_window))
     log = run_episode(scenario, method, loop=dc.replace(loop, diagram=outer),
-                      realtime=bool(meshcat))
+                      realtime=bool(meshcat), observer=contact)
     if bar is not None:
         bar.close(log.sim_time_s)
     summary = episode_summary(log)
     summary.update(object=scenario.object.shape, mass=scenario.object.mass,
                    friction=scenario.object.friction, seed=scenario.seed,
                    duration=scenario.duration)
+    if contact is not None:
+        per_mu = contact.per_mu(scenario.object.friction)
+        summary.update(contact_window_s=[float(t) for t in contact_window],
+                       contact_sliding_samples=contact.samples,
+                       contact_friction_per_mu=per_mu if per_mu == per_mu else None)
     log.save(out_dir / "episode.npz")
     plots = plot_episode(log, out_dir)
     summary["plots"] = [str(p) for p in plots]
