@@ -70,7 +70,7 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/tray_fixed_9411", "docs/rmpc/tray_accel_9411",
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             "docs/results/table2_rest", "docs/results/table2_heading",
-            "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
+            "docs/results/table2_7465", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
             *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS} <= names
 
 
@@ -156,18 +156,18 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
                      "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS
      + HEADING_SWEEPS + sorted(GATE_SWEEPS), 8),
-    ("README.md", ["docs/results/table2_heading", "docs/lmpc/heldout_1686",
+    ("README.md", ["docs/results/table2_7465", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
                                 "docs/results/table2_lagged", "docs/results/table2_rest",
-                                "docs/results/table2_heading"], 4),
+                                "docs/results/table2_heading", "docs/results/table2_7465"], 4),
     ("docs/lmpc.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo", "docs/lmpc/heldout_7331",
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
                       "docs/results/table2", "docs/results/table2_lagged",
                       "docs/results/table2_rest", "docs/lmpc/heldout_1686",
-                      "docs/results/table2_heading"], 3),
+                      "docs/results/table2_heading", "docs/results/table2_7465"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
-    ("assets/policies/MODEL_CARD.md", ["docs/results/table2_heading"], 0),
+    ("assets/policies/MODEL_CARD.md", ["docs/results/table2_7465"], 0),
     ("docs/simulation.md", [], 20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",
@@ -204,7 +204,8 @@ def _friction_rows(table_md: Path) -> list[str]:
 
 @pytest.mark.parametrize(("doc", "sweeps"), [
     ("docs/rmpc.md", ["docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411"]),
-    ("docs/results/README.md", ["docs/results/table2_rest", "docs/results/table2_heading"]),
+    ("docs/results/README.md", ["docs/results/table2_rest", "docs/results/table2_heading",
+                                "docs/results/table2_7465"]),
     ("docs/lmpc.md", ["docs/lmpc/heldout_1686"]),
 ])
 def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
@@ -223,7 +224,7 @@ def _section_rows(table_md: Path, heading: str) -> list[str]:
             and not line.startswith("| Method |")]
 
 
-@pytest.mark.parametrize("sweep", ["table2_rest", "table2_heading"])
+@pytest.mark.parametrize("sweep", ["table2_rest", "table2_heading", "table2_7465"])
 @pytest.mark.parametrize("heading", ["Ranking beside the paper's", "Time"])
 def test_the_results_page_quotes_table_ii_ranking_and_time_as_the_report_prints_them(
         heading, sweep):
@@ -249,6 +250,7 @@ def _misses_rows(table_md: Path) -> list[str]:
 @pytest.mark.parametrize(("doc", "sweep"), [
     ("docs/results/README.md", "docs/results/table2_rest"),
     ("docs/results/README.md", "docs/results/table2_heading"),
+    ("docs/results/README.md", "docs/results/table2_7465"),
     ("docs/lmpc.md", "docs/lmpc/heldout_1686"),
     ("docs/mpc.md", "docs/mpc/heading_cylinders_base"),
     ("docs/mpc.md", "docs/mpc/heading_cylinders_on"),
