@@ -67,6 +67,10 @@ _CYL_M2_G09 = _CYL_G04[:11] + ["2", "--friction", "0.2", "--goal", "-0.032842359
                                "1902987227"]
 _CYL_G00 = _CYL_G04[:15] + ["0.08845655188164207", "0.041557579324487184", "--duration", "4",
                             "--seed", "1890328632"]
+_CUBE_G15 = ["--method", "pmpc", "--scenario", "docs/results/table2_7465/base_scenario.yaml",
+             "--protocol", "paper", "--station", "dual_arm", "--object", "cube", "--mass", "1",
+             "--friction", "0.2", "--goal", "-0.004704564681799119", "-0.08241972545104158",
+             "--duration", "20", "--seed", "549092995", "--contact-window", "1.0", "1.4"]
 _AT_71A7E82 = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}, "
                "friction_rls: {floor_release_time: 0.0}}")
 _HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_retry_lost: "
@@ -108,6 +112,9 @@ CASES = [
     ("cylinder_g00", "docs/mpc.md", "`--goal 0.08845655188164207 0.041557579324487184 --seed "
      "1890328632 --contact-window 0 4`)\nreads 1.022",
      _CYL_G00 + ["--contact-window", "0", "4"], 0.79, 0.784, 1.022),
+    ("cube_g15_7465", "docs/mpc.md", "--contact-window 1.0 1.4 --out results/cube_g15\n"
+     "# 6.64 mm, never inside 5 mm; contact_friction_per_mu 0.794", _CUBE_G15, 6.64, None,
+     0.794),
 ]
 
 
