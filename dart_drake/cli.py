@@ -312,6 +312,10 @@ def cmd_run(args) -> int:
                                    and 0.0 <= window[0] < window[1]):
         raise ConfigError(f"--contact-window must be T0 T1 with 0 <= T0 < T1 (s), got "
                           f"{window[0]:g} {window[1]:g}")
+    if window is not None and scenario.object.shape == "sphere":
+        raise ConfigError("--contact-window measures a sliding contact, and a sphere "
+                          "(object.shape: sphere) rolls without slipping: use a cube or a "
+                          "cylinder")
     summary = run_and_report(scenario, method=args.method, out_dir=Path(args.out),
                              meshcat=args.meshcat, record=args.record,
                              keep_serving=args.keep_serving, contact_window=window)

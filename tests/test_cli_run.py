@@ -189,3 +189,9 @@ def test_run_measures_the_contact_in_a_window_and_refuses_a_bad_one(tmp_path, ca
         assert err == [f"dart-drake: error: --contact-window must be T0 T1 with 0 <= T0 < "
                        f"T1 (s), got {float(window[0]):g} {float(window[1]):g}"]
         assert not bad.exists()
+    sphere = ["run", "--station", "gimbal", "--object", "sphere", "--contact-window", "0", "1",
+              "--out", str(tmp_path / "sphere")]
+    assert main(sphere) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "dart-drake: error: --contact-window measures a sliding contact, and a sphere "
+        "(object.shape: sphere) rolls without slipping: use a cube or a cylinder"]

@@ -1,6 +1,7 @@
 """`dart-drake run`: one episode, told as it goes, and everything it produced on disk."""
 
 import dataclasses as dc
+import math
 from pathlib import Path
 
 from pydrake.systems.framework import DiagramBuilder
@@ -94,7 +95,7 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
         per_mu = contact.per_mu(scenario.object.friction)
         summary.update(contact_window_s=[float(t) for t in contact_window],
                        contact_sliding_samples=contact.samples,
-                       contact_friction_per_mu=per_mu if per_mu == per_mu else None)
+                       contact_friction_per_mu=per_mu if math.isfinite(per_mu) else None)
     log.save(out_dir / "episode.npz")
     plots = plot_episode(log, out_dir)
     summary["plots"] = [str(p) for p in plots]
