@@ -842,6 +842,61 @@ class TestLeafSystem:
         simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
         assert not any(calls[n:])  # tried at rest: shut again
 
+    @pytest.mark.parametrize("first_try", [True, False])
+    def test_a_continued_pulse_keeps_the_record_of_its_first_try(self, first_try):
+        """The mu 0.2 cube 6 mm short at 3 mm/s: the pulse loses at its iteration limit
+        and is continued (``breakaway_updates`` 3) while the object slows to 0.5 mm/s in
+        place. With ``breakaway_record_first_try`` the record keeps 3 mm/s, and once the
+        cooldown has passed a new pulse is tried (and continued) at rest, then the gate
+        shuts; off, the continued updates overwrite the record with 0.5 mm/s and the gate
+        stays shut."""
+        mpc = TrayTiltMpc(make_model("cube", friction=0.2),
+                          config_for_tests(breakaway_max_iter=1, breakaway_updates=3,
+                                           breakaway_rest_speed=1e-3,
+                                           breakaway_record_first_try=first_try))
+        period, cooldown = mpc.config.resolved_period(), mpc.config.breakaway_cooldown
+        context = mpc.CreateDefaultContext()
+        moving = np.array([0.094, 0.0, 0.003, 0.0, 0.0, 0.0, 0.0, 0.0])
+        resting = moving * [1, 1, 0.5 / 3, 1, 1, 1, 1, 1]
+        mpc.GetInputPort("object_state").FixValue(context, moving)
+        mpc.GetInputPort("goal").FixValue(context, GOAL)
+        groups = context.num_discrete_state_groups()
+        tried_at_speed = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 2).get_value()[-1]
+        record = lambda: context.get_discrete_state(  # noqa: E731
+            groups - 1).get_value()
+        calls, starts, outcomes = [], [], []
+        solve = mpc.solve
+
+        def spy(*a, breakaway=False, breakaway_start=None, **k):
+            calls.append(breakaway)
+            starts.append(breakaway_start is not None)
+            solution = solve(*a, breakaway=breakaway, breakaway_start=breakaway_start, **k)
+            outcomes.append(solution.breakaway)
+            return solution
+
+        mpc.solve = spy
+        simulator = Simulator(mpc, context)
+        simulator.AdvanceTo(1.5 * period)  # cold, then the first warm update's pulse
+        assert len(calls) == 2 and outcomes == ["", "lost"] and record()[6] == 1
+        assert tried_at_speed() == pytest.approx(0.003)
+        mpc.GetInputPort("object_state").FixValue(context, resting)
+        simulator.AdvanceTo(3.5 * period)  # continued twice, the object at rest in place
+        assert calls[2:] == [True, True] and starts[2:] == [True, True]
+        assert outcomes[2:] == ["lost", "lost"] and record()[6] == 0  # the sequence ended
+        assert tried_at_speed() == pytest.approx(0.003 if first_try else 5e-4)
+        n = len(calls)
+        simulator.AdvanceTo(period + cooldown + 2.5 * period)
+        if not first_try:
+            assert not any(calls[n:])  # at rest, as recorded: shut
+            return
+        i = n + calls[n:].index(True)  # tried again, at rest: a new pulse, then continued
+        assert calls[i:] == [True] * 3 and starts[i:] == [False, True, True]
+        assert tried_at_speed() == pytest.approx(5e-4)
+        n = len(calls)
+        simulator.AdvanceTo(context.get_time() + cooldown + 2 * period)
+        assert not any(calls[n:])  # tried at rest: shut again
+
     @pytest.mark.parametrize("retry_change", [0.05, 0.0])
     def test_a_pulse_is_tried_again_once_it_would_be_judged_as_an_end_game(self,
                                                                            retry_change):

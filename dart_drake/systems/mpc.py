@@ -176,6 +176,14 @@ class TrayTiltMpcConfig:
             ``breakaway_retry_lost``); off, ``breakaway_min_progress`` keeps it shut.
             (Measured: a pulse from 2.0 mm short slid a 2 kg cylinder at mu 0.1 to 4.1 mm
             past the goal, where it stayed: docs/mpc.md, "A pulse that lost".)
+        breakaway_record_first_try: A break-away solve continued over several updates
+            (``breakaway_updates``) is one pulse: the gate's record of it (how fast the
+            object moved, the parameters, whether it was an end game) stays that of its
+            first update, so a pulse that lost while the object moved is tried again once
+            it rests (``breakaway_rest_speed``; the default). Off, each continued update
+            overwrites the record, and an object that came to rest during the
+            continuation is not retried. (Measured: a 1 kg cube at mu 0.2 whose pulse lost
+            at 4.8 mm/s, continued to rest, was held 6.64 mm off for 20 s: docs/mpc.md.)
         breakaway_require_motion: A break-away solve that ends cheaper than the warm plan
             is a pulse only if its plan moves the object (in the model) by more than
             ``breakaway_min_error`` / 2; a cheaper plan that leaves it where it is (outcome
@@ -263,6 +271,7 @@ class TrayTiltMpcConfig:
     breakaway_rest_speed: float = 1e-3
     breakaway_retry_lost: bool = True
     breakaway_retry_overshoot: bool = True
+    breakaway_record_first_try: bool = True
     breakaway_require_motion: bool = False
     breakaway_size_by_friction: bool = False
     breakaway_friction_margin: float = 0.02
@@ -1064,8 +1073,12 @@ class TrayTiltMpc(LeafSystem):
                        else lost[7] if same_goal else -1.0)
                 discrete_state.set_value(self._breakaway_index,
                                          np.r_[1.0, origin, goal, updates, won, iterate])
-                discrete_state.set_value(self._breakaway_parameters_index,
-                                         np.r_[float(near), params, speed])
+                # A continued solve is the same pulse: its record stays the first try's
+                # (where, how fast, with which parameters), so a pulse that lost while
+                # the object moved is still tried again once it rests (``settled``).
+                if not (continuing and c.breakaway_record_first_try):
+                    discrete_state.set_value(self._breakaway_parameters_index,
+                                             np.r_[float(near), params, speed])
                 discrete_state.set_value(self._breakaway_outcome_index, [
                     float(solution.breakaway == "won"), retries + float(overshot)])
             solve_time_ms, evaluations = solution.solve_time_ms, solution.evaluations
