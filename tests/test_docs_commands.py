@@ -47,7 +47,8 @@ pytestmark = pytest.mark.slow
 _CUBE_025 = ["--method", "pmpc", "--scenario", "docs/lmpc/heldout_1686/base_scenario.yaml",
              "--station", "dual_arm", "--object", "cube", "--mass", "1", "--friction", "0.25",
              "--goal", "0.048620271279675394", "0.06818790086901275", "--duration", "10"]
-_GATE_OFF = "{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}}"
+_GATE_OFF = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false,\n    "
+             "breakaway_record_first_try: false}}")
 _CYL_G06 = ["--method", "pmpc", "--scenario", "docs/results/table2_rest/base_scenario.yaml",
             "--station", "dual_arm", "--object", "cylinder", "--mass", "2", "--friction",
             "0.2", "--goal", "0.07464438692133536", "-0.0829176782442061", "--duration", "6"]
@@ -70,7 +71,11 @@ _CYL_G00 = _CYL_G04[:15] + ["0.08845655188164207", "0.041557579324487184", "--du
 _CUBE_G15 = ["--method", "pmpc", "--scenario", "docs/results/table2_7465/base_scenario.yaml",
              "--protocol", "paper", "--station", "dual_arm", "--object", "cube", "--mass", "1",
              "--friction", "0.2", "--goal", "-0.004704564681799119", "-0.08241972545104158",
-             "--duration", "20", "--seed", "549092995", "--contact-window", "1.0", "1.4"]
+             "--duration", "20", "--seed", "549092995"]
+_CUBE_G12 = _CUBE_G15[:13] + ["0.1", "--goal", "-0.06290560528288174", "-0.09586206148168404",
+                              "--duration", "20", "--seed", "162270751"]
+_RECORD_OFF = "{mpc: {breakaway_record_first_try: false}}"
+_UPDATES_8 = "{mpc: {breakaway_updates: 8}}"
 _AT_71A7E82 = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}, "
                "friction_rls: {floor_release_time: 0.0}}")
 _HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_retry_lost: "
@@ -112,9 +117,15 @@ CASES = [
     ("cylinder_g00", "docs/mpc.md", "`--goal 0.08845655188164207 0.041557579324487184 --seed "
      "1890328632 --contact-window 0 4`)\nreads 1.022",
      _CYL_G00 + ["--contact-window", "0", "4"], 0.79, 0.784, 1.022),
-    ("cube_g15_7465", "docs/mpc.md", "--contact-window 1.0 1.4 --out results/cube_g15\n"
-     "# 6.64 mm, never inside 5 mm; contact_friction_per_mu 0.794", _CUBE_G15, 6.64, None,
-     0.794),
+    ("cube_g15_7465", "docs/mpc.md", "--out results/cube_g15\n  # 0.38 mm, inside 5 mm at "
+     "1.914 s", _CUBE_G15, 0.38, 1.914),
+    ("cube_g15_7465_record_off", "docs/mpc.md", "with --scenario-text '" + _RECORD_OFF
+     + "': 6.64 mm, never", _CUBE_G15 + ["--scenario-text", _RECORD_OFF], 6.64, None),
+    ("cube_g12_7465_updates_8", "docs/mpc.md", "--scenario-text '" + _UPDATES_8
+     + "' --out results/cube_g12\n  # 0.20 mm", _CUBE_G12 + ["--scenario-text", _UPDATES_8],
+     0.20, 0.932),
+    ("cube_g12_7465", "docs/mpc.md", "without the --scenario-text (the sweep's file says 4): "
+     "2.67 mm", _CUBE_G12, 2.67, 0.932),
 ]
 
 

@@ -54,6 +54,21 @@ FLOOR_SWEEPS = {
                                       {"lmpc-cylinder-m1-mu0.2-g08"}),
 }
 
+#: A continued pulse's record and length (docs/mpc.md, "A continued pulse"): each against the
+#: sweep of the same goals before the change, and the episodes that differ.
+CONTINUED_SWEEPS = {
+    "docs/mpc/continued_on_4560": ("docs/mpc/continued_off_4560", {
+        "lmpc-cube-m1-mu0.25-g02", "lmpc-cube-m2-mu0.2-g02", "pmpc-cylinder-m1-mu0.2-g00",
+        "pmpc-cylinder-m1-mu0.25-g00", "rmpc-cylinder-m1-mu0.25-g00",
+        "rmpc-cylinder-m2-mu0.1-g00"}),
+    "docs/mpc/continued_u8_4560": ("docs/mpc/continued_on_4560", {
+        "lmpc-cube-m1-mu0.25-g00", "lmpc-cube-m1-mu0.25-g02", "lmpc-cylinder-m1-mu0.2-g00",
+        "pmpc-cylinder-m1-mu0.2-g00", "rmpc-cube-m1-mu0.25-g01"}),
+    "docs/mpc/continued_u8_1241": ("docs/mpc/continued_u4_1241", {
+        "lmpc-cube-m1-mu0.25-g01", "lmpc-cylinder-m1-mu0.2-g02", "rmpc-cube-m1-mu0.1-g02",
+        "rmpc-cube-m1-mu0.25-g01"}),
+}
+
 
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
@@ -71,23 +86,26 @@ def test_docs_hold_the_committed_sweeps():
             "docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411",
             "docs/results/table2_rest", "docs/results/table2_heading",
             "docs/results/table2_7465", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
-            *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS} <= names
+            *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS,
+            *CONTINUED_SWEEPS, "docs/mpc/continued_off_4560",
+            "docs/mpc/continued_u4_1241"} <= names
 
 
 _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
                    "settling_time_2pct_s", "control_effort", "steady_command_rate_rms")
 
 
-@pytest.mark.parametrize("sweep", sorted(GATE_SWEEPS) + sorted(FLOOR_SWEEPS))
+@pytest.mark.parametrize("sweep", sorted(GATE_SWEEPS) + sorted(FLOOR_SWEEPS)
+                         + sorted(CONTINUED_SWEEPS))
 def test_the_options_change_only_the_episodes_docs_name(sweep):
     """The same goals with and without the options: the summaries are equal, field for
-    field, except in the episodes docs/mpc.md (the gate) and docs/rmpc.md (the floor's
-    release) name, which differ."""
-    base, changed = {**GATE_SWEEPS, **FLOOR_SWEEPS}[sweep]
+    field, except in the episodes docs/mpc.md (the gate, a continued pulse) and docs/rmpc.md
+    (the floor's release) name, which differ."""
+    base, changed = {**GATE_SWEEPS, **FLOOR_SWEEPS, **CONTINUED_SWEEPS}[sweep]
     ours = {p.stem: json.loads(p.read_text()) for p in (ROOT / sweep / "episodes").glob("*.json")}
     theirs = {p.stem: json.loads(p.read_text())
               for p in (ROOT / base / "episodes").glob("*.json")}
-    assert ours.keys() == theirs.keys() and len(ours) in (24, 40, 120)
+    assert ours.keys() == theirs.keys() and len(ours) in (24, 40, 108, 120)
     differ = {k for k in ours
               if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
     assert differ == changed
@@ -155,7 +173,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/adaptive_numba", "docs/mpc/precision_lagged",
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
                      "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS
-     + HEADING_SWEEPS + sorted(GATE_SWEEPS), 8),
+     + HEADING_SWEEPS + sorted(GATE_SWEEPS) + sorted(CONTINUED_SWEEPS)
+     + ["docs/mpc/continued_off_4560", "docs/mpc/continued_u4_1241"], 8),
     ("README.md", ["docs/results/table2_7465", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
@@ -258,6 +277,8 @@ def _misses_rows(table_md: Path) -> list[str]:
     ("docs/mpc.md", "docs/mpc/gate_lost_cylinders"),
     ("docs/mpc.md", "docs/mpc/gate_lost_precision"),
     ("docs/mpc.md", "docs/mpc/gate_both_precision"),
+    ("docs/mpc.md", "docs/mpc/continued_u8_4560"),
+    ("docs/mpc.md", "docs/mpc/continued_u8_1241"),
 ])
 def test_docs_quote_where_the_misses_are_as_the_report_prints_them(doc, sweep):
     """The "Episodes outside the marks" rows of PMPC, RMPC and LMPC a doc quotes are the

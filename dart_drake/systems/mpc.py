@@ -133,7 +133,8 @@ class TrayTiltMpcConfig:
             at ``breakaway_max_iter`` without beating the warm plan continues from its
             iterate at the next update while the object stays held, up to this many
             updates (the object does not move while the MPC thinks; the iteration budget
-            of each update stays small).
+            of each update stays small). 8 since a 1 kg cube at mu 0.1 held 2.7 mm off
+            needed a fifth update for its pulse to win (4 left it there: docs/mpc.md).
         breakaway_cooldown: s.
         breakaway_min_progress: A pulse sequence towards one goal goes on while each pulse
             ends this fraction of the distance closer (0..1): pulses that stop gaining end
@@ -262,7 +263,7 @@ class TrayTiltMpcConfig:
     breakaway_max_speed: float = 5e-3
     breakaway_max_iter: int = 6
     breakaway_rounds: int = 1
-    breakaway_updates: int = 4
+    breakaway_updates: int = 8
     breakaway_cooldown: float = 0.25
     breakaway_min_progress: float = 0.1
     breakaway_retry_change: float = 0.05
