@@ -780,7 +780,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also measure the simulated contact while the object slides "
                         "between T0 and T1 s: its tangential force over mu times its "
                         "normal force (1 = Coulomb's law), in the summary as "
-                        "contact_friction_per_mu")
+                        "contact_friction_per_mu, and the same over the slides from rest "
+                        "(their first 0.1 s) as contact_friction_per_mu_breakaway")
     run.set_defaults(func=cmd_run)
 
     sc = sub.add_parser("scenario", formatter_class=_Formatter,

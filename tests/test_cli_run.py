@@ -182,6 +182,13 @@ def test_run_measures_the_contact_in_a_window_and_refuses_a_bad_one(tmp_path, ca
     assert (f"contact_friction_per_mu: {summary['contact_friction_per_mu']:.3f} (the "
             f"contact's tangential force over mu times its normal force, "
             f"{summary['contact_sliding_samples']} sliding samples in 0-0.6 s") in printed
+    # The cube starts at rest: its first slide is one from stiction, and part of all.
+    assert 0 < summary["contact_breakaway_samples"] < summary["contact_sliding_samples"]
+    assert summary["contact_friction_per_mu_breakaway"] == pytest.approx(1.0, abs=0.05)
+    assert (f"contact_friction_per_mu_breakaway: "
+            f"{summary['contact_friction_per_mu_breakaway']:.3f} (the same over the "
+            f"{summary['contact_breakaway_samples']} of them within 0.1 s of the object's "
+            f"last rest") in printed
     for window in (["0.5", "0.5"], ["0.6", "0.1"], ["-1", "1"], ["0", "nan"]):
         bad = tmp_path / "bad"
         assert main(argv + ["--contact-window", *window, "--out", str(bad)]) == 2

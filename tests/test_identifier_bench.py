@@ -33,9 +33,11 @@ def test_on_the_gimbal_the_contact_is_coulombs_and_the_setting_changes_nothing()
     result = bench_identifier(_gimbal(), goals=1, seconds=1.5, cases=(("cube", 1.0, 0.2),))
     assert result["on_kept"] == result["off_kept"] == result["episodes_per_setting"] == 1
     for name in ("estimate_mean_relative_error", "contact_friction_per_mu",
+                 "contact_friction_per_mu_breakaway",
                  "estimate_per_contact_mean_relative_error"):
         assert result[f"on_{name}"] == result[f"off_{name}"]
     assert result["on_contact_friction_per_mu"] == pytest.approx(1.0, abs=0.02)
+    assert result["on_contact_friction_per_mu_breakaway"] == pytest.approx(1.0, abs=0.05)
     assert abs(result["on_estimate_mean_relative_error"]) <= 0.1
     assert result["on_estimate_max_abs_relative_error"] == pytest.approx(
         abs(result["on_estimate_mean_relative_error"]))
@@ -67,3 +69,26 @@ def test_the_contact_observer_counts_only_the_steps_in_its_window():
         every.samples, every.normal, every.tangential)
     assert observers["after"].samples == 0
     assert 0 < observers["part"].samples < every.samples
+
+
+def test_the_contact_observer_splits_off_the_slides_from_rest():
+    """The slides within `breakaway_age` of the object's last rest are a part of all
+    slides: with an age longer than the episode they are all of them, sum for sum; with
+    age 0 none (a slipping step is not at rest); in between, part, with a per-mu figure
+    that is a ratio of those sums."""
+    scenario = _gimbal(duration=0.6, goal="[0.1, 0.0]", object="{shape: cube, friction: 0.2}")
+    loop = MakeClosedLoop(scenario, "pmpc")
+    observers = {age: SlidingContactFriction(loop, breakaway_age=age)
+                 for age in (10.0, 0.0, 0.1)}
+    run_episode(scenario, "pmpc", loop=loop,
+                observer=lambda context: [o(context) for o in observers.values()])
+    every, none, part = observers[10.0], observers[0.0], observers[0.1]
+    assert every.samples > 0
+    assert (every.breakaway_samples, every.breakaway_normal, every.breakaway_tangential) == (
+        every.samples, every.normal, every.tangential)
+    assert every.per_mu_breakaway(0.2) == every.per_mu(0.2)
+    assert none.breakaway_samples == 0 and np.isnan(none.per_mu_breakaway(0.2))
+    assert 0 < part.breakaway_samples < part.samples == every.samples
+    assert 0 < part.breakaway_normal < part.normal
+    assert part.per_mu_breakaway(0.2) == pytest.approx(
+        part.breakaway_tangential / (0.2 * part.breakaway_normal), rel=1e-12)

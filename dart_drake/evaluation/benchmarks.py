@@ -189,10 +189,17 @@ class SlidingContactFriction:
     since rolling across does not slip), the sums of the contact's normal force and of the
     magnitude of its tangential force, both in T from the plant's contact results (N).
     ``per_mu(mu)`` is their ratio over mu: 1 when the simulated contact obeys Coulomb's
-    law with the configured mu. ``window`` (t0, t1) in s: only the steps in it count."""
+    law with the configured mu. ``window`` (t0, t1) in s: only the steps in it count.
+
+    The same sums over the slipping steps within `breakaway_age` s of the object's last
+    rest (slip speed below `rest_speed`, seen at any step, in the window or not) give
+    ``per_mu_breakaway(mu)``: the braking of a slide that starts from stiction, which the
+    end game's pulses make (docs/mpc.md, "The end game's slide on the simulated contact").
+    """
 
     def __init__(self, loop, min_speed: float = 0.03,
-                 window: tuple[float, float] | None = None):
+                 window: tuple[float, float] | None = None, rest_speed: float = 5e-3,
+                 breakaway_age: float = 0.1):
         from dart_drake.systems.object_state import object_state_in_tray
         self._state = object_state_in_tray
         self._station = loop.station
@@ -203,27 +210,44 @@ class SlidingContactFriction:
         self._cylinder = loop.scenario.object.shape == "cylinder"
         self._min_speed = min_speed
         self._window = window
+        self._rest_speed = rest_speed
+        self._breakaway_age = breakaway_age
+        self._rest_time = 0.0  # the object starts at rest
         self.normal = self.tangential = 0.0
         self.samples = 0
+        self.breakaway_normal = self.breakaway_tangential = 0.0
+        self.breakaway_samples = 0
 
     def __call__(self, root_context) -> None:
-        if self._window is not None and not (
-                self._window[0] <= root_context.get_time() <= self._window[1]):
-            return
+        t = root_context.get_time()
         context = self._station.GetMyContextFromRoot(root_context)
         X_WT, *others = (port.Eval(context) for port in self._ports)
         X = self._state(X_WT, *others)
-        if (abs(X[2]) if self._cylinder else math.hypot(X[2], X[3])) < self._min_speed:
+        speed = abs(X[2]) if self._cylinder else math.hypot(X[2], X[3])
+        if speed < self._rest_speed:
+            self._rest_time = t
+        if self._window is not None and not (self._window[0] <= t <= self._window[1]):
+            return
+        if speed < self._min_speed:
             return
         results = self._contacts.Eval(context)
         force = contact_force_on(results, self._object)
         f_T = X_WT.rotation().inverse() @ force
-        self.normal += f_T[2]
-        self.tangential += math.hypot(f_T[0], f_T[1])
+        normal, tangential = f_T[2], math.hypot(f_T[0], f_T[1])
+        self.normal += normal
+        self.tangential += tangential
         self.samples += 1
+        if t - self._rest_time <= self._breakaway_age:
+            self.breakaway_normal += normal
+            self.breakaway_tangential += tangential
+            self.breakaway_samples += 1
 
     def per_mu(self, mu: float) -> float:
         return float(self.tangential / (mu * self.normal)) if self.normal > 0 else math.nan
+
+    def per_mu_breakaway(self, mu: float) -> float:
+        return (float(self.breakaway_tangential / (mu * self.breakaway_normal))
+                if self.breakaway_normal > 0 else math.nan)
 
 
 #: `bench_identifier`'s grid: the shapes friction enters, the paper's masses and frictions.
@@ -244,7 +268,9 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
     estimate (``..._estimate_within_25pct``) and planned mu (mu_hat less the caution,
     ``..._planned_within_25pct``) end within 25 % of mu (issue 17's identification bound);
     ``..._contact_friction_per_mu``, the contact's tangential force over mu times its
-    normal force while it slipped (`SlidingContactFriction`, pooled), and
+    normal force while it slipped (`SlidingContactFriction`, pooled),
+    ``..._contact_friction_per_mu_breakaway``, the same over the slides' first 0.1 s from
+    rest, and
     ``..._estimate_per_contact_mean_relative_error``, the mean of mu_hat over each
     episode's contact friction (tangential / normal), less 1: what the identifier read
     against what the simulated world did.
@@ -257,7 +283,7 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
     est_col = DIAGNOSTIC_NAMES.index("mu_estimate")
     plan_col = DIAGNOSTIC_NAMES.index("mu_planned")
     rows = {"on": [], "off": []}
-    contact = {"on": [0.0, 0.0], "off": [0.0, 0.0]}
+    contact = {"on": [0.0, 0.0, 0.0, 0.0], "off": [0.0, 0.0, 0.0, 0.0]}
     for shape, mass, mu in cases:
         for index in range(goals):
             goal, episode_seed = sample_sweep_goal(seed, shape, mass, mu, index)
@@ -281,6 +307,8 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
                                       estimate / (mu * friction.per_mu(mu)) - 1.0))
                 contact[setting][0] += friction.tangential
                 contact[setting][1] += mu * friction.normal
+                contact[setting][2] += friction.breakaway_tangential
+                contact[setting][3] += mu * friction.breakaway_normal
     result = {"episodes_per_setting": len(cases) * goals, "seconds": seconds,
               "goal_seed": seed}
     for setting, values in rows.items():
@@ -293,9 +321,12 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
         result[f"{setting}_estimate_max_abs_relative_error"] = float(np.abs(errors[:, 0]).max())
         result[f"{setting}_estimate_within_25pct"] = float(within[:, 0].mean())
         result[f"{setting}_planned_within_25pct"] = float(within[:, 1].mean())
-        tangential, mu_normal = contact[setting]
+        tangential, mu_normal, breakaway_tangential, breakaway_mu_normal = contact[setting]
         result[f"{setting}_contact_friction_per_mu"] = (
             float(tangential / mu_normal) if mu_normal > 0 else math.nan)
+        result[f"{setting}_contact_friction_per_mu_breakaway"] = (
+            float(breakaway_tangential / breakaway_mu_normal) if breakaway_mu_normal > 0
+            else math.nan)
         result[f"{setting}_estimate_per_contact_mean_relative_error"] = float(
             np.nanmean(errors[:, 2]))
     return result

@@ -96,6 +96,8 @@ SUMMARY_LINES = (
     ("realtime_factor", "x real time", ""),
     ("object_heading_deg", "deg", ""),
     ("contact_friction_per_mu", "", "the object did not slide in --contact-window"),
+    ("contact_friction_per_mu_breakaway", "",
+     "no slide in --contact-window began from rest within 0.1 s"),
 )
 
 
@@ -120,6 +122,9 @@ def summary_lines(summary: dict) -> list[str]:
             text = (f"{value:.3f} (the contact's tangential force over mu times its normal "
                     f"force, {summary['contact_sliding_samples']} sliding samples in "
                     f"{t0:g}-{t1:g} s; 1 = Coulomb's law)")
+        elif key == "contact_friction_per_mu_breakaway":
+            text = (f"{value:.3f} (the same over the {summary['contact_breakaway_samples']} "
+                    f"of them within 0.1 s of the object's last rest: slides from stiction)")
         elif key == "object_heading_deg":
             text = f"{value:.1f} deg (the cylinder's axis from the tray's x, as the model has it)"
         else:

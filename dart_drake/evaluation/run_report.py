@@ -34,7 +34,9 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
     `contact_window` (t0, t1), s: the summary adds what the simulated contact did while the
     object slid in that window (`SlidingContactFriction`): ``contact_sliding_samples`` and
     ``contact_friction_per_mu``, its tangential force over the object's mu times its normal
-    force (1 = Coulomb's law; the model's friction law assumes it).
+    force (1 = Coulomb's law; the model's friction law assumes it), and
+    ``contact_breakaway_samples`` and ``contact_friction_per_mu_breakaway``, the same over
+    the sliding steps within 0.1 s of the object's last rest (a slide from stiction).
 
     Raises:
         ConfigError: `out_dir` or `record` is not writable (checked first), or the
@@ -92,10 +94,14 @@ def run_and_report(scenario: Scenario, method: str, out_dir: Path, meshcat: bool
                    friction=scenario.object.friction, seed=scenario.seed,
                    duration=scenario.duration)
     if contact is not None:
-        per_mu = contact.per_mu(scenario.object.friction)
+        mu = scenario.object.friction
+        per_mu, breakaway = contact.per_mu(mu), contact.per_mu_breakaway(mu)
         summary.update(contact_window_s=[float(t) for t in contact_window],
                        contact_sliding_samples=contact.samples,
-                       contact_friction_per_mu=per_mu if math.isfinite(per_mu) else None)
+                       contact_friction_per_mu=per_mu if math.isfinite(per_mu) else None,
+                       contact_breakaway_samples=contact.breakaway_samples,
+                       contact_friction_per_mu_breakaway=(
+                           breakaway if math.isfinite(breakaway) else None))
     log.save(out_dir / "episode.npz")
     plots = plot_episode(log, out_dir)
     summary["plots"] = [str(p) for p in plots]
