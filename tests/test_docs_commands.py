@@ -83,7 +83,8 @@ _HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_r
                            "{floor_release_time: 0.0}}")
 
 #: (id, doc, text in the doc, argv, e_ss mm, time into 5 mm s or None for never[,
-#: contact_friction_per_mu to the doc's three decimals, for a --contact-window command])
+#: contact_friction_per_mu to the doc's three decimals, for a --contact-window command[,
+#: contact_friction_per_mu_breakaway likewise]])
 CASES = [
     ("cube_mu025_gate_off", "docs/mpc.md", "--scenario-text '" + _GATE_OFF + "'",
      _CUBE_025 + ["--scenario-text", _GATE_OFF], 6.80, None),
@@ -117,6 +118,9 @@ CASES = [
     ("cylinder_g00", "docs/mpc.md", "`--goal 0.08845655188164207 0.041557579324487184 --seed "
      "1890328632 --contact-window 0 4`)\nreads 1.022",
      _CYL_G00 + ["--contact-window", "0", "4"], 0.79, 0.784, 1.022),
+    ("cylinder_g04_whole", "docs/mpc.md", "`contact_friction_per_mu_breakaway`; over the "
+     "whole of the 1 kg cylinder's episode above,\n0.875 against 0.916 over all its slides",
+     _CYL_G04 + ["--contact-window", "0", "4"], 0.84, 2.356, 0.916, 0.875),
     ("cube_g15_7465", "docs/mpc.md", "--out results/cube_g15\n  # 0.38 mm, inside 5 mm at "
      "1.914 s", _CUBE_G15, 0.38, 1.914),
     ("cube_g15_7465_record_off", "docs/mpc.md", "with --scenario-text '" + _RECORD_OFF
@@ -153,3 +157,6 @@ def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeyp
         assert t5 == pytest.approx(t5_s, abs=0.5 * 10.0 ** -digits)
     if contact:
         assert summary["contact_friction_per_mu"] == pytest.approx(contact[0], abs=5e-4)
+    if len(contact) > 1:
+        assert summary["contact_friction_per_mu_breakaway"] == pytest.approx(contact[1],
+                                                                             abs=5e-4)

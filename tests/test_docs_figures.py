@@ -151,6 +151,7 @@ BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "sweep_ray": "docs/results/bench_sweep_ray.json",
                "contact": "docs/simulation/bench_contact.json",
                "identifier": "docs/simulation/bench_identifier.json",
+               "identifier_4560": "docs/simulation/bench_identifier_breakaway_4560.json",
                "identifier_cube": "docs/simulation/bench_identifier_cube_m2_mu005.json",
                "identifier_cube_gimbal":
                    "docs/simulation/bench_identifier_cube_m2_mu005_gimbal.json",
