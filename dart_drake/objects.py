@@ -35,6 +35,17 @@ def check_finite(name: str, value) -> None:
         raise ValueError(f"{name} must be finite, got {value!r}")
 
 
+def check_dissipation(name: str, value) -> None:
+    """Raises ValueError unless `value` is None (Drake's default) or a finite number >= 0
+    (a contact material's Hunt & Crossley dissipation, s/m)."""
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be >= 0 (s/m) or null for Drake's default, "
+                         f"got {value!r}")
+
+
 @dc.dataclass
 class ObjectConfig:
     """The object on the tray.
@@ -48,6 +59,11 @@ class ObjectConfig:
         initial_position: p_TO (x, y) at the start, m.
         initial_yaw: rotation of the object about the tray normal at the start, rad.
         corner_sphere_radius: radius of the cube's corner contact spheres, m.
+        hunt_crossley_dissipation: s/m, >= 0: the Hunt & Crossley dissipation of the
+            object's contact material, which the `lagged` approximation uses; None (the
+            default) leaves it unset, so Drake's default applies (50 s/m, measured: the
+            same episodes). docs/mpc.md, "The end game's slide", measures what it does to
+            the contact's friction.
     """
 
     shape: str = "cube"
@@ -58,6 +74,7 @@ class ObjectConfig:
     initial_position: list[float] = dc.field(default_factory=lambda: [0.0, 0.0])
     initial_yaw: float = 0.0
     corner_sphere_radius: float = 0.001
+    hunt_crossley_dissipation: float | None = None
 
     def validate(self) -> None:
         """Raises ValueError naming the first bad field."""
@@ -76,6 +93,7 @@ class ObjectConfig:
                 f"object.initial_position must have 2 entries, got {self.initial_position!r}")
         check_finite("object.initial_position", self.initial_position)
         check_finite("object.initial_yaw", self.initial_yaw)
+        check_dissipation("object.hunt_crossley_dissipation", self.hunt_crossley_dissipation)
 
     def half_height(self) -> float:
         """Height of the CoM above the surface the object rests on (m)."""
@@ -119,7 +137,8 @@ def AddObject(plant: MultibodyPlant, config: ObjectConfig,
     inertia = SpatialInertia(config.mass, np.zeros(3), config.unit_inertia())
     body = plant.AddRigidBody(name, instance, inertia)
     props = ProximityProperties()
-    AddContactMaterial(dissipation=None, point_stiffness=point_stiffness,
+    AddContactMaterial(dissipation=config.hunt_crossley_dissipation,
+                       point_stiffness=point_stiffness,
                        friction=CoulombFriction(config.friction, config.friction),
                        properties=props)
     props.AddProperty("material", "relaxation_time", relaxation_time)

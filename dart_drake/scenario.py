@@ -27,7 +27,7 @@ from dart_drake.dynamics.physics import PhysicsModelConfig
 from dart_drake.dynamics.residual import ResidualModelConfig
 from dart_drake.grid import SHAPE_SIZES
 from dart_drake.names import PROTOCOLS, STATIONS
-from dart_drake.objects import ObjectConfig, check_finite
+from dart_drake.objects import ObjectConfig, check_dissipation, check_finite
 from dart_drake.parser import assets_dir
 from dart_drake.systems.faults import MpcFaultConfig
 from dart_drake.systems.friction_rls import FrictionRlsConfig
@@ -72,12 +72,16 @@ class TrayConfig:
         mass: kg.
         center: tray CoM in the world at zero tilt (m); it stays fixed.
         grasp_offset: distance of each grasp from the centre along tray x (m).
+        hunt_crossley_dissipation: s/m, >= 0: the Hunt & Crossley dissipation of the
+            tray's contact material (as ``object.hunt_crossley_dissipation``; Drake
+            combines the two); None (the default): Drake's default.
     """
 
     size: list[float] = dc.field(default_factory=lambda: [0.40, 0.30, 0.01])
     mass: float = 1.0
     center: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.35])
     grasp_offset: float = 0.175
+    hunt_crossley_dissipation: float | None = None
 
     def half_extents(self) -> tuple[float, float]:
         """Half of the tray's size along its x and y (m): its edges are at +-these."""
@@ -270,6 +274,7 @@ class Scenario:
             raise ConfigError(f"tray.size must be 3 positive numbers, got {self.tray.size!r}")
         if self.tray.mass <= 0 or not np.isfinite(self.tray.mass):
             raise ConfigError(f"tray.mass must be > 0, got {self.tray.mass!r}")
+        check_dissipation("tray.hunt_crossley_dissipation", self.tray.hunt_crossley_dissipation)
         if len(self.goal) != 2:
             raise ConfigError(f"goal must have 2 entries, got {self.goal!r}")
         check_finite("goal", self.goal)

@@ -110,8 +110,9 @@ def _register_tray_collision(plant: MultibodyPlant, body, scenario: Scenario) ->
     props = ProximityProperties()
     mu = scenario.object.friction
     # Drake combines per-geometry friction as 2 mu1 mu2 / (mu1 + mu2): equal values give mu.
-    AddContactMaterial(dissipation=None, point_stiffness=None,
-                       friction=CoulombFriction(mu, mu), properties=props)
+    AddContactMaterial(dissipation=scenario.tray.hunt_crossley_dissipation,
+                       point_stiffness=None, friction=CoulombFriction(mu, mu),
+                       properties=props)
     props.AddProperty("material", "relaxation_time", 0.01)
     plant.RegisterCollisionGeometry(body, RigidTransform(), Box(*scenario.tray.size),
                                     "tray_collision", props)
