@@ -152,6 +152,8 @@ BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "contact": "docs/simulation/bench_contact.json",
                "identifier": "docs/simulation/bench_identifier.json",
                "identifier_4560": "docs/simulation/bench_identifier_breakaway_4560.json",
+               "identifier_4560_d0":
+                   "docs/simulation/bench_identifier_breakaway_4560_d0.json",
                "identifier_cube": "docs/simulation/bench_identifier_cube_m2_mu005.json",
                "identifier_cube_gimbal":
                    "docs/simulation/bench_identifier_cube_m2_mu005_gimbal.json",
