@@ -74,6 +74,12 @@ _CUBE_G15 = ["--method", "pmpc", "--scenario", "docs/results/table2_7465/base_sc
              "--duration", "20", "--seed", "549092995"]
 _CUBE_G12 = _CUBE_G15[:13] + ["0.1", "--goal", "-0.06290560528288174", "-0.09586206148168404",
                               "--duration", "20", "--seed", "162270751"]
+_EDGE_CUBE = ["--method", "lmpc", "--scenario", "docs/mpc/continued_u8_4560/base_scenario.yaml",
+              "--protocol", "paper", "--station", "dual_arm", "--object", "cube", "--mass",
+              "2", "--friction", "0.2", "--goal", "0.0031757453463347033",
+              "0.11957764036123064", "--duration", "10", "--seed", "1938473448"]
+_EDGE_CUBE_D0 = _EDGE_CUBE[:3] + ["docs/simulation/dissipation_d0_4560/base_scenario.yaml",
+                                  *_EDGE_CUBE[4:]]
 _RECORD_OFF = "{mpc: {breakaway_record_first_try: false}}"
 _UPDATES_8 = "{mpc: {breakaway_updates: 8}}"
 _AT_71A7E82 = ("{mpc: {breakaway_retry_lost: false, breakaway_retry_overshoot: false}, "
@@ -82,9 +88,9 @@ _HEADING_OFF_AT_71A7E82 = ("{model: {cylinder_heading: false}, mpc: {breakaway_r
                            "false, breakaway_retry_overshoot: false}, friction_rls: "
                            "{floor_release_time: 0.0}}")
 
-#: (id, doc, text in the doc, argv, e_ss mm, time into 5 mm s or None for never[,
-#: contact_friction_per_mu to the doc's three decimals, for a --contact-window command[,
-#: contact_friction_per_mu_breakaway likewise]])
+#: (id, doc, text in the doc, argv, e_ss mm or None for an object lost, time into 5 mm s
+#: or None for never[, contact_friction_per_mu to the doc's three decimals, for a
+#: --contact-window command[, contact_friction_per_mu_breakaway likewise]])
 CASES = [
     ("cube_mu025_gate_off", "docs/mpc.md", "--scenario-text '" + _GATE_OFF + "'",
      _CUBE_025 + ["--scenario-text", _GATE_OFF], 6.80, None),
@@ -130,6 +136,16 @@ CASES = [
      0.20, 0.932),
     ("cube_g12_7465", "docs/mpc.md", "without the --scenario-text (the sweep's file says 4): "
      "2.67 mm", _CUBE_G12, 2.67, 0.932),
+    ("edge_cube_slide", "docs/simulation.md", "--contact-window 1.85 2.06 --out "
+     "results/edge_cube\n# dropped at 2.17 s; contact_friction_per_mu 0.562, "
+     "contact_friction_per_mu_breakaway 0.393", [*_EDGE_CUBE, "--contact-window", "1.85",
+                                                 "2.06"], None, None, 0.562, 0.393),
+    ("edge_cube_before", "docs/simulation.md", "the same with --contact-window 0 1.84 (before "
+     "the last slide): 0.898 and 0.784", [*_EDGE_CUBE, "--contact-window", "0", "1.84"],
+     None, None, 0.898, 0.784),
+    ("edge_cube_d0", "docs/simulation.md", "--contact-window 0 10 --out results/edge_cube_d0\n"
+     "# 1.80 mm, inside 5 mm at 1.256 s; contact_friction_per_mu 0.995 (breakaway 0.932)",
+     [*_EDGE_CUBE_D0, "--contact-window", "0", "10"], 1.80, 1.256, 0.995, 0.932),
 ]
 
 
@@ -146,9 +162,13 @@ def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeyp
         pytest.skip(f"numpy's OpenBLAS runs the {core} kernel; these single-episode figures "
                     f"are the {KERNEL} kernel's (one trajectory each)")
     monkeypatch.chdir(ROOT)
-    assert cli.main(["run", *argv, "--out", str(tmp_path)]) == 0
+    lost = e_ss_mm is None
+    assert cli.main(["run", *argv, "--out", str(tmp_path)]) == (1 if lost else 0)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["steady_state_error_m"] * 1e3 == pytest.approx(e_ss_mm, abs=0.005)
+    if lost:
+        assert summary["status"] == "dropped"
+    else:
+        assert summary["steady_state_error_m"] * 1e3 == pytest.approx(e_ss_mm, abs=0.005)
     t5 = summary["settling_time_5mm_s"]
     if t5_s is None:
         assert t5 is None or math.isinf(t5)

@@ -2,6 +2,7 @@
 data: each sweep's table is what `dart-drake report` gives from its episode files, and the
 figures docs/mpc.md quotes are the ones in the files it names."""
 
+import dataclasses as dc
 import json
 import re
 from pathlib import Path
@@ -10,6 +11,7 @@ import pytest
 
 from dart_drake.cli import main
 from dart_drake.evaluation.report import check_report
+from dart_drake.scenario import DumpScenario, LoadScenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEPS = sorted(p.parent for p in (ROOT / "docs").rglob("table.md")
@@ -70,6 +72,15 @@ CONTINUED_SWEEPS = {
 }
 
 
+#: Contact dissipation (docs/simulation.md, "Contact dissipation"): each sweep without it
+#: against the same goals with Drake's default.
+DISSIPATION_SWEEPS = {
+    "docs/simulation/dissipation_d0_4560": "docs/mpc/continued_u8_4560",
+    "docs/simulation/dissipation_d0_1241": "docs/mpc/continued_u8_1241",
+    "docs/simulation/dissipation_sphere_d0_4560": "docs/simulation/dissipation_sphere_4560",
+}
+
+
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
     assert {"docs/results/sweep", "docs/mpc/precision", "docs/mpc/precision_6060",
@@ -88,7 +99,8 @@ def test_docs_hold_the_committed_sweeps():
             "docs/results/table2_7465", "docs/lmpc/heldout_1686", *SERVO_SWEEPS,
             *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS,
             *CONTINUED_SWEEPS, "docs/mpc/continued_off_4560",
-            "docs/mpc/continued_u4_1241"} <= names
+            "docs/mpc/continued_u4_1241", *DISSIPATION_SWEEPS,
+            "docs/simulation/dissipation_sphere_4560"} <= names
 
 
 _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
@@ -109,6 +121,29 @@ def test_the_options_change_only_the_episodes_docs_name(sweep):
     differ = {k for k in ours
               if any(ours[k][f] != theirs[k][f] for f in _SUMMARY_FIELDS)}
     assert differ == changed
+
+
+def _dissipation_free(scenario_yaml: Path) -> tuple:
+    """A sweep's base scenario with the two dissipation fields unset, and their values."""
+    s = LoadScenario(scenario_yaml)
+    values = [s.object.hunt_crossley_dissipation, s.tray.hunt_crossley_dissipation]
+    return DumpScenario(dc.replace(
+        s, object=dc.replace(s.object, hunt_crossley_dissipation=None),
+        tray=dc.replace(s.tray, hunt_crossley_dissipation=None))), values
+
+
+@pytest.mark.parametrize("sweep", sorted(DISSIPATION_SWEEPS))
+def test_the_dissipation_pairs_differ_in_the_dissipation_alone(sweep):
+    """Each pair of docs/simulation.md runs the same goals on the same scenario but for the
+    contact's dissipation (unset, Drake's 50 s/m, against 0 on both materials)."""
+    base = DISSIPATION_SWEEPS[sweep]
+    ours, ours_values = _dissipation_free(ROOT / sweep / "base_scenario.yaml")
+    theirs, theirs_values = _dissipation_free(ROOT / base / "base_scenario.yaml")
+    assert ours == theirs
+    assert ours_values == [0.0, 0.0] and theirs_values == [None, None]
+    stems = {p.stem for p in (ROOT / sweep / "episodes").glob("*.json")}
+    assert stems == {p.stem for p in (ROOT / base / "episodes").glob("*.json")}
+    assert len(stems) in (54, 108)
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -190,7 +225,9 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                       "docs/results/table2_heading", "docs/results/table2_7465"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_7465"], 0),
-    ("docs/simulation.md", [], 20),
+    ("docs/simulation.md", ["docs/mpc/continued_u8_4560", "docs/mpc/continued_u8_1241",
+                            *DISSIPATION_SWEEPS, "docs/simulation/dissipation_sphere_4560"],
+     20),
     ("docs/rmpc.md", ["docs/rmpc/before", "docs/rmpc/friction", "docs/rmpc/heldout_7331",
                       "docs/rmpc/given", "docs/rmpc/given_6161", "docs/rmpc/tray_fixed_9411",
                       "docs/rmpc/tray_accel_9411", "docs/rmpc/rest_before_9411",
@@ -282,6 +319,8 @@ def _misses_rows(table_md: Path) -> list[str]:
     ("docs/mpc.md", "docs/mpc/gate_both_precision"),
     ("docs/mpc.md", "docs/mpc/continued_u8_4560"),
     ("docs/mpc.md", "docs/mpc/continued_u8_1241"),
+    ("docs/simulation.md", "docs/simulation/dissipation_d0_4560"),
+    ("docs/simulation.md", "docs/simulation/dissipation_d0_1241"),
 ])
 def test_docs_quote_where_the_misses_are_as_the_report_prints_them(doc, sweep):
     """The "Episodes outside the marks" rows of PMPC, RMPC and LMPC a doc quotes are the
