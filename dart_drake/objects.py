@@ -60,10 +60,10 @@ class ObjectConfig:
         initial_yaw: rotation of the object about the tray normal at the start, rad.
         corner_sphere_radius: radius of the cube's corner contact spheres, m.
         hunt_crossley_dissipation: s/m, >= 0: the Hunt & Crossley dissipation of the
-            object's contact material, which the `lagged` approximation uses; None (the
-            default) leaves it unset, so Drake's default applies (50 s/m, measured: the
-            same episodes). docs/mpc.md, "The end game's slide", measures what it does to
-            the contact's friction.
+            object's contact material, which the `lagged` approximation uses; None leaves
+            it unset, so Drake's default applies (50 s/m, measured: the same episodes).
+            The presets set 0: with 50 the contact braked slides from rest well below mu
+            (docs/simulation.md, "Contact dissipation").
     """
 
     shape: str = "cube"

@@ -74,7 +74,7 @@ class TrayConfig:
         grasp_offset: distance of each grasp from the centre along tray x (m).
         hunt_crossley_dissipation: s/m, >= 0: the Hunt & Crossley dissipation of the
             tray's contact material (as ``object.hunt_crossley_dissipation``; Drake
-            combines the two); None (the default): Drake's default.
+            combines the two); None: Drake's default (50 s/m); the presets set 0.
     """
 
     size: list[float] = dc.field(default_factory=lambda: [0.40, 0.30, 0.01])

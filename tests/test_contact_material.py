@@ -1,6 +1,6 @@
 """The contact materials' Hunt & Crossley dissipation (`object.hunt_crossley_dissipation`,
-`tray.hunt_crossley_dissipation`): set where given, Drake's default where not, bad values
-refused in one line."""
+`tray.hunt_crossley_dissipation`): set where given, Drake's default where not (the
+dataclasses), 0 in the presets, bad values refused in one line."""
 
 import numpy as np
 import pytest
@@ -11,9 +11,12 @@ from dart_drake.episode import run_episode
 from dart_drake.scenario import ConfigError, LoadScenario
 
 
-def _gimbal(text: str = "", duration: float = 0.4):
+def _gimbal(text: str = "", duration: float = 0.4, base: str = ""):
+    """A short gimbal episode's scenario: from the dataclass defaults (``base`` "", where
+    the dissipation is unset) or from a preset."""
     extra = f", {text}" if text else ""
-    return LoadScenario("default", scenario_text=(
+    source = {"filename": base} if base else {"data": 'base: ""'}
+    return LoadScenario(**source, scenario_text=(
         f"{{station: gimbal, duration: {duration}, goal: [0.1, 0.0], "
         f"object: {{shape: cube, friction: 0.2}}{extra}}}"))
 
@@ -37,6 +40,8 @@ def _dissipations(scenario) -> dict:
 
 def test_unset_leaves_drakes_default_and_set_values_reach_every_contact_geometry():
     assert set(_dissipations(_gimbal()).values()) == {None}
+    for preset in ("default", "paper", "unknown_friction", "lmpc_v10"):
+        assert set(_dissipations(_gimbal(base=preset)).values()) == {0.0}, preset
     values = _dissipations(_gimbal("object: {shape: cube, friction: 0.2, "
                                    "hunt_crossley_dissipation: 7.5}, "
                                    "tray: {hunt_crossley_dissipation: 2.0}"))
@@ -58,6 +63,9 @@ def test_drakes_default_is_fifty_and_another_value_changes_the_episode():
                                "tray: {hunt_crossley_dissipation: 0}"), "pmpc")
     np.testing.assert_array_equal(unset.object_state, fifty.object_state)
     assert not np.array_equal(unset.object_state, zero.object_state)
+    preset = run_episode(_gimbal("object: {shape: cube, friction: 0.2}", base="default"),
+                         "pmpc")
+    assert not np.array_equal(preset.object_state, unset.object_state)
 
 
 @pytest.mark.parametrize(("field", "value"), [

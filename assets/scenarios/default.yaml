@@ -11,6 +11,14 @@ object:
   shape: cube
   mass: 1.0
   friction: 0.1
+  # No Hunt & Crossley dissipation in the object-tray contact (Drake's default is 50 s/m):
+  # with it, the `lagged` contact braked end-game slides from rest at 0.4-0.75 of mu, and
+  # objects slid past their goals and over the edge; without it, the development sweeps of
+  # docs/simulation.md ("Contact dissipation") kept every object and brought every PMPC
+  # cube and cylinder inside 5 mm within 2 s.
+  hunt_crossley_dissipation: 0.0
+tray:
+  hunt_crossley_dissipation: 0.0  # the object's, above (Drake combines the two)
 impedance_qp:
   # Integral action on the grasp pose error removes the tilt error an off-centre object
   # causes against the 50 N m/rad rotational stiffness (15.8 -> 0.006 mrad for 2 kg at

@@ -21,6 +21,9 @@ object:
   shape: cube
   mass: 1.0
   friction: 0.1
+  hunt_crossley_dissipation: 0.0   # the simulated contact, not the paper's: default.yaml
+tray:
+  hunt_crossley_dissipation: 0.0
 goal: [0.1, 0.0]
 duration: 20.0
 mpc:                               # Table I (TrayTiltMpcConfig.paper())
