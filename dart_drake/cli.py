@@ -535,7 +535,8 @@ def cmd_sweep(args) -> int:
         objects=_list_arg("--objects", args.objects),
         masses=_list_arg("--masses", args.masses, float),
         frictions=_list_arg("--frictions", args.frictions, float), goals=args.goals,
-        radius=list(args.radius) if args.radius else None, seed=args.seed,
+        radius=list(args.radius) if args.radius else None,
+        goal_angles=_list_arg("--goal-angles", args.goal_angles, float), seed=args.seed,
         duration=args.duration, station=args.station, workers=args.workers, out=args.out,
         backend=args.backend, ray_address=args.ray_address, scenario=args.scenario,
         policy=args.policy, max_episodes=args.max_episodes, log_rate_hz=args.log_rate)
@@ -891,6 +892,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--radius", type=float, nargs=2, metavar=("MIN", "MAX"),
                     help="goal distance from the tray centre, m, default "
                          f"{GOAL_RADIUS[0]:g} {GOAL_RADIUS[1]:g}")
+    sw.add_argument("--goal-angles", metavar="DEG,DEG",
+                    help="comma-separated goal directions, deg from the tray's +x towards +y: "
+                         "goal i at the i-th angle (a worst-case set; the radius as --radius "
+                         "gives it), one goal per angle; default: uniform angles")
     sw.add_argument("--seed", type=int, metavar="N", help="goal seed, default 0")
     sw.add_argument("--duration", type=float, metavar="S",
                     help=f"simulated seconds per episode, default {EPISODE_SECONDS:g}")

@@ -82,6 +82,40 @@ def test_goals_are_reproducible_identical_across_methods_and_on_the_tray(tmp_pat
     assert all(shared[k] == v for k, v in _goals(tasks).items())
 
 
+def test_goal_angles_fix_the_directions_and_keep_the_sampled_radii_and_seeds(tmp_path):
+    angles = [82.0, 98.0, 262.0, 278.0]
+    values = {"methods": ["pmpc", "rmpc"], "objects": ["cube", "cylinder"],
+              "masses": [2.0], "frictions": [0.1, 0.25], "radius": [0.1, 0.12],
+              "station": "gimbal", "out": str(tmp_path)}
+    fixed = plan_episodes(SweepConfig.create(goal_angles=angles, **values))
+    sampled = plan_episodes(SweepConfig(goals=4, **values))
+    assert [t.episode_id for t in fixed] == [t.episode_id for t in sampled]
+    for f, s in zip(fixed, sampled, strict=True):
+        assert f.seed == s.seed
+        assert math.hypot(*f.goal) == pytest.approx(math.hypot(*s.goal), abs=1e-15)
+        direction = math.degrees(math.atan2(f.goal[1], f.goal[0])) % 360.0
+        assert direction == pytest.approx(angles[f.goal_index], abs=1e-9)
+        assert list(LoadScenario(data=f.scenario_yaml).goal) == list(f.goal)
+    assert len({t.goal for t in fixed}) == 2 * 2 * 4  # radii differ per configuration
+
+
+def test_goal_angles_may_reach_past_the_inscribed_circle_but_not_off_the_tray(tmp_path):
+    base = {"methods": ["pmpc"], "objects": ["cube"], "masses": [1.0], "frictions": [0.1],
+            "station": "gimbal", "out": str(tmp_path)}
+    task = plan_episodes(SweepConfig(goals=1, **base))[0]
+    hx, hy = reachable_half_extents(LoadScenario(data=task.scenario_yaml))
+    assert hx > hy + 0.03  # the tray's long side is x
+    along_x = plan_episodes(SweepConfig.create(goal_angles=[0.0, 180.0],
+                                               radius=[hx - 1e-3] * 2, **base))
+    assert [round(t.goal[0], 9) for t in along_x] == [round(hx - 1e-3, 9),
+                                                      round(-(hx - 1e-3), 9)]
+    with pytest.raises(ConfigError, match="--goal-angles 90 at --radius max"):
+        plan_episodes(SweepConfig.create(goal_angles=[0.0, 90.0], radius=[hx - 1e-3] * 2,
+                                         **base))
+    with pytest.raises(ConfigError, match="--radius max"):
+        plan_episodes(SweepConfig(goals=1, radius=[hx - 1e-3] * 2, **base))
+
+
 def test_episode_ids_are_stable_file_names():
     assert episode_id("pmpc", "cube", 1.0, 0.05, 7) == "pmpc-cube-m1-mu0.05-g07"
     assert episode_id("lmpc", "sphere", 2.0, 0.1, 19) == "lmpc-sphere-m2-mu0.1-g19"
@@ -96,6 +130,10 @@ def test_episode_ids_are_stable_file_names():
     (["--radius", "0.08", "0.2"], "0.2"),
     (["--radius", "0.12", "0.08"], "--radius"),
     (["--goals", "0"], "--goals"),
+    (["--goal-angles", "82,left"], "'left'"),
+    (["--goal-angles", "0,nan"], "--goal-angles: each angle must be finite"),
+    (["--goal-angles", "0,90", "--goals", "3"], "--goals 3 with 2 --goal-angles"),
+    (["--goal-angles", "90", "--radius", "0.16", "0.16"], "--goal-angles 90 at --radius"),
     (["--duration", "-1"], "--duration"),
     (["--workers", "0"], "--workers"),
     (["--methods", "pmpc,lmpc", "--policy", "gone.pt"], "--policy 'gone.pt': no such policy"),
@@ -124,6 +162,9 @@ def test_unwritable_or_incompatible_directory_is_a_config_error(tmp_path, capsys
     assert "duration" in capsys.readouterr().err
     assert main(argv + ["--duration", "0.3", "--seed", "4"]) == 2
     assert "seed" in capsys.readouterr().err
+    assert main(argv[:-4] + ["--goal-angles", "0,90", "--out", str(out),
+                             "--duration", "0.3"]) == 2
+    assert "goal_angles" in capsys.readouterr().err
 
 
 def test_a_manifest_from_before_a_new_setting_still_matches_its_scenario(tmp_path):

@@ -32,7 +32,10 @@ i))``: a uniform angle, then a radius uniform in ``radius`` (`dart_drake.grid.sa
 then the episode seed. Goals are therefore identical across methods, and adding a method, a
 configuration or more goals never changes any other episode's goal. The whole circle of the
 largest radius must lie in the area the object can occupy on the tray
-(`reachable_half_extents`), so the angle stays uniform.
+(`reachable_half_extents`), so the angle stays uniform. With ``goal_angles`` (a worst-case
+set, e.g. goals along the tray's short side) goal i lies at the i-th angle instead: the
+stream's angle is drawn and set aside, so the radius and the episode seed are those of the
+sampled sweep, and each goal at the largest radius must lie in that area.
 
 Episode ids are stable file names, ``{method}-{shape}-m{mass:g}-mu{friction:g}-g{i:02d}``
 (e.g. ``pmpc-cube-m1-mu0.05-g07``); episodes run goal-major (every cell's goal 0 first), so
@@ -105,6 +108,8 @@ class SweepConfig:
         frictions: object-tray friction coefficients, >= 0.
         goals: goals per configuration.
         radius: [min, max] goal radius (m).
+        goal_angles: the goals' directions (deg, from the tray's +x towards +y), goal i at
+            the i-th; empty (the default) = uniform angles. ``goals`` is their count.
         seed: the sweep's seed (goals and per-episode scenario seeds).
         duration: simulated seconds per episode.
         station: "dual_arm" | "gimbal".
@@ -132,6 +137,7 @@ class SweepConfig:
     frictions: list[float] = dc.field(default_factory=lambda: list(FRICTIONS))
     goals: int = GOALS_PER_CONFIGURATION
     radius: list[float] = dc.field(default_factory=lambda: list(GOAL_RADIUS))
+    goal_angles: list[float] = dc.field(default_factory=list)
     seed: int = 0
     duration: float = EPISODE_SECONDS
     station: str = "dual_arm"
@@ -151,6 +157,8 @@ class SweepConfig:
         values = {k: list(v) if isinstance(v, list) else v for k, v in QUICK.items()
                   } if quick else {}
         values.update({k: v for k, v in overrides.items() if v is not None})
+        if values.get("goal_angles") and overrides.get("goals") is None:
+            values["goals"] = len(values["goal_angles"])  # one goal per angle
         return cls(quick=quick, **values)
 
     def validate(self) -> None:
@@ -168,6 +176,12 @@ class SweepConfig:
                                       f"got {v!r}")
         if self.goals < 1:
             raise ConfigError(f"--goals must be >= 1, got {self.goals!r}")
+        for a in self.goal_angles:
+            if not math.isfinite(a):
+                raise ConfigError(f"--goal-angles: each angle must be finite (deg), got {a!r}")
+        if self.goal_angles and self.goals != len(self.goal_angles):
+            raise ConfigError(f"--goals {self.goals!r} with {len(self.goal_angles)} "
+                              "--goal-angles: one goal per angle (leave --goals out)")
         if (len(self.radius) != 2 or not all(math.isfinite(r) for r in self.radius)
                 or not 0 <= self.radius[0] <= self.radius[1]):
             raise ConfigError(f"--radius must be MIN MAX with 0 <= MIN <= MAX, got "
@@ -217,10 +231,18 @@ def goal_rng(seed: int, shape: str, mass: float, friction: float,
 
 
 def sample_sweep_goal(seed: int, shape: str, mass: float, friction: float, index: int,
-                      radius=GOAL_RADIUS) -> tuple[list[float], int]:
-    """(goal p_TO, episode scenario seed) of goal `index` of a configuration."""
+                      radius=GOAL_RADIUS, angle_deg: float | None = None
+                      ) -> tuple[list[float], int]:
+    """(goal p_TO, episode scenario seed) of goal `index` of a configuration; with
+    ``angle_deg`` the goal lies in that direction (the stream's angle set aside, so radius
+    and seed are the sampled goal's)."""
     rng = goal_rng(seed, shape, mass, friction, index)
-    goal = sample_goal(rng, tuple(radius))
+    if angle_deg is None:
+        goal = sample_goal(rng, tuple(radius))
+    else:
+        rng.uniform(0.0, 2 * math.pi)  # sample_goal's angle, set aside
+        r, a = rng.uniform(*radius), math.radians(angle_deg)
+        goal = [r * math.cos(a), r * math.sin(a)]
     return goal, int(rng.integers(2**31 - 1))
 
 
@@ -279,7 +301,15 @@ def _check_radius_on_tray(config: SweepConfig, base) -> None:
         probe = dc.replace(base, object=grid_object(base.object, shape, base.object.mass,
                                                     base.object.friction))
         hx, hy = reachable_half_extents(probe)
-        if config.radius[1] > min(hx, hy):
+        r = config.radius[1]
+        for a in config.goal_angles:
+            x, y = r * math.cos(math.radians(a)), r * math.sin(math.radians(a))
+            if abs(x) > hx or abs(y) > hy:
+                raise ConfigError(
+                    f"--goal-angles {a:g} at --radius max {r!r} m puts the {shape} goal at "
+                    f"({x:.3f}, {y:.3f}) m, off the tray: the object can reach "
+                    f"|x| <= {hx:.3f}, |y| <= {hy:.3f} m")
+        if not config.goal_angles and r > min(hx, hy):
             raise ConfigError(
                 f"--radius max {config.radius[1]!r} m puts {shape} goals off the tray: the "
                 f"object can reach |x| <= {hx:.3f}, |y| <= {hy:.3f} m, so every direction "
@@ -308,8 +338,9 @@ def plan_episodes(config: SweepConfig, base=None) -> list[EpisodeTask]:
         for shape in shapes:
             for mass in masses:
                 for friction in frictions:
-                    goal, seed = sample_sweep_goal(config.seed, shape, mass, friction, index,
-                                                   config.radius)
+                    goal, seed = sample_sweep_goal(
+                        config.seed, shape, mass, friction, index, config.radius,
+                        config.goal_angles[index] if config.goal_angles else None)
                     scenario = copy.deepcopy(base)
                     scenario.object = grid_object(scenario.object, shape, mass, friction)
                     scenario.goal = list(goal)
@@ -476,7 +507,7 @@ def _check_resumable(out: Path, config: SweepConfig, scenario_yaml: str) -> None
                               defaults=SweepConfig(), allow_schema_with_no_yaml=True)
     except Exception as e:  # Drake raises RuntimeError naming the bad key.
         raise ConfigError(f"cannot read the sweep manifest {manifest}: {e}") from e
-    for name, convert in (("seed", int), ("radius", list)):
+    for name, convert in (("seed", int), ("radius", list), ("goal_angles", list)):
         if convert(getattr(old, name)) != convert(getattr(config, name)):
             raise ConfigError(
                 f"{out} holds a sweep with {name} {getattr(old, name)!r}, this one has "
