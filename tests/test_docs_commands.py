@@ -146,6 +146,12 @@ CASES = [
     ("edge_cube_d0", "docs/simulation.md", "--contact-window 0 10 --out results/edge_cube_d0\n"
      "# 1.80 mm, inside 5 mm at 1.256 s; contact_friction_per_mu 0.995 (breakaway 0.932)",
      [*_EDGE_CUBE_D0, "--contact-window", "0", "10"], 1.80, 1.256, 0.995, 0.932),
+    ("edge_goals_lmpc_cylinder", "docs/mpc.md", "--seed 43504155 --duration 8 --out "
+     "results/edge_cylinder\n  # e_ss 0.75 mm, inside 5 mm at 1.408 s",
+     ["--scenario", "docs/mpc/edge_goals_9158/base_scenario.yaml", "--method", "lmpc",
+      "--object", "cylinder", "--mass", "2", "--friction", "0.2", "--goal",
+      "-0.016700772115207898", "-0.11883216824898843", "--seed", "43504155", "--duration",
+      "8"], 0.75, 1.408),
 ]
 
 

@@ -80,6 +80,9 @@ DISSIPATION_SWEEPS = {
     "docs/simulation/dissipation_sphere_d0_4560": "docs/simulation/dissipation_sphere_4560",
 }
 
+#: The same pairing for the goals at the tray's short-side edges (docs/mpc.md).
+EDGE_SWEEPS = {"docs/mpc/edge_goals_9158": "docs/mpc/edge_goals_9158_d50"}
+
 
 def test_docs_hold_the_committed_sweeps():
     names = {p.relative_to(ROOT).as_posix() for p in SWEEPS}
@@ -100,7 +103,8 @@ def test_docs_hold_the_committed_sweeps():
             *PULSE_SWEEPS, *HEADING_SWEEPS, *GATE_SWEEPS, *FLOOR_SWEEPS,
             *CONTINUED_SWEEPS, "docs/mpc/continued_off_4560",
             "docs/mpc/continued_u4_1241", *DISSIPATION_SWEEPS,
-            "docs/simulation/dissipation_sphere_4560"} <= names
+            "docs/simulation/dissipation_sphere_4560", *EDGE_SWEEPS,
+            "docs/mpc/edge_goals_9158_d50"} <= names
 
 
 _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
@@ -132,18 +136,19 @@ def _dissipation_free(scenario_yaml: Path) -> tuple:
         tray=dc.replace(s.tray, hunt_crossley_dissipation=None))), values
 
 
-@pytest.mark.parametrize("sweep", sorted(DISSIPATION_SWEEPS))
+@pytest.mark.parametrize("sweep", sorted(DISSIPATION_SWEEPS) + sorted(EDGE_SWEEPS))
 def test_the_dissipation_pairs_differ_in_the_dissipation_alone(sweep):
-    """Each pair of docs/simulation.md runs the same goals on the same scenario but for the
-    contact's dissipation (unset, Drake's 50 s/m, against 0 on both materials)."""
-    base = DISSIPATION_SWEEPS[sweep]
+    """Each pair of docs/simulation.md (and docs/mpc.md's edge goals) runs the same goals on
+    the same scenario but for the contact's dissipation (unset, Drake's 50 s/m, against 0 on
+    both materials)."""
+    base = {**DISSIPATION_SWEEPS, **EDGE_SWEEPS}[sweep]
     ours, ours_values = _dissipation_free(ROOT / sweep / "base_scenario.yaml")
     theirs, theirs_values = _dissipation_free(ROOT / base / "base_scenario.yaml")
     assert ours == theirs
     assert ours_values == [0.0, 0.0] and theirs_values == [None, None]
     stems = {p.stem for p in (ROOT / sweep / "episodes").glob("*.json")}
     assert stems == {p.stem for p in (ROOT / base / "episodes").glob("*.json")}
-    assert len(stems) in (54, 108)
+    assert len(stems) in (54, 72, 108)
 
 
 @pytest.mark.parametrize("sweep", SWEEPS, ids=lambda p: p.relative_to(ROOT).as_posix())
@@ -212,7 +217,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                      "docs/mpc/precision_lagged_rest", "docs/mpc/adaptive_lagged",
                      "docs/mpc/adaptive_lagged_rest"] + SERVO_SWEEPS + PULSE_SWEEPS
      + HEADING_SWEEPS + sorted(GATE_SWEEPS) + sorted(CONTINUED_SWEEPS)
-     + ["docs/mpc/continued_off_4560", "docs/mpc/continued_u4_1241"], 8),
+     + ["docs/mpc/continued_off_4560", "docs/mpc/continued_u4_1241",
+        "docs/mpc/edge_goals_9158", "docs/mpc/edge_goals_9158_d50"], 8),
     ("README.md", ["docs/results/table2_7465", "docs/lmpc/heldout_1686",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
@@ -319,6 +325,8 @@ def _misses_rows(table_md: Path) -> list[str]:
     ("docs/mpc.md", "docs/mpc/gate_both_precision"),
     ("docs/mpc.md", "docs/mpc/continued_u8_4560"),
     ("docs/mpc.md", "docs/mpc/continued_u8_1241"),
+    ("docs/mpc.md", "docs/mpc/edge_goals_9158"),
+    ("docs/mpc.md", "docs/mpc/edge_goals_9158_d50"),
     ("docs/simulation.md", "docs/simulation/dissipation_d0_4560"),
     ("docs/simulation.md", "docs/simulation/dissipation_d0_1241"),
 ])
