@@ -8,39 +8,26 @@ reproduces an old episode pins the settings it ran with; this test is what notic
 new default changes such an episode (docs/mpc.md's 3.606 s cylinder went unnoticed that way).
 
 One episode is one trajectory, and numpy's BLAS kernel changes trajectories: the figures were
-measured with OpenBLAS's Haswell kernel (this machine's own), and with Sandybridge every one
-of these episodes ends elsewhere (RMPC's 90.97 mm cylinder at 0.06 mm). So the test runs
+measured with OpenBLAS's Haswell kernel (which this machine's environment sets), and with
+Sandybridge every one of these episodes ends elsewhere (RMPC's 90.97 mm cylinder at 0.06 mm).
+So the test runs
 where numpy's OpenBLAS uses the Haswell kernel and is skipped, saying why, where it does not.
 The claims that must hold on any CPU are the closed-loop tests' (replicas) and the sweeps'.
 """
 
-import ctypes
 import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from dart_drake import cli
+from dart_drake.rl.provenance import openblas_core
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The OpenBLAS kernel the docs' single-episode figures were measured with.
 KERNEL = "Haswell"
 
-
-def openblas_core() -> str | None:
-    """The kernel numpy's bundled OpenBLAS runs (e.g. "Haswell"), or None if unknown."""
-    libs = Path(np.__file__).resolve().parent.parent / "numpy.libs"
-    for lib in sorted(libs.glob("*openblas*")):
-        handle = ctypes.CDLL(str(lib))
-        for name in ("scipy_openblas_get_corename64_", "openblas_get_corename64_",
-                     "openblas_get_corename"):
-            function = getattr(handle, name, None)
-            if function is not None:
-                function.restype = ctypes.c_char_p
-                return function().decode()
-    return None
 
 pytestmark = pytest.mark.slow
 

@@ -2,12 +2,14 @@
 
 `training_recipe` gathers the command line, the PPO settings, the step budget and seed, the
 workers and where they ran (``backend``, ``ray_address``), the reward weights, the adapter
-settings, the env config, the scenario, the git commit of the code and the library
-versions. `train` stores it in the policy file's metadata
+settings, the env config, the scenario, the git commit of the code, the library versions
+and the machine (its CPU and numpy's BLAS kernel: the rollouts, like every closed loop here,
+change with the kernel). `train` stores it in the policy file's metadata
 (``provenance``, read back as `PolicyHandle.provenance`) and in ``train.json`` beside it,
 so a policy says how to make it again.
 """
 
+import ctypes
 import dataclasses as dc
 import importlib.metadata
 import platform
@@ -29,6 +31,42 @@ def library_versions(names=LIBRARIES) -> dict:
         except importlib.metadata.PackageNotFoundError:
             versions[name] = UNKNOWN
     return versions
+
+
+def openblas_core() -> str | None:
+    """The kernel numpy's bundled OpenBLAS runs (e.g. "Haswell"; ``OPENBLAS_CORETYPE``
+    chooses another), or None if unknown (another BLAS, or no such symbol)."""
+    import numpy as np
+    libs = Path(np.__file__).resolve().parent.parent / "numpy.libs"
+    for lib in sorted(libs.glob("*openblas*")):
+        try:
+            handle = ctypes.CDLL(str(lib))
+        except OSError:
+            continue
+        for name in ("scipy_openblas_get_corename64_", "openblas_get_corename64_",
+                     "openblas_get_corename"):
+            function = getattr(handle, name, None)
+            if function is not None:
+                function.restype = ctypes.c_char_p
+                return function().decode()
+    return None
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or UNKNOWN
+
+
+def machine() -> dict:
+    """{"cpu": the CPU model, "openblas_core": numpy's BLAS kernel (or "unknown"),
+    "platform": the OS and architecture}: what a rerun on another machine can differ in."""
+    return {"cpu": _cpu_model(), "openblas_core": openblas_core() or UNKNOWN,
+            "platform": platform.platform()}
 
 
 def _git(folder: Path, *args) -> str | None:
@@ -108,4 +146,6 @@ def training_recipe(config, *, scenario, scenario_source: str, adapter_config, e
         **git_state(),
         "versions": library_versions(
             LIBRARIES + (("ray",) if config.backend == "ray" else ())),
+        # Where the driver ran (workers elsewhere, with --backend ray, may differ).
+        "machine": machine(),
     }
