@@ -301,6 +301,8 @@ def test_an_invocation_records_the_commit_it_started_from(tmp_path, monkeypatch)
     (record,) = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert (record["git_commit"], record["git_dirty"]) == ("a" * 40, False)
     assert record["git_changed_during_run"] is True
+    from dart_drake.rl.provenance import machine
+    assert record["machine"] == machine()  # the BLAS kernel the episodes ran with
 
 
 def _journal(out, pid, **fields):

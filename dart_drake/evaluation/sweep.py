@@ -10,9 +10,11 @@ A sweep directory DIR holds:
 * ``runs.jsonl``: one line per invocation (start, end, wall time, episodes run / skipped,
   the command line, and the git commit of the code at the start with whether its tracked
   files were modified, `dart_drake.rl.provenance.git_state`, and whether that changed
-  before the end: ``git_changed_during_run``). An invocation killed outright (SIGKILL,
-  a lost machine) cannot write its line: while it runs it keeps ``running.json``, its record
-  so far, and the next invocation appends that with ``killed: true``;
+  before the end: ``git_changed_during_run``; and the machine, `provenance.machine`: an
+  episode, one trajectory, changes with numpy's BLAS kernel). An invocation killed
+  outright (SIGKILL, a lost machine) cannot write its line: while it runs it keeps
+  ``running.json``, its record so far, and the next invocation appends that with
+  ``killed: true``;
 * ``episodes/ID.npz``: the episode's `EpisodeLog`; ``episodes/ID.json``: its summary
   (`episode_summary` plus the configuration, goal and timings), written after the npz. An
   episode that raised (building or running it) leaves only ``ID.json`` with ``status:
@@ -79,7 +81,7 @@ from dart_drake.grid import (
 )
 from dart_drake.names import METHODS, SHAPES, STATIONS
 from dart_drake.ray_cluster import BACKENDS, check_ray_installed, ray_session
-from dart_drake.rl.provenance import git_state
+from dart_drake.rl.provenance import git_state, machine
 from dart_drake.scenario import ConfigError
 
 # The paper's evaluation: 3 methods x 18 configurations x 20 goals, 20 s each.
@@ -762,6 +764,7 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
     # The code this invocation runs is the code at its start (workers import it then):
     # its commit is taken now, and the record says if the checkout changed meanwhile.
     code = git_state()
+    host = machine()  # the driver's; local workers inherit its environment
 
     def record(interrupted: bool) -> dict:
         return {"started": started_at,
@@ -770,7 +773,7 @@ def run_sweep(config: SweepConfig, *, report: bool = True, progress: bool = True
                 "wall_time_s": time.perf_counter() - started, "ran": len(ran),
                 "skipped": len(skipped), "errors": len(errors), "pending": len(pending),
                 "interrupted": interrupted, "backend": config.backend,
-                "workers": config.workers, "argv": sys.argv[1:], **code}
+                "workers": config.workers, "argv": sys.argv[1:], **code, "machine": host}
 
     journal = out / RUNNING_FILE
 
