@@ -104,7 +104,7 @@ def test_docs_hold_the_committed_sweeps():
             *CONTINUED_SWEEPS, "docs/mpc/continued_off_4560",
             "docs/mpc/continued_u4_1241", *DISSIPATION_SWEEPS,
             "docs/simulation/dissipation_sphere_4560", *EDGE_SWEEPS,
-            "docs/mpc/edge_goals_9158_d50"} <= names
+            "docs/mpc/edge_goals_9158_d50", "docs/lmpc/heldout_2448"} <= names
 
 
 _SUMMARY_FIELDS = ("steady_state_error_m", "final_error_m", "settling_time_5mm_s",
@@ -219,7 +219,7 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
      + HEADING_SWEEPS + sorted(GATE_SWEEPS) + sorted(CONTINUED_SWEEPS)
      + ["docs/mpc/continued_off_4560", "docs/mpc/continued_u4_1241",
         "docs/mpc/edge_goals_9158", "docs/mpc/edge_goals_9158_d50"], 8),
-    ("README.md", ["docs/results/table2_7465", "docs/lmpc/heldout_1686",
+    ("README.md", ["docs/results/table2_7465", "docs/lmpc/heldout_2448",
                    "docs/rmpc/given_6161"], 8),
     ("docs/results/README.md", ["docs/results/sweep", "docs/results/table2",
                                 "docs/results/table2_lagged", "docs/results/table2_rest",
@@ -228,7 +228,8 @@ def _quoted_bench_figures(doc: str) -> list[tuple[str, str, str]]:
                       "docs/lmpc/heldout_9091", "docs/lmpc/heldout_6978",
                       "docs/results/table2", "docs/results/table2_lagged",
                       "docs/results/table2_rest", "docs/lmpc/heldout_1686",
-                      "docs/results/table2_heading", "docs/results/table2_7465"], 3),
+                      "docs/results/table2_heading", "docs/results/table2_7465",
+                      "docs/lmpc/heldout_2448"], 3),
     ("docs/lmpc/card_development.md", ["docs/lmpc/dev_clone", "docs/lmpc/dev_ppo"], 0),
     ("assets/policies/MODEL_CARD.md", ["docs/results/table2_7465"], 0),
     ("docs/simulation.md", ["docs/mpc/continued_u8_4560", "docs/mpc/continued_u8_1241",
@@ -271,7 +272,7 @@ def _friction_rows(table_md: Path) -> list[str]:
     ("docs/rmpc.md", ["docs/rmpc/rest_before_9411", "docs/rmpc/rest_caution_9411"]),
     ("docs/results/README.md", ["docs/results/table2_rest", "docs/results/table2_heading",
                                 "docs/results/table2_7465"]),
-    ("docs/lmpc.md", ["docs/lmpc/heldout_1686"]),
+    ("docs/lmpc.md", ["docs/lmpc/heldout_1686", "docs/lmpc/heldout_2448"]),
 ])
 def test_docs_quote_the_friction_sections_of_the_sweeps(doc, sweeps):
     """The friction rows (`report.friction_section`) a doc quotes are the sweep's."""
@@ -317,6 +318,7 @@ def _misses_rows(table_md: Path) -> list[str]:
     ("docs/results/README.md", "docs/results/table2_heading"),
     ("docs/results/README.md", "docs/results/table2_7465"),
     ("docs/lmpc.md", "docs/lmpc/heldout_1686"),
+    ("docs/lmpc.md", "docs/lmpc/heldout_2448"),
     ("docs/mpc.md", "docs/mpc/heading_cylinders_base"),
     ("docs/mpc.md", "docs/mpc/heading_cylinders_on"),
     ("docs/mpc.md", "docs/mpc/heading_precision_on"),
