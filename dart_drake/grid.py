@@ -35,9 +35,13 @@ def grid_object(base: ObjectConfig, shape: str, mass: float, friction: float) ->
                       friction=float(friction))
 
 
-def sample_goal(rng: np.random.Generator, radius=GOAL_RADIUS) -> list:
+def sample_goal(rng: np.random.Generator, radius=GOAL_RADIUS,
+                angle_deg: float | None = None) -> list:
     """A goal p_TO at a uniform angle and a radius uniform in `radius` (m): two draws of
-    `rng`, angle first."""
+    `rng`, angle first. With ``angle_deg`` the goal lies in that direction (deg from +x
+    towards +y); the angle is still drawn, so `rng` moves on as it would without."""
     angle = rng.uniform(0.0, 2 * math.pi)
+    if angle_deg is not None:
+        angle = math.radians(angle_deg)
     r = rng.uniform(*radius)
     return [r * math.cos(angle), r * math.sin(angle)]

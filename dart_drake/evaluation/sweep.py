@@ -239,12 +239,7 @@ def sample_sweep_goal(seed: int, shape: str, mass: float, friction: float, index
     ``angle_deg`` the goal lies in that direction (the stream's angle set aside, so radius
     and seed are the sampled goal's)."""
     rng = goal_rng(seed, shape, mass, friction, index)
-    if angle_deg is None:
-        goal = sample_goal(rng, tuple(radius))
-    else:
-        rng.uniform(0.0, 2 * math.pi)  # sample_goal's angle, set aside
-        r, a = rng.uniform(*radius), math.radians(angle_deg)
-        goal = [r * math.cos(a), r * math.sin(a)]
+    goal = sample_goal(rng, tuple(radius), angle_deg)
     return goal, int(rng.integers(2**31 - 1))
 
 
