@@ -576,6 +576,54 @@ def cmd_report(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------ policy
+def _policy_arg(text: str, field: str):
+    """A policy path or package://dart_drake/... URL, as the scenario's ppo_adapter.policy."""
+    if text.startswith("package://"):
+        from dart_drake.parser import resolve_package_url
+        try:
+            return resolve_package_url(text)
+        except ValueError as e:
+            raise ConfigError(f"{field}: {e}") from e
+    return Path(text)
+
+
+def cmd_policy_show(args) -> int:
+    from dart_drake.systems.policy import load_policy
+    policy = load_policy(_policy_arg(args.policy, "POLICY"))
+    meta = policy.metadata
+    recipe = policy.provenance
+    print(f"policy: {policy.path}")
+    print(f"adapts: {', '.join(meta['parameter_names'])} (obs_dim {meta['obs_dim']}, "
+          f"hidden {meta['hidden_sizes']} {meta['activation']})")
+    if recipe is None:
+        print("recipe: none recorded (a file written before `dart-drake train` recorded it)")
+        return 0
+    command = recipe.get("command")
+    print(f"command: {' '.join(command) if command else 'not recorded'}")
+    dirty = recipe.get("git_dirty")
+    print(f"commit: {recipe.get('git_commit', 'unknown')}"
+          f"{' (uncommitted changes)' if dirty else ''}")
+    machine = recipe.get("machine")
+    print("machine: " + (", ".join(f"{k} {v}" for k, v in machine.items()) if machine else
+                         "not recorded (recipes record it since 399d0eb)"))
+    versions = recipe.get("versions") or {}
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    return 0
+
+
+def cmd_policy_compare(args) -> int:
+    from dart_drake.systems.policy import compare_policies
+    if args.samples < 1:
+        raise ConfigError(f"--samples must be >= 1, got {args.samples}")
+    if not (math.isfinite(args.bound) and args.bound > 0):
+        raise ConfigError(f"--bound must be positive and finite, got {args.bound}")
+    result = compare_policies(_policy_arg(args.a, "POLICY_A"), _policy_arg(args.b, "POLICY_B"),
+                              samples=args.samples, seed=args.seed, bound=args.bound)
+    _print_figures(result)
+    return 0
+
+
 # ------------------------------------------------------------------------------ train
 def cmd_train(args) -> int:
     import dataclasses as dc
@@ -826,6 +874,34 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=cmd_plot)
 
     _add_bench(sub)
+
+    pol = sub.add_parser("policy", formatter_class=_Formatter,
+                         help="a policy file's recipe; how far two policies' actions differ",
+                         description="LMPC policy files (`dart-drake train` writes them).")
+    pol.set_defaults(func=lambda args: _print_help(pol))
+    which = pol.add_subparsers(dest="action", metavar="ACTION", parser_class=_ArgumentParser)
+    p = which.add_parser("show", formatter_class=_Formatter,
+                         help="how the policy was made: command, commit, machine, versions")
+    p.add_argument("policy", metavar="POLICY",
+                   help="a policy file or package://dart_drake/... URL")
+    p.set_defaults(func=cmd_policy_show)
+    p = which.add_parser(
+        "compare", formatter_class=_Formatter,
+        help="whether two policies are the same: weights, and actions on random observations",
+        description="Both actors act on the same random observations (uniform in "
+                    "[-bound, bound] per entry, raw: each normalises its own way). Prints "
+                    "weights_identical and the max and median over the observations of the "
+                    "largest action difference: e.g. whether a rerun of a recipe gave the "
+                    "shipped policy back.")
+    p.add_argument("a", metavar="POLICY_A", help="a policy file or package:// URL")
+    p.add_argument("b", metavar="POLICY_B", help="a policy file or package:// URL")
+    p.add_argument("--samples", type=int, default=200, metavar="N",
+                   help="random observations (default: 200)")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="seed of the observations (default: 0)")
+    p.add_argument("--bound", type=float, default=3.0, metavar="B",
+                   help="observations uniform in [-B, B] per entry (default: 3)")
+    p.set_defaults(func=cmd_policy_compare)
 
     tr = sub.add_parser("train", formatter_class=_Formatter,
                         help="train the LMPC adapter with stable-baselines3 PPO")

@@ -358,3 +358,42 @@ def load_policy(path=None, backend: str = "numpy") -> PolicyHandle:
                          f"needs {shape}")
     network.load_state_dict({k: v.to(torch.float32) for k, v in state.items()})
     return PolicyHandle(network, metadata, path=path, backend=backend)
+
+
+# ---- comparison ---------------------------------------------------------------------------
+def compare_policies(a, b, samples: int = 200, seed: int = 0, bound: float = 3.0) -> dict:
+    """How far two policies' actions lie apart: is a retrained policy the shipped one?
+
+    Both actors act on the same ``samples`` observations drawn uniformly from
+    [-bound, bound]^obs_dim (raw observations: each policy normalises its own way). Returns
+    ``weights_identical`` (every tensor and the metadata's normalisation equal, bit for bit),
+    ``max_action_difference`` and ``median_action_difference`` (over the samples, of the
+    largest absolute difference between the two action vectors).
+
+    Args:
+        a, b: policy files or :class:`PolicyHandle` s (numpy backend is used).
+
+    Raises:
+        PolicyError: a file that cannot be read, or policies whose observation or action
+            sizes or adapted parameters differ (their actions are not comparable).
+        ValueError: samples < 1 or bound not positive and finite.
+    """
+    if int(samples) < 1:
+        raise ValueError(f"samples must be >= 1, got {samples}")
+    if not (math.isfinite(bound) and bound > 0):
+        raise ValueError(f"bound must be positive and finite, got {bound}")
+    a, b = load_policy(a), load_policy(b)
+    for key in ("obs_dim", "act_dim", "parameter_names"):
+        if a.metadata[key] != b.metadata[key]:
+            raise PolicyError(f"policies {a.describe()} and {b.describe()} differ in {key}: "
+                              f"{a.metadata[key]!r} against {b.metadata[key]!r}")
+    sa, sb = a.network.state_dict(), b.network.state_dict()
+    identical = sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa) and all(
+        a.metadata[k] == b.metadata[k] for k in ("obs_mean", "obs_std", "obs_clip",
+                                                 "action_scale", "activation"))
+    obs = np.random.default_rng(seed).uniform(-bound, bound, size=(int(samples), a.obs_dim))
+    gaps = np.array([np.max(np.abs(a(o) - b(o))) for o in obs])
+    return {"weights_identical": bool(identical),
+            "max_action_difference": float(gaps.max()),
+            "median_action_difference": float(np.median(gaps)),
+            "samples": int(samples), "seed": int(seed), "bound": float(bound)}
