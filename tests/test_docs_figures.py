@@ -187,6 +187,8 @@ BENCH_FILES = {"train": "docs/lmpc/bench_train.json",
                "train3": "docs/lmpc/bench_train_run3.json",
                **{f"train_{run}": f"docs/lmpc/bench_train_speed_{run}.json"
                   for run in ("after1", "before1", "after2", "before2")},
+               "train_avx2_a": "docs/lmpc/bench_train_avx2_a.json",
+               "train_avx2_b": "docs/lmpc/bench_train_avx2_b.json",
                "sweep_local": "docs/results/bench_sweep_local.json",
                "sweep_ray": "docs/results/bench_sweep_ray.json",
                "contact": "docs/simulation/bench_contact.json",
