@@ -7,12 +7,15 @@ A committed sweep's scenario file predates the fields added after it, so a comma
 reproduces an old episode pins the settings it ran with; this test is what notices when a
 new default changes such an episode (docs/mpc.md's 3.606 s cylinder went unnoticed that way).
 
-One episode is one trajectory, and numpy's BLAS kernel changes trajectories: the figures were
-measured with OpenBLAS's Haswell kernel (which this machine's environment sets), and with
-Sandybridge every one of these episodes ends elsewhere (RMPC's 90.97 mm cylinder at 0.06 mm).
-So the test runs
-where numpy's OpenBLAS uses the Haswell kernel and is skipped, saying why, where it does not.
-The claims that must hold on any CPU are the closed-loop tests' (replicas) and the sweeps'.
+One episode is one trajectory, and the machine changes trajectories. numpy's BLAS kernel:
+the figures were measured with OpenBLAS's Haswell kernel, and with Sandybridge every one of
+these episodes ends elsewhere (RMPC's 90.97 mm cylinder at 0.06 mm), so the test runs where
+numpy's OpenBLAS uses the Haswell kernel and is skipped, saying why, where it does not.
+numpy's SIMD paths (`provenance.numpy_simd`): the figures were measured on a CPU with
+AVX-512 (numpy's X86_V4 paths; the set was not recorded then); on 2026-12-25 a CPU whose
+numpy found X86_V3 alone (AVX2, no AVX-512) gave 19 of the 21 the same and two others,
+which the docs give too (`ELSEWHERE`). The claims that must hold on any CPU are the
+closed-loop tests' (replicas) and the sweeps'.
 """
 
 import json
@@ -22,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from dart_drake import cli
-from dart_drake.rl.provenance import openblas_core
+from dart_drake.rl.provenance import numpy_simd, openblas_core
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The OpenBLAS kernel the docs' single-episode figures were measured with.
@@ -146,10 +149,32 @@ def _flat(text: str) -> str:
     return " ".join(text.split())
 
 
+#: {numpy_simd: {case id: (text in the doc, e_ss mm, time into 5 mm s[, contact ...])}}:
+#: the figures of the cases that end elsewhere where numpy dispatches to these SIMD targets
+#: (the docs state them beside the others); every other case ends as its doc says there too.
+ELSEWHERE = {"X86_V3": {
+    "edge_cube_d0": ("on a CPU without AVX-512 (numpy's X86_V3 paths) 1.10 mm, inside 5 mm at "
+                     "1.252 s; contact_friction_per_mu 0.996 (breakaway 0.932)",
+                     1.10, 1.252, 0.996, 0.932),
+    "edge_goals_lmpc_cylinder": ("on a CPU without AVX-512 (numpy's X86_V3 paths) e_ss "
+                                 "0.78 mm, inside 5 mm at 1.408 s", 0.78, 1.408),
+}}
+
+
+def test_the_other_machines_figures_are_for_known_cases():
+    ids = {c[0] for c in CASES}
+    assert all(set(cases) <= ids for cases in ELSEWHERE.values())
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_a_reproduction_command_prints_what_its_doc_says(case, tmp_path, monkeypatch):
-    _, doc, quoted, argv, e_ss_mm, t5_s, *contact = case
+    name, doc, quoted, argv, e_ss_mm, t5_s, *contact = case
     assert _flat(quoted) in _flat((ROOT / doc).read_text()), (doc, quoted)
+    for cases in ELSEWHERE.values():
+        if name in cases:
+            assert _flat(cases[name][0]) in _flat((ROOT / doc).read_text()), (doc, name)
+    if name in ELSEWHERE.get(numpy_simd(), {}):
+        _, e_ss_mm, t5_s, *contact = ELSEWHERE[numpy_simd()][name]
     core = openblas_core()
     if core != KERNEL:
         pytest.skip(f"numpy's OpenBLAS runs the {core} kernel; these single-episode figures "

@@ -115,7 +115,7 @@ def test_smoke_training_writes_a_policy_that_loads(tmp_path):
     assert recipe["versions"]["stable-baselines3"] == stable_baselines3.__version__
     from dart_drake.rl.provenance import openblas_core
     assert recipe["machine"]["openblas_core"] == (openblas_core() or "unknown")
-    assert set(recipe["machine"]) == {"cpu", "openblas_core", "platform"}
+    assert set(recipe["machine"]) == {"cpu", "openblas_core", "numpy_simd", "platform"}
     policy = load_policy(tmp_path / "policy.pt")
     # lmpc_v4's adapter moves the 2 friction entries of the 10; the observation holds
     # 4 frames of 12 (layout v2: with the prediction error) and all 10 psi entries.

@@ -3,8 +3,8 @@
 `training_recipe` gathers the command line, the PPO settings, the step budget and seed, the
 workers and where they ran (``backend``, ``ray_address``), the reward weights, the adapter
 settings, the env config, the scenario, the git commit of the code, the library versions
-and the machine (its CPU and numpy's BLAS kernel: the rollouts, like every closed loop here,
-change with the kernel). `train` stores it in the policy file's metadata
+and the machine (its CPU, numpy's BLAS kernel and SIMD targets: the rollouts, like every
+closed loop here, change with them). `train` stores it in the policy file's metadata
 (``provenance``, read back as `PolicyHandle.provenance`) and in ``train.json`` beside it,
 so a policy says how to make it again.
 """
@@ -62,11 +62,25 @@ def _cpu_model() -> str:
     return platform.processor() or UNKNOWN
 
 
+def numpy_simd() -> str:
+    """The SIMD targets numpy dispatches to on this CPU beyond its build's baseline (e.g.
+    "X86_V3", or "X86_V3 X86_V4" with AVX-512; "none" with none found,
+    ``NPY_DISABLE_CPU_FEATURES`` removes some). numpy's tanh, exp, sin, ... differ in the
+    last bits between these paths, so trajectories do too, whatever the BLAS kernel."""
+    import numpy as np
+    try:
+        found = np.show_config(mode="dicts")["SIMD Extensions"].get("found") or []
+    except (KeyError, TypeError, AttributeError):  # Another numpy's layout.
+        return UNKNOWN
+    return " ".join(found) if found else "none"
+
+
 def machine() -> dict:
     """{"cpu": the CPU model, "openblas_core": numpy's BLAS kernel (or "unknown"),
-    "platform": the OS and architecture}: what a rerun on another machine can differ in."""
+    "numpy_simd": numpy's SIMD targets (`numpy_simd`), "platform": the OS and
+    architecture}: what a rerun on another machine can differ in."""
     return {"cpu": _cpu_model(), "openblas_core": openblas_core() or UNKNOWN,
-            "platform": platform.platform()}
+            "numpy_simd": numpy_simd(), "platform": platform.platform()}
 
 
 def _git(folder: Path, *args) -> str | None:
