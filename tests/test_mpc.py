@@ -448,6 +448,9 @@ def test_bench_mpc_measures_plans_against_converged_references():
         assert isinstance(result[key], float), (key, result)
     assert result["drake_ms_max"] >= result["drake_ms_p99"] >= result["drake_ms_median"] > 0.0
     assert result["drake_solves"] == 12
+    # 0.6 s: no solve after the start-up second.
+    assert math.isnan(result["drake_ms_p99_after_start"])
+    assert math.isnan(result["drake_ms_max_after_start"])
     assert (result["drake_evaluations_max"] >= result["drake_evaluations_p99"]
             >= result["drake_evaluations_median"] >= 1.0)
     assert 0.0 <= result["cost_gap_median"] <= result["cost_gap_p90"]
@@ -462,6 +465,20 @@ def test_bench_mpc_measures_plans_against_converged_references():
         assert 0 <= result[f"{name}_failures"] <= n
         assert result[f"ratio_drake_replay_to_{name}"] == pytest.approx(
             result["drake_replay_ms_median"] / result[f"{name}_ms_median"])
+
+
+def test_solve_times_after_the_start_leave_out_the_first_second():
+    from dart_drake.evaluation.benchmarks import solve_time_figures
+    t = [0.0, 0.05, 0.95, 1.0, 1.05, 2.0]
+    ms = [120.0, 22.0, 30.0, 3.0, 5.0, 4.0]
+    got = solve_time_figures(t, ms)
+    assert got["drake_ms_max_after_start"] == 5.0
+    assert got["drake_ms_p99_after_start"] == pytest.approx(float(np.percentile([3, 5, 4], 99)))
+    assert got["drake_ms_p99_after_start"] == pytest.approx(4.98)
+    assert solve_time_figures(t, ms, start=0.0)["drake_ms_max_after_start"] == 120.0
+    empty = solve_time_figures([0.0, 0.5], [1.0, 2.0])
+    assert math.isnan(empty["drake_ms_p99_after_start"])
+    assert math.isnan(empty["drake_ms_max_after_start"])
 
 
 def test_plan_quality_counts_limit_stops_and_their_plans_are_worse():

@@ -332,13 +332,32 @@ def bench_identifier(scenario: Scenario, goals: int = 2, seed: int = 9411,
     return result
 
 
+#: `bench_mpc`'s start-up: the solves of the episode's first second (the cold start and the
+#: transient as the object breaks away) are left out of the ``*_after_start`` figures.
+START_SECONDS = 1.0
+
+
+def solve_time_figures(t, solves_ms, start: float = START_SECONDS) -> dict:
+    """``drake_ms_p99_after_start`` and ``drake_ms_max_after_start``: the solve times (ms)
+    of the solves at ``t >= start`` (s from the episode's start), nan if there are none.
+    On the dual-arm episode the slowest solves are the first (a cold start of ~120 model
+    evaluations, then ~20 as the object breaks away): a robot would solve the first plan
+    before it moves, and these figures show the steady operation after that."""
+    t, solves_ms = np.asarray(t, float), np.asarray(solves_ms, float)
+    later = solves_ms[t >= start - 1e-9]
+    return {"drake_ms_p99_after_start": float(np.percentile(later, 99)) if later.size
+            else float("nan"),
+            "drake_ms_max_after_start": float(np.max(later)) if later.size else float("nan")}
+
+
 def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
               max_states: int = 100, casadi: bool = True) -> dict:
     """MPC solve times inside a closed-loop episode, the loop's real-time factor, the plans'
     distance from the optimum, and the same program in CasADi + Ipopt on the same states.
 
     Keys: ``drake_ms_median``, ``drake_ms_p99``, ``drake_ms_max`` (the episode's own
-    ``drake_solves`` solves, wall ms), ``drake_evaluations_*`` (their objective
+    ``drake_solves`` solves, wall ms), ``drake_ms_*_after_start`` (those after its first
+    second, `solve_time_figures`), ``drake_evaluations_*`` (their objective
     evaluations: the machine-independent part of their cost),
     ``mpc_limit_stops`` (its solves that stopped at Ipopt's iteration or time limit),
     ``loop_realtime_factor`` (simulated / wall seconds of the whole closed loop), and from
@@ -362,6 +381,7 @@ def bench_mpc(scenario: Scenario, seconds: float = 5.0, method: str = "pmpc",
         "drake_ms_p99": summary["mpc_solve_ms_p99"],
         "drake_ms_max": float(np.max(solves_ms)),
         "drake_solves": int(first.sum()),
+        **solve_time_figures(log.t[first] - log.t[0], solves_ms),
         # Machine-independent: model evaluations (rollout with sensitivities) per solve.
         "drake_evaluations_median": float(np.median(evaluations)),
         "drake_evaluations_p99": float(np.percentile(evaluations, 99)),
